@@ -1,0 +1,172 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The paper's energy example: two batteries and a grid under a time-varying price.
+
+State ``x = (x1, x2)`` (small and large battery energy; the step index ``k`` is the
+augmenting time component), input ``u = (u1, ..., u5)``:
+
+* ``x1+ = x1 + eta1 u2 - u4 / eta1`` and ``x2+ = x2 + eta2 u3 - u5 / eta2``;
+* ``l(x, u) = p(k) (u1 + u2 + u3)``;
+* ``u1 + u4 + u5 = E_ref``, ``0 <= x1 <= 2400``, ``0 <= x2 <= 33600``, ``0 <= u_i <= 100``.
+
+The per-step data ``w(k)`` is the price ``p(k)`` (``n_w = 1``).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pgmpc_ros.core.problem import EconomicOCP, LinearStructure, stack
+
+
+@dataclass(frozen=True)
+class EnergyParams:
+    """
+    Numbers of the energy example (paper, section IV).
+
+    Attributes
+    ----------
+    eta1, eta2 : float
+        Efficiencies of the small and the large battery.
+    e_ref : float
+        Demand per step, met by ``u1 + u4 + u5``.
+    x1_max, x2_max : float
+        Capacities of the small and the large battery.
+    u_max : float
+        Upper bound of every input.
+    p_bar : float
+        Price threshold of the rule-based policy.
+    u3_bar : float
+        Charging rate of the rule-based policy.
+    dt : float
+        Sampling time in hours (only for time stamps and labels).
+
+    """
+
+    eta1: float = 0.99
+    eta2: float = 0.95
+    e_ref: float = 40.0
+    x1_max: float = 2400.0
+    x2_max: float = 33600.0
+    u_max: float = 100.0
+    p_bar: float = 2.0
+    u3_bar: float = 50.0
+    dt: float = 0.5
+
+    def __post_init__(self):
+        for name in ('eta1', 'eta2'):
+            value = getattr(self, name)
+            if not (0.0 < value <= 1.0):
+                raise ValueError(f'{name} must lie in (0, 1], got {value}')
+        for name in ('e_ref', 'x1_max', 'x2_max', 'u_max', 'u3_bar', 'dt'):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0.0):
+                raise ValueError(f'{name} must be finite and > 0, got {getattr(self, name)}')
+        if self.e_ref > self.u_max:
+            raise ValueError('e_ref must not exceed u_max: the grid alone must meet demand')
+
+    @property
+    def x_max(self) -> np.ndarray:
+        """Return the battery capacities ``(x1_max, x2_max)``."""
+        return np.array([self.x1_max, self.x2_max])
+
+
+N_X, N_U, N_W = 2, 5, 1
+STATE_NAMES = ('x1', 'x2')
+INPUT_NAMES = ('u1', 'u2', 'u3', 'u4', 'u5')
+
+
+def energy_linear_structure(params: EnergyParams) -> LinearStructure:
+    """Return ``A``, ``B`` and ``G`` of the energy example (``l = p (u1 + u2 + u3)``)."""
+    A = np.eye(N_X)
+    B = np.array([
+        [0.0, params.eta1, 0.0, -1.0 / params.eta1, 0.0],
+        [0.0, 0.0, params.eta2, 0.0, -1.0 / params.eta2],
+    ])
+    G = np.array([[1.0, 1.0, 1.0, 0.0, 0.0]])
+    return LinearStructure(A=A, B=B, G=G)
+
+
+def energy_ocp(params: EnergyParams = EnergyParams(), N: int = 48,
+               gamma: float = 1.0) -> EconomicOCP:
+    """
+    Build the energy example as an :class:`EconomicOCP`.
+
+    Parameters
+    ----------
+    params : EnergyParams
+        Model numbers.
+    N : int
+        Prediction horizon.
+    gamma : float
+        Discount factor.
+
+    Returns
+    -------
+    EconomicOCP
+        The problem, with its linear structure set.
+
+    """
+    structure = energy_linear_structure(params)
+    eta1, eta2 = params.eta1, params.eta2
+
+    def f(x, u, w):
+        return stack(x[0] + eta1 * u[1] - u[3] / eta1,
+                     x[1] + eta2 * u[2] - u[4] / eta2)
+
+    def l(x, u, w):
+        return w[0] * (u[0] + u[1] + u[2])
+
+    return EconomicOCP(
+        n_x=N_X, n_u=N_U, n_w=N_W, f=f, l=l,
+        x_lb=np.zeros(N_X), x_ub=params.x_max,
+        u_lb=np.zeros(N_U), u_ub=np.full(N_U, params.u_max),
+        E=np.array([[1.0, 0.0, 0.0, 1.0, 1.0]]), e=np.array([params.e_ref]),
+        gamma=gamma, N=N, terminal_idx=(0, 1), linear=structure,
+        state_names=STATE_NAMES, input_names=INPUT_NAMES)
+
+
+@dataclass(frozen=True)
+class RulePolicy:
+    """
+    The paper's rule-based guiding policy, made constraint-satisfying (Assumption 2).
+
+    ``pi(x) = (E_ref, 0, min(u3_bar, (x2_max - x2) / eta2), 0, 0)`` if ``p(k) < p_bar``,
+    else ``u5 = min(E_ref, eta2 x2)`` and ``pi(x) = (E_ref - u5, 0, 0, 0, u5)``. The two
+    ``min`` terms keep ``0 <= x2+ <= x2_max``; the printed policy can leave that range.
+
+    Attributes
+    ----------
+    params : EnergyParams
+        Model numbers, including ``p_bar`` and ``u3_bar``.
+
+    """
+
+    params: EnergyParams = EnergyParams()
+
+    def __call__(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Return ``pi(x)`` for the battery state ``x`` and the step data ``w = (p(k),)``."""
+        p = self.params
+        x2 = float(x[1])
+        if float(w[0]) < p.p_bar:
+            u3 = min(p.u3_bar, max(0.0, (p.x2_max - x2) / p.eta2))
+            return np.array([p.e_ref, 0.0, u3, 0.0, 0.0])
+        u5 = min(p.e_ref, max(0.0, p.eta2 * x2))
+        return np.array([p.e_ref - u5, 0.0, 0.0, 0.0, u5])
+
+
+def grid_only_input(params: EnergyParams) -> np.ndarray:
+    """Return the safe command that meets demand from the grid alone: ``(E_ref, 0, 0, 0, 0)``."""
+    return np.array([params.e_ref, 0.0, 0.0, 0.0, 0.0])

@@ -1,0 +1,357 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Policy-guided MPC (paper, sections II-C and III).
+
+The closed loop of the pair ``z = (x, x_f)``:
+
+* ``x_f(0) = phi_pi(N; x(0))``                                  (:func:`x_f0`)
+* ``kappa(x, x_f) = u0(0; x, x_f)``, the first optimal input     (:meth:`PolicyGuidedMPC.step`)
+* ``x_f+ = f(x0(N), pi(x0(N)))`` from the optimal trajectory     (:func:`x_f_update`)
+* ``zeta(z) = (u0(1), ..., u0(N-1), pi(x0(N)))``, the candidate  (:func:`zeta`)
+
+Each function takes the step data window ``w`` of the solve: ``w[j] = w(k + j)``,
+``j = 0..N``; the row ``w[N]`` is the data of step ``k + N`` where ``pi(x0(N))`` acts.
+"""
+
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+import numpy as np
+
+from pgmpc_ros.core.policy import phi_pi, Policy
+from pgmpc_ros.core.problem import (EconomicOCP, input_violation, snap_input,
+                                    state_violation, TerminalIngredients)
+from pgmpc_ros.core.terminal import terminal_distance
+from pgmpc_ros.solvers.base import HorizonSolver, Plan
+
+# Fallback levels, in the order they are tried (see PolicyGuidedMPC.step).
+SOLVED, RECENTRED, CANDIDATE, POLICY, SAFE = 0, 1, 2, 3, 4
+FALLBACK_NAMES = ('solved', 'recentred', 'candidate', 'policy', 'safe')
+
+#: Round-off allowed between a solved plan and the constraints it satisfies.
+FEASIBILITY_TOL = 1e-6
+
+
+def x_f0(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """
+    Return the initial centre ``x_f(0) := phi_pi(N; x(0))``.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        Gives ``f`` and ``N``.
+    policy : Policy
+        The guiding policy ``pi``.
+    x : numpy.ndarray
+        The state ``x(0)``.
+    w : numpy.ndarray
+        Step data ``w(k..k+N-1)`` (more rows are ignored).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``phi_pi(N; x)``.
+
+    """
+    states, _ = phi_pi(ocp, policy, x, np.asarray(w, float).reshape(-1, ocp.n_w)[:ocp.N])
+    return states[ocp.N]
+
+
+def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
+               w_N: np.ndarray) -> np.ndarray:
+    """
+    Return the next centre ``x_f+ := f(x0(N), pi(x0(N)))`` (paper, eq. (x,x_f)_cl).
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        Gives ``f``.
+    policy : Policy
+        The guiding policy.
+    x0_N : numpy.ndarray
+        The last predicted state ``x0(N)`` of the optimal trajectory (not the old ``x_f``).
+    w_N : numpy.ndarray
+        Step data ``w(k + N)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The centre for the next step.
+
+    """
+    return np.asarray(ocp.f(x0_N, policy(x0_N, w_N), w_N), dtype=float)
+
+
+def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> np.ndarray:
+    """
+    Return the candidate ``zeta(z) := (u0(1), ..., u0(N-1), pi(x0(N)))`` (paper, eq. warm_start).
+
+    It is feasible for ``z+`` in the nominal case, so it serves as warm start and as the
+    first fallback.
+
+    Parameters
+    ----------
+    policy : Policy
+        The guiding policy.
+    u0 : numpy.ndarray
+        Optimal inputs ``u0(0..N-1)``, shape ``(N, n_u)``.
+    x0_N : numpy.ndarray
+        ``x0(N)``.
+    w_N : numpy.ndarray
+        Step data ``w(k + N)``.
+
+    Returns
+    -------
+    numpy.ndarray
+        The shifted input sequence, shape ``(N, n_u)``.
+
+    """
+    return np.vstack([u0[1:], np.asarray(policy(x0_N, w_N), dtype=float)[None, :]])
+
+
+def predict(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Return ``phi_hat(j; x, u)`` for ``j = 0..len(u)``, shape ``(len(u) + 1, n_x)``."""
+    states = np.empty((len(u) + 1, ocp.n_x))
+    states[0] = x
+    for j, u_j in enumerate(u):
+        states[j + 1] = ocp.f(states[j], u_j, w[j])
+    return states
+
+
+def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
+                   x_f: Optional[np.ndarray], tau: Optional[float]) -> float:
+    """
+    Return how far ``u`` is from ``U_N(x, x_f)`` (0 when it is a member).
+
+    The worst of: input bounds and equalities, the state bounds along the prediction and,
+    with a centre, the terminal distance beyond ``tau``.
+    """
+    states = predict(ocp, x, u, w)
+    worst = max(max(input_violation(ocp, u_j) for u_j in u),
+                max(state_violation(ocp, s) for s in states[1:]))
+    if x_f is not None:
+        worst = max(worst, terminal_distance(ocp, states[-1], x_f) - tau)
+    return worst
+
+
+@dataclass(frozen=True)
+class Decision:
+    """
+    What a controller decided at one step.
+
+    Attributes
+    ----------
+    u : numpy.ndarray
+        The input to apply.
+    level : int
+        How it was obtained: SOLVED, RECENTRED, CANDIDATE, POLICY or SAFE.
+    status : str
+        The solver's status of the last solve tried ('' when nothing was solved).
+    solve_s : float
+        Wall time spent in solver calls this step.
+    plan_u, plan_x : numpy.ndarray or None
+        The input and state prediction behind ``u`` (None for POLICY and SAFE).
+    x_f : numpy.ndarray or None
+        The centre the solve used (PG-MPC only).
+    x_f_next : numpy.ndarray or None
+        The centre for the next step (PG-MPC only).
+    terminal_distance : float
+        ``|x0(N) - x_f|`` of the plan (NaN without a centre).
+
+    """
+
+    u: np.ndarray
+    level: int
+    status: str
+    solve_s: float
+    plan_u: Optional[np.ndarray] = None
+    plan_x: Optional[np.ndarray] = None
+    x_f: Optional[np.ndarray] = None
+    x_f_next: Optional[np.ndarray] = None
+    terminal_distance: float = float('nan')
+
+
+class PolicyGuidedMPC:
+    """
+    The PG-MPC controller ``kappa(x, x_f) = u0(0; x, x_f)`` with its centre ``x_f``.
+
+    The state of the controller is the centre ``x_f`` and the candidate ``zeta``. When a
+    solve fails the controller falls back, in order: re-centre ``x_f = phi_pi(N; x)`` and
+    solve again (the terminal region may have become unreachable after a disturbance); the
+    candidate ``zeta`` if it is still in ``U_N(x, x_f)`` from the current state; ``pi(x)``;
+    the problem's safe input.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        The problem.
+    policy : Policy
+        The guiding policy ``pi``.
+    solver : HorizonSolver
+        A solver built with terminal ingredients.
+    terminal : TerminalIngredients
+        ``tau`` and ``rho``.
+    safe_input : callable, optional
+        ``safe_input(x, w) -> u``: the last resort (e.g. grid only).
+
+    """
+
+    name = 'pgmpc'
+
+    def __init__(self, ocp: EconomicOCP, policy: Policy, solver: HorizonSolver,
+                 terminal: TerminalIngredients,
+                 safe_input: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None):
+        self.ocp = ocp
+        self.policy = policy
+        self.solver = solver
+        self.terminal = terminal
+        self.safe_input = safe_input
+        self.x_f: Optional[np.ndarray] = None
+        self.candidate: Optional[np.ndarray] = None
+        self.recentre_count = 0
+
+    def reset(self) -> None:
+        """Forget the centre and the candidate: the next step starts as at ``k = 0``."""
+        self.x_f = None
+        self.candidate = None
+
+    def set_terminal(self, terminal: TerminalIngredients) -> None:
+        """Change ``tau`` and ``rho`` from the next solve on."""
+        self.terminal = terminal
+        self.solver.set_terminal(terminal)
+
+    def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
+        """
+        Decide the input for state ``x`` given the data window ``w(k..k+N)``.
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Current state.
+        w : numpy.ndarray
+            Step data, shape ``(N + 1, n_w)``.
+
+        Returns
+        -------
+        Decision
+            The input, how it was obtained and the centre for the next step.
+
+        """
+        ocp, N = self.ocp, self.ocp.N
+        x = np.asarray(x, dtype=float)
+        w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)
+        if w.shape[0] < N + 1:
+            raise ValueError(f'PG-MPC needs {N + 1} rows of step data, got {w.shape[0]}')
+        level = SOLVED
+        if self.x_f is None:
+            self.x_f = x_f0(ocp, self.policy, x, w)
+        plan = self.solver.solve(x, w[:N], self.x_f, warm_u=self.candidate)
+        solve_s, status = plan.solve_s, plan.status
+        if not plan.ok:
+            self.x_f = x_f0(ocp, self.policy, x, w)
+            self.recentre_count += 1
+            plan = self.solver.solve(x, w[:N], self.x_f, warm_u=None)
+            solve_s += plan.solve_s
+            status, level = plan.status, RECENTRED
+        if plan.ok:
+            return self._accept(plan.u, plan.x, level, status, solve_s, w)
+        if self.candidate is not None:
+            violation = plan_violation(ocp, x, self.candidate, w, self.x_f, self.terminal.tau)
+            if violation <= FEASIBILITY_TOL:
+                return self._accept(self.candidate, predict(ocp, x, self.candidate, w),
+                                    CANDIDATE, status, solve_s, w)
+        return self._without_plan(x, w, status, solve_s)
+
+    def _accept(self, u_plan: np.ndarray, x_plan: np.ndarray, level: int, status: str,
+                solve_s: float, w: np.ndarray) -> Decision:
+        N = self.ocp.N
+        x0_N, w_N = x_plan[N], w[N]
+        x_f_used = self.x_f
+        self.x_f = x_f_update(self.ocp, self.policy, x0_N, w_N)
+        self.candidate = zeta(self.policy, u_plan, x0_N, w_N)
+        return Decision(u=snap_input(self.ocp, u_plan[0]), level=level, status=status,
+                        solve_s=solve_s, plan_u=u_plan, plan_x=x_plan, x_f=x_f_used,
+                        x_f_next=self.x_f,
+                        terminal_distance=terminal_distance(self.ocp, x0_N, x_f_used))
+
+    def _without_plan(self, x, w, status, solve_s) -> Decision:
+        """Apply ``pi(x)`` (or the safe input) and re-centre at the next step."""
+        u = np.asarray(self.policy(x, w[0]), dtype=float)
+        level = POLICY
+        if not _admissible(self.ocp, x, u, w[0]) and self.safe_input is not None:
+            u, level = np.asarray(self.safe_input(x, w[0]), dtype=float), SAFE
+        self.reset()
+        return Decision(u=u, level=level, status=status, solve_s=solve_s)
+
+
+def _admissible(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w_k: np.ndarray) -> bool:
+    return (np.all(np.isfinite(u)) and input_violation(ocp, u) <= FEASIBILITY_TOL
+            and state_violation(ocp, ocp.f(x, u, w_k)) <= FEASIBILITY_TOL)
+
+
+class StandardMPC:
+    """
+    Standard economic MPC: same horizon and constraints, no terminal ingredients.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        The problem.
+    solver : HorizonSolver
+        A solver built without terminal ingredients.
+    fallback : Policy
+        Applied when a solve fails (e.g. the guiding policy).
+
+    """
+
+    name = 'mpc'
+
+    def __init__(self, ocp: EconomicOCP, solver: HorizonSolver, fallback: Policy):
+        self.ocp = ocp
+        self.solver = solver
+        self.fallback = fallback
+
+    def reset(self) -> None:
+        """Standard MPC keeps no state between steps."""
+
+    def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
+        """Solve from ``x`` over ``w(k..k+N-1)`` and return the first input."""
+        w = np.asarray(w, dtype=float).reshape(-1, self.ocp.n_w)
+        plan = self.solver.solve(np.asarray(x, float), w[:self.ocp.N])
+        if plan.ok:
+            return Decision(u=snap_input(self.ocp, plan.u[0]), level=SOLVED,
+                            status=plan.status, solve_s=plan.solve_s,
+                            plan_u=plan.u, plan_x=plan.x)
+        return Decision(u=np.asarray(self.fallback(x, w[0]), float), level=POLICY,
+                        status=plan.status, solve_s=plan.solve_s)
+
+
+class PolicyController:
+    """The guiding policy applied directly: ``u = pi(x)``."""
+
+    name = 'policy'
+
+    def __init__(self, policy: Policy):
+        self.policy = policy
+
+    def reset(self) -> None:
+        """The policy keeps no state."""
+
+    def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
+        """Return ``pi(x)`` for the data ``w(k)`` in the first row of ``w``."""
+        w = np.atleast_2d(np.asarray(w, dtype=float))
+        return Decision(u=np.asarray(self.policy(np.asarray(x, float), w[0]), float),
+                        level=POLICY, status='', solve_s=0.0)

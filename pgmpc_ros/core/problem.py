@@ -1,0 +1,233 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Problem data of an economic optimal control problem (paper, section II-A).
+
+The paper's system is time invariant, ``x+ = f(x, u)``; time-varying data such as the
+energy price enter by augmenting the state with the step index ``k``. Here the augmented
+state is carried as the pair ``(x, k)`` and the data of step ``k`` as ``w = w(k)``, so
+that ``f(x, u, w(k))`` is the paper's ``f((x, k), u)``. Both the time components of
+``x`` and ``x_f`` always coincide, so the terminal norm runs over the physical
+components named by :attr:`EconomicOCP.terminal_idx` only.
+"""
+
+from dataclasses import dataclass, field, replace
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+Dynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+StageCost = Callable[[np.ndarray, np.ndarray, np.ndarray], float]
+
+
+def stack(*components):
+    """
+    Stack scalar expressions into a state vector, numeric or symbolic.
+
+    Model functions written with plain arithmetic and this helper work on numpy arrays
+    (returning a float array) and on CasADi symbols (returning a column ``vertcat``).
+    """
+    if all(isinstance(c, (int, float, np.number)) for c in components):
+        return np.array(components, dtype=float)
+    import casadi
+    return casadi.vertcat(*components)
+
+
+def _frozen_array(values, name: str, size: Optional[int] = None) -> np.ndarray:
+    arr = np.array(values, dtype=float)
+    if arr.ndim == 0:
+        arr = arr.reshape(1)
+    if size is not None and arr.shape[0] != size:
+        raise ValueError(f'{name} must have {size} entries, got {arr.shape[0]}')
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class LinearStructure:
+    """
+    Affine dynamics and a data-weighted linear stage cost.
+
+    When a problem has this structure the convex backends can solve it:
+    ``x+ = A x + B u`` and ``l(x, u, w) = w^T G u``.
+
+    Attributes
+    ----------
+    A : numpy.ndarray
+        State matrix, shape ``(n_x, n_x)``.
+    B : numpy.ndarray
+        Input matrix, shape ``(n_x, n_u)``.
+    G : numpy.ndarray
+        Cost map, shape ``(n_w, n_u)``: the stage cost is ``w^T G u``.
+
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+
+    def __post_init__(self):
+        for name in ('A', 'B', 'G'):
+            arr = np.atleast_2d(np.array(getattr(self, name), dtype=float))
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+
+@dataclass(frozen=True)
+class EconomicOCP:
+    """
+    Economic optimal control problem ``min sum gamma^k l(x(k), u(k))`` s.t. ``x+ = f(x, u)``.
+
+    Attributes
+    ----------
+    n_x, n_u, n_w : int
+        Sizes of the physical state, the input and the per-step data ``w(k)``.
+    f : callable
+        Dynamics ``f(x, u, w) -> x+``. Must work on numpy arrays; for the CasADi backend it
+        must also work on CasADi symbols (plain arithmetic does).
+    l : callable
+        Stage cost ``l(x, u, w) >= 0``, same requirements as ``f``.
+    x_lb, x_ub : numpy.ndarray
+        State constraint set ``X = {x : x_lb <= x <= x_ub}``.
+    u_lb, u_ub : numpy.ndarray
+        Input constraint set bounds; with ``E u = e`` they define ``U``.
+    E, e : numpy.ndarray
+        Input equality constraints ``E u = e`` (may have zero rows).
+    gamma : float
+        Discount factor in ``(0, 1]``.
+    N : int
+        Prediction horizon ``N >= 1``.
+    terminal_idx : tuple of int
+        State components over which ``|x - x_f|`` is taken.
+    linear : LinearStructure or None
+        Set when ``f`` is affine and ``l`` linear; enables the convex backends.
+    state_names, input_names : tuple of str
+        Labels for reports and messages.
+
+    """
+
+    n_x: int
+    n_u: int
+    n_w: int
+    f: Dynamics
+    l: StageCost
+    x_lb: np.ndarray
+    x_ub: np.ndarray
+    u_lb: np.ndarray
+    u_ub: np.ndarray
+    E: np.ndarray
+    e: np.ndarray
+    gamma: float
+    N: int
+    terminal_idx: tuple
+    linear: Optional[LinearStructure] = None
+    state_names: tuple = field(default=())
+    input_names: tuple = field(default=())
+
+    def __post_init__(self):
+        if not isinstance(self.N, (int, np.integer)) or self.N < 1:
+            raise ValueError(f'horizon N must be an integer >= 1, got {self.N}')
+        if not (0.0 < float(self.gamma) <= 1.0):
+            raise ValueError(f'discount gamma must lie in (0, 1], got {self.gamma}')
+        object.__setattr__(self, 'x_lb', _frozen_array(self.x_lb, 'x_lb', self.n_x))
+        object.__setattr__(self, 'x_ub', _frozen_array(self.x_ub, 'x_ub', self.n_x))
+        object.__setattr__(self, 'u_lb', _frozen_array(self.u_lb, 'u_lb', self.n_u))
+        object.__setattr__(self, 'u_ub', _frozen_array(self.u_ub, 'u_ub', self.n_u))
+        E = np.array(self.E, dtype=float).reshape(-1, self.n_u)
+        E.setflags(write=False)
+        object.__setattr__(self, 'E', E)
+        object.__setattr__(self, 'e', _frozen_array(self.e, 'e', E.shape[0]))
+        object.__setattr__(self, 'terminal_idx', tuple(int(i) for i in self.terminal_idx))
+        object.__setattr__(self, 'gamma', float(self.gamma))
+        object.__setattr__(self, 'N', int(self.N))
+
+    def with_horizon(self, N: int) -> 'EconomicOCP':
+        """Return the same problem with horizon ``N``."""
+        return replace(self, N=N)
+
+    def with_gamma(self, gamma: float) -> 'EconomicOCP':
+        """Return the same problem with discount ``gamma``."""
+        return replace(self, gamma=gamma)
+
+
+@dataclass(frozen=True)
+class TerminalIngredients:
+    """
+    Design parameters of the PG-MPC terminal cost and region (paper, section II-C).
+
+    Attributes
+    ----------
+    tau : float
+        Radius of ``X_f(x_f) = {x : |x - x_f| <= tau}``, ``tau >= 0``.
+    rho : float
+        Weight of ``V_f(x, x_f) = rho |x - x_f|``, ``rho > 0``.
+
+    """
+
+    tau: float
+    rho: float
+
+    def __post_init__(self):
+        tau, rho = float(self.tau), float(self.rho)
+        if not np.isfinite(tau) or tau < 0.0:
+            raise ValueError(f'tau must be finite and >= 0, got {self.tau}')
+        if not np.isfinite(rho) or rho <= 0.0:
+            raise ValueError(f'rho must be finite and > 0, got {self.rho}')
+        object.__setattr__(self, 'tau', tau)
+        object.__setattr__(self, 'rho', rho)
+
+
+def input_violation(ocp: EconomicOCP, u: np.ndarray) -> float:
+    """Return the largest violation of ``u_lb <= u <= u_ub`` and ``E u = e`` (0 if none)."""
+    u = np.asarray(u, dtype=float)
+    worst = max(0.0, float(np.max(ocp.u_lb - u)), float(np.max(u - ocp.u_ub)))
+    if ocp.E.shape[0]:
+        worst = max(worst, float(np.max(np.abs(ocp.E @ u - ocp.e))))
+    return worst
+
+
+def state_violation(ocp: EconomicOCP, x: np.ndarray) -> float:
+    """Return the largest violation of ``x_lb <= x <= x_ub`` (0 if none)."""
+    x = np.asarray(x, dtype=float)
+    return max(0.0, float(np.max(ocp.x_lb - x)), float(np.max(x - ocp.x_ub)))
+
+
+def snap_input(ocp: EconomicOCP, u: Sequence[float]) -> np.ndarray:
+    """
+    Remove solver round-off from an input: clip to the bounds, then restore ``E u = e``.
+
+    The equality is restored by the least-norm correction ``u - E^T (E E^T)^-1 (E u - e)``
+    followed by one more clip. This is meant for residuals of the order of the solver
+    tolerance; the caller decides whether what remains is acceptable.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        The problem whose input set is used.
+    u : sequence of float
+        The input as solved.
+
+    Returns
+    -------
+    numpy.ndarray
+        The corrected input.
+
+    """
+    u = np.clip(np.asarray(u, dtype=float), ocp.u_lb, ocp.u_ub)
+    if ocp.E.shape[0]:
+        residual = ocp.E @ u - ocp.e
+        u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
+        u = np.clip(u, ocp.u_lb, ocp.u_ub)
+    return u

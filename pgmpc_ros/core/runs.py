@@ -1,0 +1,83 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Build the paper's four controllers for a scenario and run them.
+
+Names: ``optimum`` (full-horizon program), ``pgmpc``, ``mpc`` (standard economic MPC) and
+``policy`` (the rule-based guiding policy).
+"""
+
+from typing import Callable, Dict, Optional, Sequence
+
+from pgmpc_ros.core.closed_loop import ClosedLoopResult, full_horizon_optimum, simulate
+from pgmpc_ros.core.energy import grid_only_input, RulePolicy
+from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
+from pgmpc_ros.core.scenario import Scenario
+from pgmpc_ros.solvers.factory import make_solver
+
+CONTROLLERS = ('optimum', 'pgmpc', 'mpc', 'policy')
+
+
+def build_controller(name: str, scenario: Scenario, backend: str = 'production',
+                     policy=None, time_limit: Optional[float] = None):
+    """
+    Return the closed-loop controller ``name`` (``pgmpc``, ``mpc`` or ``policy``).
+
+    Parameters
+    ----------
+    name : str
+        Controller name.
+    scenario : Scenario
+        Gives the problem and the terminal ingredients.
+    backend : str
+        Solver backend (see :func:`pgmpc_ros.solvers.factory.make_solver`).
+    policy : callable, optional
+        The guiding policy; the rule policy of the scenario's model by default.
+    time_limit : float or None
+        Per-solve time budget in seconds.
+
+    Returns
+    -------
+    object
+        The controller.
+
+    """
+    ocp = scenario.ocp
+    policy = policy or RulePolicy(scenario.params)
+    if name == 'pgmpc':
+        solver = make_solver(ocp, scenario.terminal, backend, time_limit)
+        return PolicyGuidedMPC(ocp, policy, solver, scenario.terminal,
+                               safe_input=lambda x, w: grid_only_input(scenario.params))
+    if name == 'mpc':
+        return StandardMPC(ocp, make_solver(ocp, None, backend, time_limit), policy)
+    if name == 'policy':
+        return PolicyController(policy)
+    raise ValueError(f'unknown controller {name!r}; choose from {", ".join(CONTROLLERS)}')
+
+
+def run(name: str, scenario: Scenario, backend: str = 'production',
+        progress: Optional[Callable[[int], None]] = None) -> ClosedLoopResult:
+    """Run controller ``name`` on ``scenario`` (``optimum`` solves the whole episode once)."""
+    if name == 'optimum':
+        return full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps)
+    controller = build_controller(name, scenario, backend)
+    return simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps,
+                    progress=progress)
+
+
+def run_all(scenario: Scenario, names: Sequence[str] = CONTROLLERS,
+            backend: str = 'production') -> Dict[str, ClosedLoopResult]:
+    """Run each named controller on ``scenario``."""
+    return {name: run(name, scenario, backend) for name in names}

@@ -1,0 +1,200 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Scenarios: the price profile, the initial state and the controller settings of a run.
+
+A :class:`Scenario` is everything a closed-loop comparison needs. Bad input raises
+:class:`ScenarioError` with a one-line message fit for a user.
+"""
+
+import csv
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from pgmpc_ros.core.energy import energy_ocp, EnergyParams
+from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+
+#: Paper values (section IV).
+PAPER_STEPS = 1152
+PAPER_HORIZON = 48
+PAPER_TAU = 1680.0
+PAPER_RHO = 1.5
+PAPER_GAMMA = 1.0
+
+
+class ScenarioError(ValueError):
+    """Bad scenario input; the message is one line meant for the user."""
+
+
+def load_prices(path) -> np.ndarray:
+    """
+    Read a price CSV: a header row with a column ``price``, then one row per step.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The CSV file.
+
+    Returns
+    -------
+    numpy.ndarray
+        The prices, finite and non-negative.
+
+    Raises
+    ------
+    ScenarioError
+        Missing or empty file, no ``price`` column, or a price that is not a finite
+        non-negative number (the message names the line).
+
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f'price file not found: {path}')
+    try:
+        with path.open(newline='') as handle:
+            rows = list(csv.reader(handle))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f'cannot read price file {path}: {exc}') from None
+    rows = [row for row in rows if any(cell.strip() for cell in row)]
+    if not rows:
+        raise ScenarioError(f'price file is empty: {path}')
+    header = [cell.strip().lower() for cell in rows[0]]
+    if 'price' not in header:
+        raise ScenarioError(f"price file has no 'price' column in its header: {path}")
+    col = header.index('price')
+    prices = []
+    for line, row in enumerate(rows[1:], start=2):
+        cell = row[col].strip() if col < len(row) else ''
+        try:
+            value = float(cell)
+        except ValueError:
+            raise ScenarioError(f'{path}:{line}: price {cell!r} is not a number') from None
+        if not math.isfinite(value):
+            raise ScenarioError(f'{path}:{line}: price {cell!r} is not finite')
+        if value < 0.0:
+            raise ScenarioError(f'{path}:{line}: price {value} is negative')
+        prices.append(value)
+    if not prices:
+        raise ScenarioError(f'price file has a header but no prices: {path}')
+    return np.array(prices)
+
+
+def write_prices(path, prices: Sequence[float]) -> None:
+    """Write prices as a CSV with the header ``price`` (``repr`` precision, exact round trip)."""
+    with Path(path).open('w', newline='') as handle:
+        handle.write('price\n')
+        for value in prices:
+            handle.write(f'{float(value)!r}\n')
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """
+    One run of the energy example.
+
+    Attributes
+    ----------
+    prices : numpy.ndarray
+        ``p(k)``, at least ``steps + N`` entries.
+    x0 : numpy.ndarray
+        Initial battery energies ``(x1, x2)``.
+    steps : int
+        Closed-loop steps.
+    N : int
+        Prediction horizon.
+    gamma : float
+        Discount factor.
+    terminal : TerminalIngredients
+        ``tau`` and ``rho`` of PG-MPC.
+    params : EnergyParams
+        Model numbers.
+
+    """
+
+    prices: np.ndarray
+    x0: np.ndarray
+    steps: int = PAPER_STEPS
+    N: int = PAPER_HORIZON
+    gamma: float = PAPER_GAMMA
+    terminal: TerminalIngredients = field(
+        default_factory=lambda: TerminalIngredients(PAPER_TAU, PAPER_RHO))
+    params: EnergyParams = EnergyParams()
+
+    def __post_init__(self):
+        prices = np.array(self.prices, dtype=float).reshape(-1)
+        prices.setflags(write=False)
+        x0 = np.array(self.x0, dtype=float).reshape(-1)
+        x0.setflags(write=False)
+        object.__setattr__(self, 'prices', prices)
+        object.__setattr__(self, 'x0', x0)
+        validate(self)
+
+    @property
+    def ocp(self) -> EconomicOCP:
+        """Return the energy problem with this scenario's horizon and discount."""
+        return energy_ocp(self.params, self.N, self.gamma)
+
+    @property
+    def w(self) -> np.ndarray:
+        """Return the step data ``w(k) = (p(k),)`` used by the run, shape ``(steps + N, 1)``."""
+        return self.prices[:self.steps + self.N].reshape(-1, 1)
+
+    def replace(self, **changes) -> 'Scenario':
+        """Return a copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+def validate(s: Scenario) -> None:
+    """Raise :class:`ScenarioError` when the scenario cannot be run."""
+    if not isinstance(s.N, (int, np.integer)) or s.N < 1:
+        raise ScenarioError(f'horizon N must be an integer >= 1, got {s.N}')
+    if not isinstance(s.steps, (int, np.integer)) or s.steps < 1:
+        raise ScenarioError(f'steps must be an integer >= 1, got {s.steps}')
+    if not (0.0 < s.gamma <= 1.0):
+        raise ScenarioError(f'gamma must lie in (0, 1], got {s.gamma}')
+    if s.x0.shape != (2,) or not np.all(np.isfinite(s.x0)):
+        raise ScenarioError(f'x0 must be two finite numbers X1,X2, got {list(s.x0)}')
+    x_max = s.params.x_max
+    if np.any(s.x0 < 0.0) or np.any(s.x0 > x_max):
+        raise ScenarioError(
+            f'x0 = ({s.x0[0]:g}, {s.x0[1]:g}) is outside the battery bounds '
+            f'0 <= x1 <= {x_max[0]:g}, 0 <= x2 <= {x_max[1]:g}')
+    if not np.all(np.isfinite(s.prices)) or np.any(s.prices < 0.0):
+        raise ScenarioError('prices must be finite and non-negative')
+    needed = s.steps + s.N
+    if s.prices.size < needed:
+        raise ScenarioError(
+            f'price profile has {s.prices.size} rows but steps + N = {s.steps} + {s.N} '
+            f'= {needed} are needed')
+
+
+def make_terminal(tau: float, rho: float) -> TerminalIngredients:
+    """Build :class:`TerminalIngredients`, turning a bad value into a :class:`ScenarioError`."""
+    if not math.isfinite(tau) or tau < 0.0:
+        raise ScenarioError(f'tau must be >= 0, got {tau}')
+    if not math.isfinite(rho) or rho <= 0.0:
+        raise ScenarioError(f'rho must be > 0, got {rho}')
+    return TerminalIngredients(tau, rho)
+
+
+def default_scenario(steps: Optional[int] = None) -> Scenario:
+    """Return the embedded default 24-day scenario (see :mod:`pgmpc_ros.core.price_profile`)."""
+    from pgmpc_ros.core.price_profile import DEFAULT_X0, default_prices
+    return Scenario(prices=default_prices(), x0=np.array(DEFAULT_X0),
+                    steps=PAPER_STEPS if steps is None else steps)

@@ -1,0 +1,72 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ROS interface of the package: topic names, message types and field layouts.
+
+Nothing here imports rclpy, so bag tools and tests can use it without ROS. Only
+common_interfaces types are used. Every state, forecast and command is stamped with the
+time of its step, ``t(k) = k * dt`` (seconds of sim time, ``dt = 1800 s`` in the
+example); ``step_of_stamp`` inverts it.
+
+Layouts (``sensor_msgs/JointState`` is used as a stamped, named float64 vector):
+
+* state ``x(k)``: ``name = ['x1', 'x2']``, ``position = [x1, x2]``;
+* price forecast at step ``k``: ``name = []``, ``position = [p(k), ..., p(k+N)]``;
+* command ``u(k)``: ``name = ['u1', ..., 'u5']``, ``position = [u1, ..., u5]``;
+* centre ``x_f(k)``: like the state;
+* plan at step ``k``: ``std_msgs/Float64MultiArray`` with two dims ``rows`` and ``cols``,
+  rows ``j = 0..N`` of ``[x1, x2, u1, ..., u5]`` (no input on the last row: NaN);
+* policy query: ``position = [x1, x2, p]``, stamp = step of the query;
+* policy answer: ``name = ['u1', ..., 'u5']``, stamp copied from the query.
+"""
+
+CLOCK = '/clock'
+STATE = '/plant/state'
+PRICE_FORECAST = '/plant/price_forecast'
+COMMAND = '/pgmpc/command'
+PLAN = '/pgmpc/plan'
+X_F = '/pgmpc/x_f'
+DIAGNOSTICS = '/diagnostics'
+POLICY_QUERY = '/policy/query'
+POLICY_ANSWER = '/policy/answer'
+PLANT_COST = '/plant/cost'
+
+#: Message type of each topic, as rosbags and ``ros2 topic`` name it.
+TOPIC_TYPES = {
+    CLOCK: 'rosgraph_msgs/msg/Clock',
+    STATE: 'sensor_msgs/msg/JointState',
+    PRICE_FORECAST: 'sensor_msgs/msg/JointState',
+    COMMAND: 'sensor_msgs/msg/JointState',
+    PLAN: 'std_msgs/msg/Float64MultiArray',
+    X_F: 'sensor_msgs/msg/JointState',
+    DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray',
+    POLICY_QUERY: 'sensor_msgs/msg/JointState',
+    POLICY_ANSWER: 'sensor_msgs/msg/JointState',
+    PLANT_COST: 'std_msgs/msg/Float64',
+}
+
+STATE_NAMES = ['x1', 'x2']
+INPUT_NAMES = ['u1', 'u2', 'u3', 'u4', 'u5']
+
+
+def stamp_of_step(k: int, dt_s: float) -> tuple:
+    """Return ``(sec, nanosec)`` of step ``k`` for a step length of ``dt_s`` seconds."""
+    total_ns = int(round(k * dt_s * 1e9))
+    return total_ns // 1_000_000_000, total_ns % 1_000_000_000
+
+
+def step_of_stamp(sec: int, nanosec: int, dt_s: float) -> int:
+    """Return the step index ``k`` of a stamp (nearest step)."""
+    return int(round((sec + nanosec * 1e-9) / dt_s))

@@ -1,0 +1,97 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The interface every horizon solver implements, and the plan it returns.
+
+A solver is built once for an :class:`~pgmpc_ros.core.problem.EconomicOCP` and, for
+PG-MPC, a :class:`~pgmpc_ros.core.problem.TerminalIngredients`; each step it solves
+``min V_N(x, x_f, u)`` over ``U_N(x, x_f)`` (paper, eq. (pgmpc)) for new ``x``, step data
+and ``x_f``. Built without terminal ingredients it solves the standard economic MPC
+problem (same horizon and constraints, no terminal cost or region).
+"""
+
+from dataclasses import dataclass
+from typing import Optional, Protocol
+
+import numpy as np
+
+from pgmpc_ros.core.problem import TerminalIngredients
+
+
+@dataclass(frozen=True)
+class Plan:
+    """
+    The outcome of one horizon solve.
+
+    Attributes
+    ----------
+    ok : bool
+        True when the solver reports an optimal solution with finite values.
+    status : str
+        The solver's status word (``optimal``, ``infeasible``, ``time_limit``, ...).
+    u : numpy.ndarray
+        Optimal inputs ``u0(0..N-1)``, shape ``(N, n_u)`` (NaN when not ok).
+    x : numpy.ndarray
+        Predicted states ``x0(0..N)``, shape ``(N + 1, n_x)`` (NaN when not ok).
+    objective : float
+        ``V_N^0(x, x_f)`` (NaN when not ok).
+    solve_s : float
+        Wall time of the solve call, in seconds, as the caller sees it.
+
+    """
+
+    ok: bool
+    status: str
+    u: np.ndarray
+    x: np.ndarray
+    objective: float
+    solve_s: float
+
+
+def failed_plan(status: str, N: int, n_x: int, n_u: int, solve_s: float) -> Plan:
+    """Return a :class:`Plan` that records a failed solve."""
+    return Plan(ok=False, status=status, u=np.full((N, n_u), np.nan),
+                x=np.full((N + 1, n_x), np.nan), objective=float('nan'), solve_s=solve_s)
+
+
+class HorizonSolver(Protocol):
+    """What the controllers need from a solver backend."""
+
+    def solve(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray] = None,
+              warm_u: Optional[np.ndarray] = None) -> Plan:
+        """
+        Solve the horizon problem.
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            Current state ``x``, shape ``(n_x,)``.
+        w : numpy.ndarray
+            Step data ``w(k..k+N-1)``, shape ``(N, n_w)``.
+        x_f : numpy.ndarray, optional
+            Terminal-region centre; ignored by a solver built without terminal ingredients.
+        warm_u : numpy.ndarray, optional
+            Initial guess ``(N, n_u)``, e.g. the candidate ``zeta``; solvers that cannot
+            use one ignore it.
+
+        Returns
+        -------
+        Plan
+            The solution or the failure.
+
+        """
+
+    def set_terminal(self, terminal: TerminalIngredients) -> None:
+        """Change ``tau`` and ``rho`` without rebuilding the problem."""

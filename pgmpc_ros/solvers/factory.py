@@ -1,0 +1,53 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+One place that builds a horizon solver by backend name.
+
+``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use.
+"""
+
+from typing import Optional
+
+from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+
+BACKENDS = ('production', 'cvxpy')
+
+
+def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
+                backend: str = 'production', time_limit: Optional[float] = None):
+    """
+    Build a horizon solver.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        The problem.
+    terminal : TerminalIngredients or None
+        PG-MPC terminal ingredients, or None for the standard MPC problem.
+    backend : str
+        One of :data:`BACKENDS`.
+    time_limit : float or None
+        Per-solve time budget in seconds.
+
+    Returns
+    -------
+    HorizonSolver
+        The solver.
+
+    """
+    if backend in ('production', 'cvxpy'):
+        from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
+        return CvxpySolver(ocp, terminal, time_limit=time_limit)
+    raise ValueError(f'unknown solver backend {backend!r}; choose one of {", ".join(BACKENDS)}')
