@@ -18,8 +18,8 @@ Closed-loop simulation of a controller on a plant, and the full-horizon optimum.
 The plant defaults to the model ``ocp.f``; the model-mismatch study passes another one.
 """
 
-import time
 from dataclasses import dataclass
+import time
 from typing import Callable, Optional
 
 import numpy as np

@@ -126,7 +126,7 @@ def energy_ocp(params: EnergyParams = EnergyParams(), N: int = 48,
         return stack(x[0] + eta1 * u[1] - u[3] / eta1,
                      x[1] + eta2 * u[2] - u[4] / eta2)
 
-    def l(x, u, w):
+    def l(x, u, w):  # noqa: E743 (the paper names the stage cost l)
         return w[0] * (u[0] + u[1] + u[2])
 
     return EconomicOCP(

@@ -35,7 +35,7 @@ from pgmpc_ros.core.policy import phi_pi, Policy
 from pgmpc_ros.core.problem import (EconomicOCP, input_violation, snap_input,
                                     state_violation, TerminalIngredients)
 from pgmpc_ros.core.terminal import terminal_distance
-from pgmpc_ros.solvers.base import HorizonSolver, Plan
+from pgmpc_ros.solvers.base import HorizonSolver
 
 # Fallback levels, in the order they are tried (see PolicyGuidedMPC.step).
 SOLVED, RECENTRED, CANDIDATE, POLICY, SAFE = 0, 1, 2, 3, 4
@@ -97,7 +97,9 @@ def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
 
 def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> np.ndarray:
     """
-    Return the candidate ``zeta(z) := (u0(1), ..., u0(N-1), pi(x0(N)))`` (paper, eq. warm_start).
+    Return the candidate ``(u0(1), ..., u0(N-1), pi(x0(N)))`` (paper, eq. warm_start).
+
+    ``zeta(z) := (u0(1; z), ..., u0(N-1; z), pi(phi_hat(N; x, u0(z))))``.
 
     It is feasible for ``z+`` in the nominal case, so it serves as warm start and as the
     first fallback.
@@ -325,7 +327,7 @@ class StandardMPC:
         self.fallback = fallback
 
     def reset(self) -> None:
-        """Standard MPC keeps no state between steps."""
+        """Do nothing: standard MPC keeps no state between steps."""
 
     def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
         """Solve from ``x`` over ``w(k..k+N-1)`` and return the first input."""
@@ -348,7 +350,7 @@ class PolicyController:
         self.policy = policy
 
     def reset(self) -> None:
-        """The policy keeps no state."""
+        """Do nothing: the policy keeps no state."""
 
     def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
         """Return ``pi(x)`` for the data ``w(k)`` in the first row of ``w``."""

@@ -75,7 +75,9 @@ def ell_pi(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> np
 
 def J_pi(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> float:
     """
-    Return the policy's value ``J_pi(x) := sum_k gamma^k l(phi_pi(k; x), pi(phi_pi(k; x)))``.
+    Return the value of the policy, ``sum_k gamma^k l_pi(k, x)``.
+
+    ``J_pi(x) := sum_{k>=0} gamma^k l(phi_pi(k; x), pi(phi_pi(k; x)))``.
 
     The infinite sum is truncated after ``len(w)`` steps; with ``gamma < 1`` choose ``w``
     long enough that ``gamma^len(w)`` times the largest stage cost is negligible.

@@ -20,8 +20,8 @@ A :class:`Scenario` is everything a closed-loop comparison needs. Bad input rais
 """
 
 import csv
-import math
 from dataclasses import dataclass, field, replace
+import math
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -152,7 +152,7 @@ class Scenario:
 
     @property
     def w(self) -> np.ndarray:
-        """Return the step data ``w(k) = (p(k),)`` used by the run, shape ``(steps + N, 1)``."""
+        """Return the step data of the run: rows ``(p(k),)``, shape ``(steps + N, 1)``."""
         return self.prices[:self.steps + self.N].reshape(-1, 1)
 
     def replace(self, **changes) -> 'Scenario':

@@ -34,7 +34,9 @@ def terminal_distance(ocp: EconomicOCP, x: np.ndarray, x_f: np.ndarray) -> float
 def V_f(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray,
         x_f: np.ndarray) -> float:
     """
-    Return the terminal cost ``V_f(x, x_f) := rho |x - x_f|``.
+    Return the terminal cost ``rho |x - x_f|``.
+
+    ``V_f(x, x_f) := rho |x - x_f|``.
 
     Parameters
     ----------
@@ -57,7 +59,7 @@ def V_f(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray,
 def X_f(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray, x_f: np.ndarray,
         tol: float = 1e-6) -> bool:
     """
-    Return whether ``x`` lies in ``X_f(x_f) := {x in X : |x - x_f| <= tau}``.
+    Return whether ``x`` lies in the terminal region ``{x in X : |x - x_f| <= tau}``.
 
     Parameters
     ----------

@@ -1,0 +1,120 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``pgmpc_compare``: the paper's table, the JSON line and one-line errors on bad input."""
+
+import json
+
+import numpy as np
+import pytest
+
+from pgmpc_ros.cli.compare import main, PAPER_TOTALS
+from pgmpc_ros.core.price_profile import default_prices
+from pgmpc_ros.core.scenario import write_prices
+
+
+def run_cli(capsys, *argv):
+    rc = main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_json_last_line_has_one_record_per_controller(capsys):
+    rc, out, err = run_cli(capsys, '--steps', '60', '--json')
+    assert rc == 0
+    record = json.loads(out.strip().splitlines()[-1])
+    assert list(record) == ['optimum', 'pgmpc', 'mpc', 'policy']
+    for name, rec in record.items():
+        assert set(rec) == {'cost', 'max_violation', 'solve_ms_p50', 'wall_s'}
+        assert rec['cost'] > 0 and rec['max_violation'] <= 1e-6 and rec['wall_s'] >= 0
+    assert record['optimum']['solve_ms_p50'] is None and record['policy']['solve_ms_p50'] is None
+    assert record['pgmpc']['solve_ms_p50'] > 0 and record['mpc']['solve_ms_p50'] > 0
+    # The optimum is a lower bound on every closed loop of the same length.
+    assert all(record['optimum']['cost'] <= r['cost'] + 1e-6 for r in record.values())
+    table = out.splitlines()
+    assert table[0].split()[:3] == ['controller', 'total', 'cost']
+    assert [line.split()[0] for line in table[2:6]] == list(record)
+
+
+def test_controller_subset_and_rows_beyond_steps_plus_n_are_ignored(capsys, tmp_path):
+    prices = default_prices()
+    short, long_ = tmp_path / 'short.csv', tmp_path / 'long.csv'
+    write_prices(short, prices[:40 + 48])
+    write_prices(long_, np.concatenate([prices[:40 + 48], np.full(500, 9.0)]))
+    results = []
+    for path in (short, long_):
+        rc, out, _ = run_cli(capsys, '--prices', str(path), '--steps', '40',
+                             '--controllers', 'policy,pgmpc', '--json')
+        assert rc == 0
+        results.append(json.loads(out.strip().splitlines()[-1]))
+    assert list(results[0]) == ['pgmpc', 'policy']
+    assert results[0]['pgmpc']['cost'] == results[1]['pgmpc']['cost']
+    assert results[0]['policy']['cost'] == results[1]['policy']['cost']
+
+
+BAD_FILES = {
+    'empty.csv': ('', 'empty'),
+    'nocol.csv': ('cost\n1.0\n', "no 'price' column"),
+    'text.csv': ('price\n1.0\nabc\n', 'not a number'),
+    'nan.csv': ('price\n1.0\nnan\n', 'not finite'),
+    'inf.csv': ('price\ninf\n', 'not finite'),
+    'neg.csv': ('price\n1.0\n-0.5\n', 'negative'),
+    'short.csv': ('price\n' + '1.0\n' * 10, 'rows but steps + N'),
+}
+
+
+@pytest.mark.parametrize('name', sorted(BAD_FILES))
+def test_bad_price_files_give_one_line_and_status_2(capsys, tmp_path, name):
+    content, message = BAD_FILES[name]
+    path = tmp_path / name
+    path.write_text(content)
+    rc, out, err = run_cli(capsys, '--prices', str(path), '--steps', '20')
+    assert rc == 2 and out == ''
+    assert len(err.strip().splitlines()) == 1 and message in err
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--prices', '/nonexistent/prices.csv'], 'not found'),
+    (['--x0', '3000,100'], 'outside the battery bounds'),
+    (['--x0', '100,-1'], 'outside the battery bounds'),
+    (['--x0', '100'], 'two finite numbers'),
+    (['--x0', 'a,b'], 'two numbers'),
+    (['--tau', '-1'], 'tau must be >= 0'),
+    (['--rho', '0'], 'rho must be > 0'),
+    (['--rho', '-2'], 'rho must be > 0'),
+    (['--horizon', '0'], 'horizon N must be an integer >= 1'),
+    (['--gamma', '0'], 'gamma must lie in (0, 1]'),
+    (['--gamma', '1.5'], 'gamma must lie in (0, 1]'),
+    (['--steps', 'many'], 'invalid int value'),
+    (['--controllers', 'pgmpc,magic'], '--controllers'),
+    (['--steps', '2000'], 'rows but steps + N'),
+])
+def test_bad_arguments_give_one_line_and_status_2(capsys, argv, message):
+    rc, out, err = run_cli(capsys, *argv)
+    assert rc == 2 and out == ''
+    assert len(err.strip().splitlines()) == 1 and message in err
+
+
+@pytest.mark.slow
+def test_default_scenario_lands_within_5_percent_of_the_paper(capsys):
+    """The paper's four totals, on the embedded 24-day profile (the issue's 'done when')."""
+    rc, out, _ = run_cli(capsys, '--json')
+    assert rc == 0
+    record = json.loads(out.strip().splitlines()[-1])
+    for name, paper in PAPER_TOTALS.items():
+        assert record[name]['cost'] == pytest.approx(paper, rel=0.05), name
+        assert record[name]['max_violation'] <= 1e-6
+    costs = {name: rec['cost'] for name, rec in record.items()}
+    assert costs['optimum'] < costs['pgmpc'] < costs['policy'] < costs['mpc']
+    assert 'paper cost' in out.splitlines()[0]

@@ -1,0 +1,55 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The ament linters as tests: flake8, pep257, xmllint, and the copyright header."""
+
+from pathlib import Path
+import shutil
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PY_PATHS = [str(ROOT / 'pgmpc_ros'), str(ROOT / 'test'), str(ROOT / 'setup.py')]
+
+
+@pytest.mark.linter
+def test_flake8():
+    from ament_flake8.main import main_with_errors
+    rc, errors = main_with_errors(argv=PY_PATHS)
+    assert rc == 0, f'flake8 found {len(errors)} errors:\n' + '\n'.join(errors)
+
+
+@pytest.mark.linter
+def test_pep257():
+    from ament_pep257.main import main
+    assert main(argv=PY_PATHS) == 0, 'pep257 found errors (see the output above)'
+
+
+@pytest.mark.linter
+@pytest.mark.skipif(shutil.which('xmllint') is None, reason='xmllint (libxml2-utils) missing')
+def test_xmllint():
+    from ament_xmllint.main import main
+    assert main(argv=[str(ROOT / 'package.xml')]) == 0
+
+
+@pytest.mark.linter
+def test_copyright():
+    """Every Python file starts with the Apache-2.0 header (ament_copyright is not on PyPI)."""
+    missing = []
+    for path in sorted(ROOT.glob('pgmpc_ros/**/*.py')) + sorted(ROOT.glob('test/**/*.py')):
+        head = path.read_text(encoding='utf-8')[:600]
+        if path.stat().st_size and not (
+                'Copyright 20' in head and 'Licensed under the Apache License' in head):
+            missing.append(str(path.relative_to(ROOT)))
+    assert not missing, 'files without the copyright header: ' + ', '.join(missing)
