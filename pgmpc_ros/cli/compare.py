@@ -33,9 +33,9 @@ import numpy as np
 from pgmpc_ros.core.closed_loop import ClosedLoopResult
 from pgmpc_ros.core.price_profile import DEFAULT_X0, default_prices
 from pgmpc_ros.core.runs import CONTROLLERS, run
-from pgmpc_ros.solvers.factory import BACKENDS
 from pgmpc_ros.core.scenario import (load_prices, make_terminal, PAPER_GAMMA, PAPER_HORIZON,
                                      PAPER_RHO, PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)
+from pgmpc_ros.solvers.factory import BACKENDS
 
 #: The paper's totals (section IV), printed beside ours on the paper's settings.
 PAPER_TOTALS = {'optimum': 50527.0, 'pgmpc': 53245.0, 'policy': 70532.0, 'mpc': 78104.0}
