@@ -17,11 +17,10 @@
 import json
 
 import numpy as np
-import pytest
-
 from pgmpc_ros.cli.compare import main, PAPER_TOTALS
 from pgmpc_ros.core.price_profile import default_prices
 from pgmpc_ros.core.scenario import write_prices
+import pytest
 
 
 def run_cli(capsys, *argv):

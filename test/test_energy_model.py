@@ -16,10 +16,9 @@
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
-import pytest
-
 from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input, RulePolicy
 from pgmpc_ros.core.problem import input_violation, snap_input, state_violation
+import pytest
 
 PARAMS = EnergyParams()
 OCP = energy_ocp(PARAMS)

@@ -15,8 +15,6 @@
 """PG-MPC as the paper defines it: x_f(0), the x_f update, the candidate zeta, V_f and X_f."""
 
 import numpy as np
-import pytest
-
 from pgmpc_ros.core.closed_loop import simulate
 from pgmpc_ros.core.energy import energy_ocp, EnergyParams, RulePolicy
 from pgmpc_ros.core.pgmpc import (plan_violation, PolicyGuidedMPC, predict, SOLVED, x_f0,
@@ -25,6 +23,7 @@ from pgmpc_ros.core.policy import phi_pi
 from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.core.terminal import terminal_distance, V_f, X_f
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
+import pytest
 
 N = 24
 OCP = energy_ocp(EnergyParams(), N=N)

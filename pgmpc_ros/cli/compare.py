@@ -31,7 +31,7 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from pgmpc_ros.core.closed_loop import ClosedLoopResult
-from pgmpc_ros.core.price_profile import DEFAULT_X0, default_prices
+from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.core.runs import CONTROLLERS, run
 from pgmpc_ros.core.scenario import (load_prices, make_terminal, PAPER_GAMMA, PAPER_HORIZON,
                                      PAPER_RHO, PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)

@@ -27,7 +27,8 @@ Each function takes the step data window ``w`` of the solve: ``w[j] = w(k + j)``
 """
 
 from dataclasses import dataclass
-from typing import Callable, Optional
+import time
+from typing import Callable, Optional, Tuple
 
 import numpy as np
 
@@ -35,7 +36,7 @@ from pgmpc_ros.core.policy import phi_pi, Policy
 from pgmpc_ros.core.problem import (EconomicOCP, input_violation, snap_input,
                                     state_violation, TerminalIngredients)
 from pgmpc_ros.core.terminal import terminal_distance
-from pgmpc_ros.solvers.base import HorizonSolver
+from pgmpc_ros.solvers.base import HorizonSolver, Plan
 
 # Fallback levels, in the order they are tried (see PolicyGuidedMPC.step).
 SOLVED, RECENTRED, CANDIDATE, POLICY, SAFE = 0, 1, 2, 3, 4
@@ -43,6 +44,10 @@ FALLBACK_NAMES = ('solved', 'recentred', 'candidate', 'policy', 'safe')
 
 #: Round-off allowed between a solved plan and the constraints it satisfies.
 FEASIBILITY_TOL = 1e-6
+
+#: Solver statuses after which the terminal region is re-centred (it may be unreachable).
+#: Other failures (time limit, solver error, non-finite result) go to the candidate at once.
+INFEASIBLE_STATUSES = ('infeasible', 'infeasible_inaccurate')
 
 
 def x_f0(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -224,11 +229,12 @@ class PolicyGuidedMPC:
         self.x_f: Optional[np.ndarray] = None
         self.candidate: Optional[np.ndarray] = None
         self.recentre_count = 0
+        self._started = False
 
     def reset(self) -> None:
         """Forget the centre and the candidate: the next step starts as at ``k = 0``."""
-        self.x_f = None
-        self.candidate = None
+        self._forget()
+        self._started = False
 
     def set_terminal(self, terminal: TerminalIngredients) -> None:
         """Change ``tau`` and ``rho`` from the next solve on."""
@@ -238,6 +244,14 @@ class PolicyGuidedMPC:
     def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
         """
         Decide the input for state ``x`` given the data window ``w(k..k+N)``.
+
+        The chain: solve with the centre ``x_f``; if the solver reports the problem
+        infeasible, re-centre ``x_f = phi_pi(N; x)`` (counted in ``recentre_count``) and
+        solve again; when no usable plan results (failure, time limit, exception,
+        non-finite or constraint-violating result) apply the candidate ``zeta`` if it is
+        in ``U_N(x, x_f)`` for the centre it was built for; else ``pi(x)`` if it is
+        admissible; else the safe input. A centre computed from the current state after
+        the first step (after a fallback to ``pi``) also counts as a re-centring.
 
         Parameters
         ----------
@@ -258,32 +272,73 @@ class PolicyGuidedMPC:
         if w.shape[0] < N + 1:
             raise ValueError(f'PG-MPC needs {N + 1} rows of step data, got {w.shape[0]}')
         level = SOLVED
-        if self.x_f is None:
-            self.x_f = x_f0(ocp, self.policy, x, w)
-        plan = self.solver.solve(x, w[:N], self.x_f, warm_u=self.candidate)
-        solve_s, status = plan.solve_s, plan.status
-        if not plan.ok:
-            self.x_f = x_f0(ocp, self.policy, x, w)
-            self.recentre_count += 1
-            plan = self.solver.solve(x, w[:N], self.x_f, warm_u=None)
-            solve_s += plan.solve_s
-            status, level = plan.status, RECENTRED
-        if plan.ok:
+        fresh = self.x_f is None
+        if fresh:
+            self.x_f = self._centre(x, w)
+            if self._started and self.x_f is not None:
+                self.recentre_count += 1
+                level = RECENTRED
+        self._started = True
+        centre_of_candidate = self.x_f
+        plan, status, solve_s = self._solve(x, w, self.x_f, self.candidate)
+        if plan is None and not fresh and status in INFEASIBLE_STATUSES:
+            centre = self._centre(x, w)
+            if centre is not None:
+                self.x_f = centre
+                self.recentre_count += 1
+                plan, status, more_s = self._solve(x, w, self.x_f, None)
+                solve_s += more_s
+                level = RECENTRED
+        if plan is not None:
             return self._accept(plan.u, plan.x, level, status, solve_s, w)
-        if self.candidate is not None:
-            violation = plan_violation(ocp, x, self.candidate, w, self.x_f, self.terminal.tau)
-            if violation <= FEASIBILITY_TOL:
+        if self.candidate is not None and centre_of_candidate is not None:
+            violation = plan_violation(ocp, x, self.candidate, w, centre_of_candidate,
+                                       self.terminal.tau)
+            if violation <= FEASIBILITY_TOL:   # False for NaN
+                self.x_f = centre_of_candidate
                 return self._accept(self.candidate, predict(ocp, x, self.candidate, w),
                                     CANDIDATE, status, solve_s, w)
         return self._without_plan(x, w, status, solve_s)
+
+    def _forget(self) -> None:
+        self.x_f = None
+        self.candidate = None
+
+    def _centre(self, x: np.ndarray, w: np.ndarray) -> Optional[np.ndarray]:
+        """Return ``phi_pi(N; x)``, or None when ``x`` or the policy gives no finite centre."""
+        if x.shape != (self.ocp.n_x,) or not np.all(np.isfinite(x)):
+            return None
+        try:
+            centre = np.asarray(x_f0(self.ocp, self.policy, x, w), dtype=float)
+        except Exception:  # a faulty policy must not take the controller down
+            return None
+        return centre if centre.shape == x.shape and np.all(np.isfinite(centre)) else None
+
+    def _solve(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray],
+               warm_u: Optional[np.ndarray]) -> Tuple[Optional[Plan], str, float]:
+        """Return ``(plan, status, seconds)``; ``plan`` is None unless it is usable."""
+        if x_f is None:
+            return None, 'no_centre', 0.0
+        plan, status, solve_s = _try_solve(self.solver, x, w[:self.ocp.N], x_f, warm_u)
+        if plan is not None and not _plan_usable(self.ocp, x, plan, w):
+            return None, f'rejected_{plan.status}', solve_s
+        return plan, status, solve_s
 
     def _accept(self, u_plan: np.ndarray, x_plan: np.ndarray, level: int, status: str,
                 solve_s: float, w: np.ndarray) -> Decision:
         N = self.ocp.N
         x0_N, w_N = x_plan[N], w[N]
         x_f_used = self.x_f
-        self.x_f = x_f_update(self.ocp, self.policy, x0_N, w_N)
-        self.candidate = zeta(self.policy, u_plan, x0_N, w_N)
+        try:
+            self.x_f = x_f_update(self.ocp, self.policy, x0_N, w_N)
+            self.candidate = zeta(self.policy, u_plan, x0_N, w_N)
+        except Exception:  # a faulty policy: re-centre at the next step
+            self._forget()
+        if (self.x_f is None or self.candidate is None
+                or self.x_f.shape != (self.ocp.n_x,) or not np.all(np.isfinite(self.x_f))
+                or self.candidate.shape != u_plan.shape
+                or not np.all(np.isfinite(self.candidate))):
+            self._forget()
         return Decision(u=snap_input(self.ocp, u_plan[0]), level=level, status=status,
                         solve_s=solve_s, plan_u=u_plan, plan_x=x_plan, x_f=x_f_used,
                         x_f_next=self.x_f,
@@ -291,17 +346,57 @@ class PolicyGuidedMPC:
 
     def _without_plan(self, x, w, status, solve_s) -> Decision:
         """Apply ``pi(x)`` (or the safe input) and re-centre at the next step."""
-        u = np.asarray(self.policy(x, w[0]), dtype=float)
+        u = _call_policy(self.policy, x, w[0])
         level = POLICY
         if not _admissible(self.ocp, x, u, w[0]) and self.safe_input is not None:
             u, level = np.asarray(self.safe_input(x, w[0]), dtype=float), SAFE
-        self.reset()
+        self._forget()
         return Decision(u=u, level=level, status=status, solve_s=solve_s)
 
 
+def _try_solve(solver: HorizonSolver, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray],
+               warm_u: Optional[np.ndarray]) -> Tuple[Optional[Plan], str, float]:
+    """Call ``solver.solve``; return ``(plan or None, status, seconds)``, never raise."""
+    start = time.perf_counter()
+    try:
+        if x_f is None:
+            plan = solver.solve(x, w)
+        else:
+            plan = solver.solve(x, w, x_f, warm_u=warm_u)
+    except Exception as exc:  # a failing solver is a fallback, not a crash
+        first = f'{type(exc).__name__}: {exc}'.splitlines()[0]
+        return None, f'solver_exception: {first}', time.perf_counter() - start
+    return (plan if plan.ok else None), str(plan.status), float(plan.solve_s)
+
+
+def _plan_usable(ocp: EconomicOCP, x: np.ndarray, plan: Plan, w: np.ndarray) -> bool:
+    """Return whether a solved plan is finite, has the right shape and keeps the constraints."""
+    N = ocp.N
+    u, xs = np.asarray(plan.u, dtype=float), np.asarray(plan.x, dtype=float)
+    if u.shape != (N, ocp.n_u) or xs.shape != (N + 1, ocp.n_x):
+        return False
+    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(xs))):
+        return False
+    violation = plan_violation(ocp, x, u, w, None, None)
+    return bool(violation <= FEASIBILITY_TOL)
+
+
+def _call_policy(policy: Policy, x: np.ndarray, w_k: np.ndarray) -> np.ndarray:
+    """Return ``pi(x)`` as a float array, NaN when the policy raises."""
+    try:
+        return np.asarray(policy(x, w_k), dtype=float)
+    except Exception:  # a faulty policy gives the safe input instead
+        return np.array([np.nan])
+
+
 def _admissible(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w_k: np.ndarray) -> bool:
-    return (np.all(np.isfinite(u)) and input_violation(ocp, u) <= FEASIBILITY_TOL
-            and state_violation(ocp, ocp.f(x, u, w_k)) <= FEASIBILITY_TOL)
+    if u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
+        return False
+    if x.shape != (ocp.n_x,) or not np.all(np.isfinite(x)):
+        return False
+    x_next = np.asarray(ocp.f(x, u, w_k), dtype=float)
+    return bool(np.all(np.isfinite(x_next)) and input_violation(ocp, u) <= FEASIBILITY_TOL
+                and state_violation(ocp, x_next) <= FEASIBILITY_TOL)
 
 
 class StandardMPC:
@@ -332,13 +427,13 @@ class StandardMPC:
     def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
         """Solve from ``x`` over ``w(k..k+N-1)`` and return the first input."""
         w = np.asarray(w, dtype=float).reshape(-1, self.ocp.n_w)
-        plan = self.solver.solve(np.asarray(x, float), w[:self.ocp.N])
-        if plan.ok:
+        x = np.asarray(x, float)
+        plan, status, solve_s = _try_solve(self.solver, x, w[:self.ocp.N], None, None)
+        if plan is not None and _plan_usable(self.ocp, x, plan, w):
             return Decision(u=snap_input(self.ocp, plan.u[0]), level=SOLVED,
-                            status=plan.status, solve_s=plan.solve_s,
-                            plan_u=plan.u, plan_x=plan.x)
-        return Decision(u=np.asarray(self.fallback(x, w[0]), float), level=POLICY,
-                        status=plan.status, solve_s=plan.solve_s)
+                            status=status, solve_s=solve_s, plan_u=plan.u, plan_x=plan.x)
+        return Decision(u=_call_policy(self.fallback, x, w[0]), level=POLICY,
+                        status=status, solve_s=solve_s)
 
 
 class PolicyController:

@@ -190,8 +190,10 @@ class TerminalIngredients:
 
 
 def input_violation(ocp: EconomicOCP, u: np.ndarray) -> float:
-    """Return the largest violation of ``u_lb <= u <= u_ub`` and ``E u = e`` (0 if none)."""
+    """Return the largest violation of ``u_lb <= u <= u_ub`` and ``E u = e`` (inf: not finite)."""
     u = np.asarray(u, dtype=float)
+    if u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
+        return float('inf')
     worst = max(0.0, float(np.max(ocp.u_lb - u)), float(np.max(u - ocp.u_ub)))
     if ocp.E.shape[0]:
         worst = max(worst, float(np.max(np.abs(ocp.E @ u - ocp.e))))
@@ -199,8 +201,10 @@ def input_violation(ocp: EconomicOCP, u: np.ndarray) -> float:
 
 
 def state_violation(ocp: EconomicOCP, x: np.ndarray) -> float:
-    """Return the largest violation of ``x_lb <= x <= x_ub`` (0 if none)."""
+    """Return the largest violation of ``x_lb <= x <= x_ub`` (inf if not a finite state)."""
     x = np.asarray(x, dtype=float)
+    if x.shape != (ocp.n_x,) or not np.all(np.isfinite(x)):
+        return float('inf')
     return max(0.0, float(np.max(ocp.x_lb - x)), float(np.max(x - ocp.x_ub)))
 
 

@@ -1,0 +1,121 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``pgmpc_mismatch``: the controllers on a plant that differs from their model.
+
+Example::
+
+    pgmpc_mismatch                      # 24 days, eta2 0.93 vs 0.95, demand +-10%, prices 10%
+    pgmpc_mismatch --steps 96 --eta2-plant 0.90 --controllers pgmpc,mpc --json
+
+Bad input gives a one-line error on stderr and exit status 2.
+"""
+
+import argparse
+import json
+import math
+import sys
+from typing import List
+
+from pgmpc_ros.core.mismatch import (config_dict, format_mismatch_table,
+                                     MISMATCH_CONTROLLERS, mismatch_table, MismatchConfig)
+from pgmpc_ros.core.scenario import default_scenario, ScenarioError
+from pgmpc_ros.solvers.factory import BACKENDS
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit status 2."""
+
+    def error(self, message):
+        raise ScenarioError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``pgmpc_mismatch``."""
+    defaults = MismatchConfig()
+    parser = _Parser(prog='pgmpc_mismatch', description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--steps', type=int, default=None,
+                        help='closed-loop steps (default: the 24-day scenario, 1152)')
+    parser.add_argument('--eta2-plant', type=float, default=defaults.eta2_plant,
+                        help="the plant's large-battery efficiency (model: 0.95)")
+    parser.add_argument('--demand-noise', type=float, default=defaults.demand_noise,
+                        help='relative half-width of the uniform demand noise')
+    parser.add_argument('--price-noise', type=float, default=defaults.price_noise,
+                        help='relative standard deviation of the price forecast noise')
+    parser.add_argument('--eta2-margin', type=float, default=defaults.eta2_margin,
+                        help='efficiency uncertainty the safety check assumes (0: none)')
+    parser.add_argument('--seed', type=int, default=defaults.seed, help='noise seed')
+    parser.add_argument('--controllers', default=','.join(MISMATCH_CONTROLLERS),
+                        help='comma list of ' + ', '.join(MISMATCH_CONTROLLERS))
+    parser.add_argument('--backend', default='production', choices=BACKENDS,
+                        help='solver backend for pgmpc and mpc (default: production)')
+    parser.add_argument('--json', action='store_true',
+                        help='end with one JSON line of the results')
+    return parser
+
+
+def parse_controllers(text: str) -> List[str]:
+    """Parse the comma list of controllers, keeping the default order."""
+    names = [n.strip() for n in text.split(',') if n.strip()]
+    unknown = [n for n in names if n not in MISMATCH_CONTROLLERS]
+    if not names or unknown:
+        raise ScenarioError(f'--controllers takes a comma list of '
+                            f'{", ".join(MISMATCH_CONTROLLERS)}, got {text!r}')
+    return [n for n in MISMATCH_CONTROLLERS if n in names]
+
+
+def config_from_args(ns: argparse.Namespace) -> MismatchConfig:
+    """Build and validate the mismatch configuration the flags describe."""
+    for flag, value in (('--eta2-plant', ns.eta2_plant), ('--demand-noise', ns.demand_noise),
+                        ('--price-noise', ns.price_noise), ('--eta2-margin', ns.eta2_margin)):
+        if not math.isfinite(value):
+            raise ScenarioError(f'{flag} must be a finite number, got {value}')
+    try:
+        return MismatchConfig(eta2_plant=ns.eta2_plant, demand_noise=ns.demand_noise,
+                              price_noise=ns.price_noise, eta2_margin=ns.eta2_margin,
+                              seed=ns.seed)
+    except ValueError as exc:
+        message = str(exc)
+        for name in ('eta2_plant', 'demand_noise', 'price_noise', 'eta2_margin'):
+            message = message.replace(name, '--' + name.replace('_', '-'))
+        raise ScenarioError(message) from None
+
+
+def main(args=None) -> int:
+    """Run ``pgmpc_mismatch``; return the exit status."""
+    try:
+        ns = build_parser().parse_args(args)
+        config = config_from_args(ns)
+        names = parse_controllers(ns.controllers)
+        if ns.steps is not None and ns.steps < 1:
+            raise ScenarioError(f'--steps must be >= 1, got {ns.steps}')
+        scenario = default_scenario(steps=ns.steps)
+    except ScenarioError as exc:
+        print(f'pgmpc_mismatch: error: {exc}', file=sys.stderr)
+        return 2
+    rows = mismatch_table(scenario, config, names, backend=ns.backend)
+    print(f'plant: eta2 {config.eta2_plant:g} (model {scenario.params.eta2:g}), demand '
+          f'+-{100 * config.demand_noise:g}%, price forecast noise {100 * config.price_noise:g}%'
+          f', safety eta2 margin {config.eta2_margin:g}, seed {config.seed}, '
+          f'{scenario.steps} steps')
+    print(format_mismatch_table(rows))
+    if ns.json:
+        print(json.dumps({'config': config_dict(config), 'steps': scenario.steps,
+                          'rows': rows}))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

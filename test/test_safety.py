@@ -1,0 +1,216 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The final command check and the input validation of pgmpc_ros.core.safety."""
+
+from collections import Counter
+
+from hypothesis import assume, given, HealthCheck, settings, strategies as st
+import numpy as np
+
+from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input
+from pgmpc_ros.core.problem import EconomicOCP, input_violation, state_violation
+from pgmpc_ros.core.safety import (balance_residual, BALANCE_RTOL, check_forecast,
+                                   check_state, input_exact, next_state_violation,
+                                   pivot_columns, safe_command, STATE_TOL)
+import pytest
+
+PARAMS = EnergyParams()
+OCP = energy_ocp(PARAMS, N=4)
+GRID = grid_only_input(PARAMS)
+PESSIMISTIC = energy_ocp(EnergyParams(eta2=0.92), N=4).f
+#: Figures for the README: commands checked and how many came out violating a constraint.
+COUNTS = Counter()
+
+garbage_number = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-1e3, 1e3),
+    st.sampled_from([0.0, -0.0, 100.0, 40.0, -1e-12, 100.0 + 1e-9, 1e300, -1e300]))
+
+
+@st.composite
+def imbalanced_command(draw):
+    """Draw a command of ``U`` and push one input off by a drawn amount (round-off to 50)."""
+    u4, u5 = draw(st.floats(0.0, 40.0)), draw(st.floats(0.0, 40.0))
+    u = [max(0.0, PARAMS.e_ref - u4 - u5), draw(st.floats(0.0, 100.0)),
+         draw(st.floats(0.0, 100.0)), u4, u5]
+    i = draw(st.integers(0, 4))
+    u[i] += draw(st.sampled_from([1e-12, 1e-9, 1e-7, 1e-3, 1.0, 50.0, -1e-9, -1.0, -50.0]))
+    return u
+
+
+garbage_command = st.one_of(
+    st.lists(garbage_number, min_size=5, max_size=5),
+    st.lists(garbage_number, min_size=0, max_size=8),
+    imbalanced_command())
+state = st.tuples(
+    st.one_of(st.floats(0.0, PARAMS.x1_max), st.sampled_from([0.0, 2400.0]), st.floats(0, 50)),
+    st.one_of(st.floats(0.0, PARAMS.x2_max), st.sampled_from([0.0, 33600.0]),
+              st.floats(0.0, 50.0), st.floats(33550.0, 33600.0)))
+price = st.floats(0.0, 10.0)
+
+
+def _assert_admissible(ocp, x, u, models=()):
+    """Assert bounds exactly, E u = e to round-off, next state within the bounds."""
+    COUNTS['commands checked'] += 1
+    ok = (u.shape == (ocp.n_u,) and np.all(np.isfinite(u))
+          and np.all(u >= ocp.u_lb) and np.all(u <= ocp.u_ub)
+          and balance_residual(ocp, u) <= BALANCE_RTOL
+          and next_state_violation(ocp, np.asarray(x, float), u, np.zeros(ocp.n_w),
+                                   models) <= STATE_TOL)
+    COUNTS['commands violating a constraint'] += int(not ok)
+    assert ok, (x, u)
+
+
+@settings(max_examples=600, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(x=state, u=garbage_command, p=price, pessimistic=st.booleans())
+def test_garbage_commands_always_come_out_admissible(x, u, p, pessimistic):
+    models = (PESSIMISTIC,) if pessimistic else ()
+    out, report = safe_command(OCP, x, u, [p], GRID, models=models)
+    COUNTS['garbage commands tried'] += 1
+    COUNTS[f'action {report.action}'] += 1
+    assert report.safe
+    _assert_admissible(OCP, x, out, models)
+    if report.action in ('fallback', 'blended'):
+        assert report.reason
+
+
+valid_battery = st.tuples(st.floats(0.0, 100.0), st.floats(0.0, 100.0),
+                          st.floats(0.0, 40.0), st.floats(0.0, 40.0))
+
+
+@settings(max_examples=400, deadline=None)
+@given(x=state, battery=valid_battery, p=price)
+def test_a_valid_command_passes_unchanged(x, battery, p):
+    u2, u3, u4, u5 = battery
+    assume(u4 + u5 <= PARAMS.e_ref)
+    u = np.array([PARAMS.e_ref - u4 - u5, u2, u3, u4, u5])
+    assume(state_violation(OCP, OCP.f(np.array(x), u, [p])) == 0.0)
+    out, report = safe_command(OCP, x, u, [p], GRID)
+    COUNTS['valid commands tried'] += 1
+    assert report.action in ('passed', 'repaired')
+    assert np.max(np.abs(out - u)) <= 1e-12
+    _assert_admissible(OCP, x, out)
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=state, battery=valid_battery, noise=st.floats(-1e-7, 1e-7))
+def test_round_off_is_repaired_not_replaced(x, battery, noise):
+    u2, u3, u4, u5 = battery
+    assume(u4 + u5 <= PARAMS.e_ref)
+    u = np.array([PARAMS.e_ref - u4 - u5, u2, u3, u4, u5])
+    assume(state_violation(OCP, OCP.f(np.array(x), u, [1.0])) == 0.0)
+    noisy = u + noise * np.array([1.0, -1.0, 0.5, 1.0, -0.5])
+    out, report = safe_command(OCP, x, noisy, [1.0], GRID)
+    COUNTS['round-off commands tried'] += 1
+    assert report.action in ('passed', 'repaired'), report
+    assert np.max(np.abs(out - noisy)) <= 1e-6
+    _assert_admissible(OCP, x, out)
+
+
+def test_a_command_draining_below_zero_is_blended_to_the_bound():
+    x = np.array([1200.0, 20.0])
+    u = np.array([0.0, 0.0, 0.0, 20.0, 20.0])          # x2+ = 20 - 20 / 0.95 < 0
+    out, report = safe_command(OCP, x, u, [1.0], GRID)
+    assert report.action == 'blended' and 0.0 < report.alpha < 1.0
+    assert 'leave the bounds' in report.reason
+    _assert_admissible(OCP, x, out)
+    assert OCP.f(x, out, [1.0])[1] == pytest.approx(0.0, abs=1e-9)
+    # The pessimistic model (eta2 = 0.92) is checked too: it discharges less.
+    out_p, report_p = safe_command(OCP, x, u, [1.0], GRID, models=(PESSIMISTIC,))
+    assert report_p.alpha < report.alpha
+    assert PESSIMISTIC(x, out_p, [1.0])[1] >= 0.0
+    _, plain = safe_command(OCP, x, u, [1.0], GRID, blend=False)
+    assert plain.action == 'fallback'
+
+
+def test_fallbacks_are_tried_in_order_and_an_unsafe_one_is_skipped():
+    x = np.array([1200.0, 10.0])
+    bad_fallback = np.array([0.0, 0.0, 0.0, 0.0, 40.0])  # empties x2 below zero
+    out, report = safe_command(OCP, x, [np.nan] * 5, [1.0], [bad_fallback, GRID])
+    assert report.action == 'fallback' and report.fallback_index == 1
+    assert np.array_equal(out, GRID)
+
+
+def test_no_safe_fallback_is_reported_unsafe():
+    x = np.array([1200.0, 10.0])
+    out, report = safe_command(OCP, x, [np.inf] * 5, [1.0], [[0.0, 0.0, 0.0, 0.0, 40.0]])
+    assert report.action == 'unsafe' and not report.safe
+    assert 'no fallback' in report.reason
+    assert input_violation(OCP, out) <= 1e-12   # still in U, but the caller must not publish
+    _, bad_state = safe_command(OCP, [np.nan, 1.0], GRID, [1.0], GRID)
+    assert bad_state.action == 'unsafe' and not bad_state.safe
+
+
+def _two_row_ocp():
+    """Four inputs, two balances ``u0 + u1 = 1`` and ``2 u2 + u3 = 3``, a scalar state."""
+    return EconomicOCP(
+        n_x=1, n_u=4, n_w=1, f=lambda x, u, w: x + u[1] - u[3], l=lambda x, u, w: 0.0,
+        x_lb=[0.0], x_ub=[5.0], u_lb=np.zeros(4), u_ub=np.full(4, 2.0),
+        E=[[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 2.0, 1.0]], e=[1.0, 3.0], gamma=1.0, N=1,
+        terminal_idx=(0,))
+
+
+def test_pivots_are_one_per_row():
+    assert pivot_columns(OCP.E) == (0,)
+    assert pivot_columns(_two_row_ocp().E) == (0, 2)
+    with pytest.raises(ValueError, match='dependent rows'):
+        pivot_columns(np.array([[1.0, 1.0], [2.0, 2.0]]))
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=st.floats(0.0, 5.0), u=garbage_command)
+def test_garbage_on_a_problem_with_two_balances(x, u):
+    ocp = _two_row_ocp()
+    safe = np.array([1.0, 0.0, 1.5, 0.0])      # f(x, safe) = x
+    out, report = safe_command(ocp, [x], u[:4], [0.0], safe)
+    COUNTS['garbage commands tried'] += 1
+    assert report.safe and input_exact(ocp, out)
+    _assert_admissible(ocp, [x], out)
+
+
+def test_check_state_reasons():
+    ok = check_state([1200.0, 16800.0], 10, 9, 10, 2, OCP)
+    assert ok.ok and ok.reason == ''
+    cases = {
+        'entries': ([1.0, 2.0, 3.0], 10, 9),
+        'not finite': ([np.nan, 1.0], 10, 9),
+        'outside': ([1200.0, 33600.1], 10, 9),
+        'stale': ([1200.0, 16800.0], 7, 6),
+        'ahead': ([1200.0, 16800.0], 13, 9),
+        'backwards': ([1200.0, 16800.0], 9, 10),
+        'numbers': (['a', 'b'], 10, 9),
+    }
+    for word, (x, stamp, last) in cases.items():
+        verdict = check_state(x, stamp, last, 10, 2, OCP)
+        COUNTS['bad states tried'] += 1
+        assert not verdict.ok and word in verdict.reason, (word, verdict)
+    assert check_state([-1e-9, 33600.0 + 1e-9], 10, None, 10, 2, OCP).ok   # round-off
+
+
+def test_check_forecast_reasons():
+    assert check_forecast(np.ones(49), 49).ok
+    cases = {'not finite': [1.0, np.nan, 1.0], 'negative': [1.0, -0.5, 1.0],
+             'rows': [1.0, 2.0], 'numbers': ['x', 1.0, 2.0]}
+    for word, prices in cases.items():
+        verdict = check_forecast(prices, 3)
+        COUNTS['bad forecasts tried'] += 1
+        assert not verdict.ok and word in verdict.reason, (word, verdict)
+    assert not check_forecast(np.ones(5), 2, n_w=2).ok
+    assert check_forecast([-1.0, 2.0], 2, allow_negative=True).ok
+
+
+def teardown_module():
+    """Print the figures the README quotes (run with ``-s`` to see them)."""
+    print('\nsafety figures: ' + ', '.join(f'{k} = {v}' for k, v in sorted(COUNTS.items())))
