@@ -140,10 +140,15 @@ def test_a_real_time_limit_falls_back(backend, status):
     COUNTS['faults survived'] += 1
 
 
+def far_from_plan(x):
+    """Return a state inside X whose large battery is 12000 away from ``x``'s."""
+    return x + np.array([0.0, -12000.0 if x[1] > 12000.0 else 12000.0])
+
+
 def test_an_unreachable_terminal_region_is_recentred_and_counted():
     ctrl = controller()
     _, x1 = first_step(ctrl)
-    kicked = x1 - np.array([0.0, 12000.0])    # far from the plan: |x0(N) - x_f| > tau
+    kicked = far_from_plan(x1)
     decision = ctrl.step(kicked, W[1:N + 2])
     assert decision.level == RECENTRED and ctrl.recentre_count == 1
     assert decision.status == 'optimal'
@@ -171,7 +176,7 @@ def test_the_candidate_survives_a_small_disturbance_but_not_a_large_one():
     assert decision.level == CANDIDATE
     assert_admissible(small, decision.u, W[1])
     ctrl.x_f, ctrl.candidate = saved
-    large = x1 - np.array([0.0, 12000.0])    # zeta now ends farther than tau from x_f
+    large = far_from_plan(x1)    # zeta now ends farther than tau from x_f
     decision = ctrl.step(large, W[1:N + 2])
     assert decision.level == POLICY
     assert np.array_equal(decision.u, RulePolicy(PARAMS)(large, W[1]))
@@ -188,7 +193,7 @@ def test_an_invalid_policy_gives_the_safe_input(broken):
     ctrl = controller(faults=lambda call: 'fail' if call >= 1 else None, policy=policy)
     _, x1 = first_step(ctrl)
     policy.broken = broken
-    large = x1 - np.array([0.0, 12000.0])
+    large = far_from_plan(x1)
     decision = ctrl.step(large, W[1:N + 2])
     assert decision.level == SAFE and np.array_equal(decision.u, GRID)
     assert_admissible(large, decision.u, W[1])
