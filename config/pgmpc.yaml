@@ -1,0 +1,64 @@
+# Parameters of the pgmpc_ros nodes (standard ros__parameters form).
+#
+#   ros2 run pgmpc_ros pgmpc_node --ros-args --params-file config/pgmpc.yaml
+#
+# These values are the defaults in code (test/test_nodes_params.py checks they agree).
+# Write doubles with a decimal point: a DOUBLE parameter rejects 1 but accepts 1.0.
+# Only tau and rho of pgmpc_node can change at runtime (ros2 param set); the rest is
+# read-only once the node runs. Note the two horizons: pgmpc_node's horizon is N, the
+# plant's is the forecast length N + 1.
+
+plant_sim_node:
+  ros__parameters:
+    # Model numbers (paper, section IV).
+    eta1: 0.99
+    eta2: 0.95
+    e_ref: 40.0
+    x1_max: 2400.0
+    x2_max: 33600.0
+    u_max: 100.0
+    x0: [1200.0, 6720.0]     # = core.price_profile.DEFAULT_X0
+    price_csv: ''             # '' = the embedded default profile
+    steps: 1152               # exits with 0 after this many steps
+    dt: 1800.0                # seconds of sim time per step
+    horizon: 49               # forecast length N + 1
+    lockstep: true
+    command_timeout: 10.0     # wall seconds (lockstep: wait; free-running: step length)
+    wait_for_controller: true
+    command_tolerance: 1.0e-06
+
+pgmpc_node:
+  ros__parameters:
+    eta1: 0.99
+    eta2: 0.95
+    e_ref: 40.0
+    x1_max: 2400.0
+    x2_max: 33600.0
+    u_max: 100.0
+    p_bar: 2.0
+    u3_bar: 50.0
+    controller: pgmpc         # pgmpc | mpc
+    policy_source: inline     # inline | topic (ask policy_node)
+    policy_class: pgmpc_ros.core.energy:RulePolicy
+    policy_timeout: 5.0
+    solver_backend: production
+    solver_time_limit: 0.0    # seconds per solve; 0 = none
+    horizon: 48               # N (read-only)
+    gamma: 1.0
+    tau: 1680.0               # runtime: >= 0
+    rho: 1.5                  # runtime: > 0
+    control_period: 1800.0
+    trigger: pair             # pair | timer
+
+policy_node:
+  ros__parameters:
+    eta1: 0.99
+    eta2: 0.95
+    e_ref: 40.0
+    x1_max: 2400.0
+    x2_max: 33600.0
+    u_max: 100.0
+    p_bar: 2.0
+    u3_bar: 50.0
+    mode: guide               # guide | control
+    policy_class: pgmpc_ros.core.energy:RulePolicy

@@ -1,0 +1,341 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``pgmpc_demo``: the closed loop through ROS 2, in one process, on sim time.
+
+The plant, policy and controller nodes (and, with ``--bag DIR``, the bag recorder) share
+one Context and one executor; the plant owns ``/clock`` and runs in lockstep, so the run
+is deterministic and its total equals the core's ``run(controller, scenario)``. The demo
+prints the ROS closed-loop cost beside the core baselines; with ``--json`` the last stdout
+line has the shape of ``pgmpc_compare --json``.
+
+Example::
+
+    pgmpc_demo                              # default 24-day scenario, PG-MPC
+    pgmpc_demo --steps 96 --bag out/run1 --json
+    pgmpc_demo --controller mpc --baselines none
+
+DDS discovery is limited to this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless
+the variable is already set; ``OFF`` keeps every message inside the process. Bad input gives
+a one-line error on stderr and exit status 2.
+"""
+
+import argparse
+import contextlib
+import json
+import os
+from pathlib import Path
+import sys
+import tempfile
+import time
+from typing import Dict, Optional, Sequence
+
+import numpy as np
+
+from pgmpc_ros.cli.compare import parse_x0, summary
+from pgmpc_ros.core.closed_loop import trajectory_violation
+from pgmpc_ros.core.price_profile import default_prices
+from pgmpc_ros.core.runs import run
+from pgmpc_ros.core.scenario import (load_prices, PAPER_STEPS, Scenario, ScenarioError,
+                                     write_prices)
+from pgmpc_ros.solvers.factory import BACKENDS
+
+#: Controllers the demo runs through ROS (``policy`` is policy_node in mode control).
+ROS_CONTROLLERS = ('pgmpc', 'mpc', 'policy')
+#: Core baselines printed beside the ROS run by default.
+DEFAULT_BASELINES = ('optimum', 'pgmpc', 'mpc', 'policy')
+#: Seconds of sim time per step.
+DT_S = 1800.0
+
+
+class DemoError(ValueError):
+    """Bad demo input; the message is one line meant for the user."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit status 2."""
+
+    def error(self, message):
+        raise DemoError(message)
+
+
+@contextlib.contextmanager
+def _discovery(range_name: Optional[str]):
+    """Set ``ROS_AUTOMATIC_DISCOVERY_RANGE`` while a Context initialises (None: keep env)."""
+    key = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
+    old = os.environ.get(key)
+    if range_name is None and old is None:
+        range_name = 'LOCALHOST'
+    if range_name is not None:
+        os.environ[key] = range_name
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = old
+
+
+def model_overrides(scenario: Scenario, with_policy: bool) -> Dict[str, float]:
+    """Return the model-number parameters of a scenario's :class:`EnergyParams`."""
+    p = scenario.params
+    values = {'eta1': p.eta1, 'eta2': p.eta2, 'e_ref': p.e_ref, 'x1_max': p.x1_max,
+              'x2_max': p.x2_max, 'u_max': p.u_max}
+    if with_policy:
+        values.update(p_bar=p.p_bar, u3_bar=p.u3_bar)
+    return {k: float(v) for k, v in values.items()}
+
+
+def _as_parameters(values: Dict[str, object]):
+    from rclpy.parameter import Parameter
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+def make_recorder(bag_dir, context, label: str):
+    """Return the bag recorder node writing to ``bag_dir`` (the one ``bag_recorder_node`` runs)."""
+    from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
+    return BagRecorderNode(str(bag_dir), dt_s=DT_S, label=label, context=context)
+
+
+def _drain(executor, recorder, steps: int, timeout_s: float = 5.0) -> None:
+    """Spin until the recorder holds every state and command of the run (or the timeout)."""
+    from pgmpc_ros import interface
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        counts = recorder.counts
+        if (counts.get(interface.STATE, 0) >= steps + 1
+                and counts.get(interface.COMMAND, 0) >= steps
+                and counts.get(interface.PLANT_COST, 0) >= steps):
+            break
+        executor.spin_once(timeout_sec=0.05)
+    for _ in range(5):
+        executor.spin_once(timeout_sec=0.01)
+
+
+def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
+             policy_source: str = 'inline', backend: str = 'production',
+             discovery: Optional[str] = None, command_timeout: float = 30.0) -> dict:
+    """
+    Run ``scenario`` in closed loop through the ROS nodes and return the outcome.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Prices, ``x0``, steps, ``N``, ``gamma``, ``tau``, ``rho`` and model numbers.
+    bag_dir : str or pathlib.Path, optional
+        Record every topic to this (new) bag directory.
+    controller : str
+        ``pgmpc`` or ``mpc`` (pgmpc_node) or ``policy`` (policy_node in mode control).
+    policy_source : str
+        ``inline`` or ``topic`` (pgmpc_node asks policy_node).
+    backend : str
+        Solver backend of pgmpc_node.
+    discovery : str, optional
+        ``ROS_AUTOMATIC_DISCOVERY_RANGE`` for this run (None: the environment's, else
+        ``LOCALHOST``).
+    command_timeout : float
+        The plant's lockstep timeout in wall seconds.
+
+    Returns
+    -------
+    dict
+        ``cost``, ``max_violation``, ``solve_ms_p50``, ``wall_s`` (the loop),
+        ``setup_s`` (nodes built), ``steps``, ``missed``, ``rejected``, ``level_counts``,
+        ``bag_dir`` and the arrays ``states``, ``inputs``, ``stage_costs``.
+
+    """
+    import rclpy
+    from rclpy.context import Context
+
+    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+    from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+    from pgmpc_ros.nodes.policy_node import PolicyNode
+    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+
+    if controller not in ROS_CONTROLLERS:
+        raise DemoError(f'controller must be one of {", ".join(ROS_CONTROLLERS)}, '
+                        f'got {controller!r}')
+    if policy_source not in ('inline', 'topic'):
+        raise DemoError(f"policy source must be 'inline' or 'topic', got {policy_source!r}")
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix='pgmpc_demo_') as tmp:
+        price_csv = Path(tmp) / 'prices.csv'
+        write_prices(price_csv, scenario.prices)
+        plant_values = dict(model_overrides(scenario, False), x0=[float(v) for v in scenario.x0],
+                            price_csv=str(price_csv), steps=int(scenario.steps), dt=DT_S,
+                            horizon=int(scenario.N) + 1, lockstep=True,
+                            command_timeout=float(command_timeout))
+        policy_values = dict(model_overrides(scenario, True), use_sim_time=True,
+                             mode='control' if controller == 'policy' else 'guide')
+        pgmpc_values = dict(model_overrides(scenario, True), use_sim_time=True,
+                            controller=controller if controller != 'policy' else 'pgmpc',
+                            policy_source=policy_source, solver_backend=backend,
+                            horizon=int(scenario.N), gamma=float(scenario.gamma),
+                            tau=float(scenario.terminal.tau), rho=float(scenario.terminal.rho),
+                            control_period=DT_S)
+        context = Context()
+        with _discovery(discovery):
+            rclpy.init(args=[], context=context)
+        nodes = []
+        executor = None
+        try:
+            if controller != 'policy':
+                pgmpc = PgmpcNode(context=context,
+                                  parameter_overrides=_as_parameters(pgmpc_values))
+                nodes.append(pgmpc)
+            else:
+                pgmpc = None
+            nodes.append(PolicyNode(context=context,
+                                    parameter_overrides=_as_parameters(policy_values)))
+            recorder = None
+            if bag_dir is not None:
+                recorder = make_recorder(bag_dir, context, controller)
+                nodes.append(recorder)
+            plant = PlantSimNode(context=context,
+                                 parameter_overrides=_as_parameters(plant_values))
+            nodes.append(plant)
+            threaded = pgmpc is not None and pgmpc.needs_threads
+            executor = make_executor(context, threaded)
+            for node in nodes:
+                executor.add_node(node)
+            setup_s = time.perf_counter() - started
+            loop_start = time.perf_counter()
+            while not plant.done and context.ok():
+                executor.spin_once(timeout_sec=0.5)
+            wall_s = time.perf_counter() - loop_start
+            if recorder is not None:
+                _drain(executor, recorder, scenario.steps)
+                recorder.close()
+            result = plant.result()
+            solve_s = np.array(pgmpc.solve_s if pgmpc is not None else [])
+            levels = list(pgmpc.level_counts) if pgmpc is not None else []
+        finally:
+            if executor is not None:
+                stop_executor(executor, nodes)
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
+    return {
+        'controller': controller,
+        'cost': result.total_cost,
+        'max_violation': trajectory_violation(scenario.ocp, result.states, result.inputs),
+        'solve_ms_p50': float(np.median(solve_s) * 1e3) if solve_s.size else None,
+        'wall_s': wall_s,
+        'setup_s': setup_s,
+        'steps': int(result.inputs.shape[0]),
+        'missed': result.missed,
+        'rejected': int(sum(result.rejected.values())),
+        'level_counts': levels,
+        'bag_dir': None if bag_dir is None else str(bag_dir),
+        'states': result.states,
+        'inputs': result.inputs,
+        'stage_costs': result.stage_costs,
+    }
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``pgmpc_demo``."""
+    parser = _Parser(prog='pgmpc_demo', description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
+    parser.add_argument('--prices', metavar='CSV',
+                        help='price CSV with a header "price" (default: the embedded profile)')
+    parser.add_argument('--x0', metavar='X1,X2', help='initial battery energies')
+    parser.add_argument('--bag', metavar='DIR', help='record every topic to this new bag')
+    parser.add_argument('--controller', default='pgmpc', choices=ROS_CONTROLLERS,
+                        help='controller run through ROS (default: pgmpc)')
+    parser.add_argument('--policy-source', default='inline', choices=('inline', 'topic'),
+                        help="pgmpc_node's policy: inline or policy_node over topics")
+    parser.add_argument('--backend', default='production', choices=BACKENDS,
+                        help='solver backend (default: production)')
+    parser.add_argument('--baselines', default=','.join(DEFAULT_BASELINES),
+                        help="core runs to print beside, comma list or 'none' "
+                             f"(default: {','.join(DEFAULT_BASELINES)})")
+    parser.add_argument('--json', action='store_true',
+                        help='end with one JSON line shaped like pgmpc_compare --json')
+    return parser
+
+
+def parse_baselines(text: str) -> Sequence[str]:
+    """Parse the comma list of core baselines."""
+    if text.strip().lower() == 'none':
+        return ()
+    names = [n.strip() for n in text.split(',') if n.strip()]
+    unknown = [n for n in names if n not in DEFAULT_BASELINES]
+    if unknown:
+        raise DemoError(f'--baselines takes a comma list of {", ".join(DEFAULT_BASELINES)} '
+                        f"or 'none', got {text!r}")
+    return [n for n in DEFAULT_BASELINES if n in names]
+
+
+def scenario_from_args(ns: argparse.Namespace) -> Scenario:
+    """Build and validate the scenario the flags describe."""
+    prices = default_prices() if ns.prices is None else load_prices(ns.prices)
+    return Scenario(prices=prices, x0=parse_x0(ns.x0), steps=ns.steps)
+
+
+def format_table(ros: dict, core: Dict[str, dict]) -> str:
+    """Return the table: the ROS run first, then the core runs."""
+    header = (f'{"controller":<16} {"total cost":>14} {"max violation":>14} '
+              f'{"solve p50 [ms]":>15} {"wall [s]":>9}')
+    lines = [header, '-' * len(header)]
+    rows = [(f'{ros["controller"]} (ROS)', ros)] + [(f'{n} (core)', r) for n, r in core.items()]
+    for label, row in rows:
+        p50 = row['solve_ms_p50']
+        lines.append(f'{label:<16} {row["cost"]:14.6f} {row["max_violation"]:14.2e} '
+                     + (f'{p50:15.2f}' if p50 is not None else f'{"-":>15}')
+                     + f' {row["wall_s"]:9.2f}')
+    return '\n'.join(lines)
+
+
+def main(args=None) -> int:
+    """Run ``pgmpc_demo``; return the exit status."""
+    try:
+        ns = build_parser().parse_args(args)
+        scenario = scenario_from_args(ns)
+        baselines = parse_baselines(ns.baselines)
+        if ns.bag is not None and Path(ns.bag).exists():
+            raise DemoError(f'bag directory already exists: {ns.bag}')
+    except (DemoError, ScenarioError) as exc:
+        print(f'pgmpc_demo: error: {exc}', file=sys.stderr)
+        return 2
+    try:
+        ros = run_demo(scenario, bag_dir=ns.bag, controller=ns.controller,
+                       policy_source=ns.policy_source, backend=ns.backend)
+    except Exception as exc:  # noqa: B902 - a failed run is one line, never a traceback
+        print(f'pgmpc_demo: error: {exc}'.splitlines()[0], file=sys.stderr)
+        return 1
+    core = {name: summary(run(name, scenario, backend=ns.backend)) for name in baselines}
+    print(format_table(ros, core))
+    if ros['missed'] or ros['rejected']:
+        print(f'warning: {ros["missed"]} missed steps, {ros["rejected"]} rejected commands')
+    record = {key: ros[key] for key in ('cost', 'max_violation', 'solve_ms_p50', 'wall_s')}
+    record.update(source='ros', steps=ros['steps'], missed=ros['missed'],
+                  rejected=ros['rejected'])
+    if ros['controller'] in core:
+        ref = core[ros['controller']]['cost']
+        record.update(core_cost=ref, rel_diff=abs(ros['cost'] - ref) / max(abs(ref), 1e-12))
+        print(f'ROS vs core {ros["controller"]}: relative difference {record["rel_diff"]:.3e}')
+    if ros['bag_dir']:
+        print(f'bag: {ros["bag_dir"]}')
+    if ns.json:
+        out = {ros['controller']: record}
+        out.update({name: row for name, row in core.items() if name != ros['controller']})
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,199 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Messages to and from numpy arrays, and stamps of steps (layouts: :mod:`pgmpc_ros.interface`).
+
+Values travel as float64 and come back bit for bit, which the closed loop relies on: the
+ROS loop gives exactly the core's numbers. A stamp is handled as the pair
+``(sec, nanosec)``; matching a command to a step compares these pairs exactly.
+
+A policy query carries an id in ``header.frame_id`` that its answer copies, so an answer
+can be matched to the query that asked (several queries may share a step's stamp).
+"""
+
+from typing import Dict, Optional, Sequence, Tuple
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import numpy as np
+from pgmpc_ros import interface
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+
+
+Stamp = Tuple[int, int]
+
+
+def stamp_msg(stamp: Stamp) -> Time:
+    """Return the ``builtin_interfaces/Time`` of a ``(sec, nanosec)`` pair."""
+    return Time(sec=int(stamp[0]), nanosec=int(stamp[1]))
+
+
+def stamp_of_step(k: int, dt_s: float) -> Stamp:
+    """Return the ``(sec, nanosec)`` stamp of step ``k`` (see :mod:`pgmpc_ros.interface`)."""
+    return interface.stamp_of_step(k, dt_s)
+
+
+def stamp_of(msg) -> Stamp:
+    """Return the ``(sec, nanosec)`` pair of a stamped message's header."""
+    return int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)
+
+
+def step_of(msg, dt_s: float) -> int:
+    """Return the step index of a stamped message's header."""
+    sec, nanosec = stamp_of(msg)
+    return interface.step_of_stamp(sec, nanosec, dt_s)
+
+
+def clock_msg(stamp: Stamp) -> Clock:
+    """Return the ``/clock`` message of a stamp."""
+    return Clock(clock=stamp_msg(stamp))
+
+
+def vector_msg(values: Sequence[float], stamp: Stamp, names: Sequence[str] = (),
+               frame_id: str = '') -> JointState:
+    """Return a ``JointState`` carrying ``values`` in ``position`` (state, forecast, command)."""
+    msg = JointState()
+    msg.header.stamp = stamp_msg(stamp)
+    msg.header.frame_id = frame_id
+    msg.name = list(names)
+    msg.position = [float(v) for v in np.asarray(values, dtype=float).reshape(-1)]
+    return msg
+
+
+def state_msg(x: np.ndarray, stamp: Stamp) -> JointState:
+    """Return the state message ``x(k)``."""
+    return vector_msg(x, stamp, interface.STATE_NAMES)
+
+
+def forecast_msg(prices: np.ndarray, stamp: Stamp) -> JointState:
+    """Return the price forecast message ``p(k..k+N)``."""
+    return vector_msg(prices, stamp)
+
+
+def command_msg(u: np.ndarray, stamp: Stamp) -> JointState:
+    """Return the command message ``u(k)``."""
+    return vector_msg(u, stamp, interface.INPUT_NAMES)
+
+
+def vector_of(msg: JointState) -> np.ndarray:
+    """Return the ``position`` of a ``JointState`` as a float64 array."""
+    return np.array(msg.position, dtype=float)
+
+
+def query_msg(x: np.ndarray, w: np.ndarray, stamp: Stamp, query_id: str) -> JointState:
+    """Return a policy query ``position = [x..., w...]`` with its id in ``header.frame_id``."""
+    values = np.concatenate([np.asarray(x, float).reshape(-1), np.asarray(w, float).reshape(-1)])
+    return vector_msg(values, stamp, frame_id=query_id)
+
+
+def query_of(msg: JointState, n_x: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Return ``(x, w)`` of a policy query."""
+    values = vector_of(msg)
+    return values[:n_x], values[n_x:]
+
+
+def answer_msg(u: np.ndarray, query: JointState) -> JointState:
+    """Return the answer ``pi(x)`` to a query, with the query's stamp and id."""
+    msg = vector_msg(u, (0, 0), interface.INPUT_NAMES, frame_id=query.header.frame_id)
+    msg.header.stamp = query.header.stamp
+    return msg
+
+
+def plan_msg(plan_x: np.ndarray, plan_u: np.ndarray) -> Float64MultiArray:
+    """
+    Return the plan: rows ``j = 0..N`` of ``[x(j), u(j)]``, NaN input on the last row.
+
+    Parameters
+    ----------
+    plan_x : numpy.ndarray
+        Predicted states, shape ``(N + 1, n_x)``.
+    plan_u : numpy.ndarray
+        Planned inputs, shape ``(N, n_u)``.
+
+    Returns
+    -------
+    std_msgs.msg.Float64MultiArray
+        Two dimensions labelled ``rows`` and ``cols``.
+
+    """
+    plan_x = np.asarray(plan_x, dtype=float)
+    plan_u = np.asarray(plan_u, dtype=float)
+    u_rows = np.vstack([plan_u, np.full((1, plan_u.shape[1]), np.nan)])
+    table = np.hstack([plan_x, u_rows])
+    rows, cols = table.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='rows', size=rows, stride=rows * cols),
+                      MultiArrayDimension(label='cols', size=cols, stride=cols)]
+    msg.data = [float(v) for v in table.reshape(-1)]
+    return msg
+
+
+def plan_of(msg: Float64MultiArray) -> np.ndarray:
+    """Return the plan table, shape ``(rows, cols)``."""
+    rows, cols = msg.layout.dim[0].size, msg.layout.dim[1].size
+    return np.array(msg.data, dtype=float).reshape(rows, cols)
+
+
+def cost_msg(value: float) -> Float64:
+    """Return the accumulated cost message."""
+    return Float64(data=float(value))
+
+
+def diagnostics_msg(stamp: Stamp, name: str, level: bytes, message: str,
+                    values: Dict[str, object], hardware_id: str = '') -> DiagnosticArray:
+    """
+    Return a ``DiagnosticArray`` with one status.
+
+    Parameters
+    ----------
+    stamp : tuple of int
+        ``(sec, nanosec)`` of the step.
+    name : str
+        Status name, e.g. ``pgmpc_node: controller``.
+    level : bytes
+        ``DiagnosticStatus.OK``, ``WARN`` or ``ERROR``.
+    message : str
+        One-line summary.
+    values : dict
+        Key/value pairs; floats are written with ``repr`` precision.
+    hardware_id : str
+        Optional hardware id.
+
+    Returns
+    -------
+    diagnostic_msgs.msg.DiagnosticArray
+        The message.
+
+    """
+    status = DiagnosticStatus(level=level, name=name, message=message,
+                              hardware_id=hardware_id)
+    status.values = [KeyValue(key=str(k), value=_text(v)) for k, v in values.items()]
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp_msg(stamp)
+    msg.status = [status]
+    return msg
+
+
+def diagnostic_values(msg: DiagnosticArray, index: int = 0) -> Dict[str, str]:
+    """Return the key/value pairs of one status as a dict."""
+    return {kv.key: kv.value for kv in msg.status[index].values}
+
+
+def _text(value: Optional[object]) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    return '' if value is None else str(value)

@@ -1,0 +1,128 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Parameter specifications of the nodes: name, default, description, range, read-only.
+
+Each node declares its list once with :func:`declare`; the defaults here are the single
+source of the code defaults (``config/pgmpc.yaml`` repeats them, a test checks they agree).
+The model numbers default to :class:`~pgmpc_ros.core.energy.EnergyParams`.
+"""
+
+from dataclasses import dataclass, fields
+from typing import Dict, List, Optional, Sequence
+
+from pgmpc_ros.core.energy import EnergyParams
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType)
+
+
+class NodeConfigError(ValueError):
+    """A parameter value or combination a node cannot run with (one-line message)."""
+
+
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One ROS parameter.
+
+    Attributes
+    ----------
+    name : str
+        Parameter name.
+    default : bool, int, float, str or list of float
+        Default value; its Python type fixes the parameter type.
+    description : str
+        What the parameter means, with its unit.
+    low, high : float or int, optional
+        Inclusive range (numbers only).
+    read_only : bool
+        True unless the parameter may change while the node runs.
+
+    """
+
+    name: str
+    default: object
+    description: str
+    low: Optional[float] = None
+    high: Optional[float] = None
+    read_only: bool = True
+
+    @property
+    def param_type(self) -> int:
+        """Return the ``rcl_interfaces/ParameterType`` of the default."""
+        if isinstance(self.default, (list, tuple)):
+            return ParameterType.PARAMETER_DOUBLE_ARRAY
+        return _TYPES[type(self.default)]
+
+    def descriptor(self) -> ParameterDescriptor:
+        """Return the ``ParameterDescriptor`` with the range, if any."""
+        desc = ParameterDescriptor(name=self.name, type=self.param_type,
+                                   description=self.description, read_only=self.read_only)
+        if self.low is not None and self.param_type == ParameterType.PARAMETER_DOUBLE:
+            desc.floating_point_range = [FloatingPointRange(
+                from_value=float(self.low), to_value=float(self.high), step=0.0)]
+        elif self.low is not None and self.param_type == ParameterType.PARAMETER_INTEGER:
+            desc.integer_range = [IntegerRange(
+                from_value=int(self.low), to_value=int(self.high), step=1)]
+        return desc
+
+
+_MODEL_DESCRIPTIONS = {
+    'eta1': ('efficiency of the small battery', 1e-6, 1.0),
+    'eta2': ('efficiency of the large battery', 1e-6, 1.0),
+    'e_ref': ('demand per step, met by u1 + u4 + u5 [energy/step]', 1e-9, 1e9),
+    'x1_max': ('capacity of the small battery [energy]', 1e-9, 1e12),
+    'x2_max': ('capacity of the large battery [energy]', 1e-9, 1e12),
+    'u_max': ('upper bound of every input [energy/step]', 1e-9, 1e9),
+    'p_bar': ('price threshold of the rule-based policy', 0.0, 1e9),
+    'u3_bar': ('charging rate of the rule-based policy [energy/step]', 1e-9, 1e9),
+}
+#: Model numbers every node needs; the policy numbers only matter where pi is evaluated.
+PLANT_MODEL = ('eta1', 'eta2', 'e_ref', 'x1_max', 'x2_max', 'u_max')
+POLICY_MODEL = PLANT_MODEL + ('p_bar', 'u3_bar')
+
+
+def model_specs(names: Sequence[str]) -> List[ParamSpec]:
+    """Return the specs of the named :class:`EnergyParams` fields, defaults from the dataclass."""
+    defaults = {f.name: f.default for f in fields(EnergyParams)}
+    specs = []
+    for name in names:
+        text, low, high = _MODEL_DESCRIPTIONS[name]
+        specs.append(ParamSpec(name, float(defaults[name]), text, low, high))
+    return specs
+
+
+def energy_params(values: Dict[str, object], dt_s: Optional[float] = None) -> EnergyParams:
+    """Build :class:`EnergyParams` from parameter values (``dt_s`` in seconds, if given)."""
+    known = {f.name for f in fields(EnergyParams)}
+    kwargs = {name: float(value) for name, value in values.items() if name in known}
+    if dt_s is not None:
+        kwargs['dt'] = float(dt_s) / 3600.0
+    return EnergyParams(**kwargs)
+
+
+def declare(node, specs: Sequence[ParamSpec]) -> Dict[str, object]:
+    """Declare ``specs`` on ``node`` (once, with descriptors) and return their values."""
+    node.declare_parameters('', [(s.name, s.default, s.descriptor()) for s in specs])
+    return {s.name: node.get_parameter(s.name).value for s in specs}
+
+
+def defaults(specs: Sequence[ParamSpec]) -> Dict[str, object]:
+    """Return ``{name: default}`` of ``specs``."""
+    return {s.name: s.default for s in specs}

@@ -1,0 +1,295 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``plant_sim_node``: the energy example's plant on sim time.
+
+The plant owns time. At step ``k`` it publishes ``/clock = t(k)``, the state ``x(k)`` and
+the price forecast ``p(k..k+N)``, all stamped ``t(k) = k dt``. It then waits for the
+command stamped ``t(k)``; the command is checked (size, finite, bounds, demand balance,
+next state within bounds) and, if it fails, counted, logged and replaced by the grid-only
+command. The plant applies ``x(k+1) = f(x(k), u(k))``, adds ``l(x(k), u(k))`` to the cost
+and moves on.
+
+Lockstep (default): a step ends when its command arrives, or after ``command_timeout``
+seconds of wall time (a missed step: grid-only). Before the first command it waits for a
+controller to appear on the command topic (``wait_for_controller``). Free-running
+(``lockstep:=false``): every step lasts ``command_timeout`` seconds of wall time and the
+last valid command received for it is applied.
+
+After ``steps`` steps the node publishes the final state, logs ``total_cost=<value>``
+(``repr`` precision, the sum of the stage costs as the core sums them) and exits with 0.
+"""
+
+from dataclasses import dataclass
+import sys
+import time
+from typing import Dict, List, Optional
+
+import numpy as np
+from pgmpc_ros import interface
+from pgmpc_ros.core.energy import energy_ocp, grid_only_input
+from pgmpc_ros.core.pgmpc import FEASIBILITY_TOL
+from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
+from pgmpc_ros.core.problem import state_violation
+from pgmpc_ros.core.scenario import load_prices, PAPER_HORIZON, PAPER_STEPS, ScenarioError
+from pgmpc_ros.nodes import conversions as conv
+from pgmpc_ros.nodes import qos
+from pgmpc_ros.nodes.command_check import CommandCheck, REASONS
+from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
+                                        ParamSpec, PLANT_MODEL)
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+
+
+#: Seconds of sim time per step (30 min).
+DEFAULT_DT_S = 1800.0
+#: How often the plant looks at its step deadline, in seconds of wall time.
+WATCHDOG_PERIOD_S = 0.02
+
+SPECS = model_specs(PLANT_MODEL) + [
+    ParamSpec('x0', [float(v) for v in DEFAULT_X0], 'initial battery energies [x1, x2]'),
+    ParamSpec('price_csv', '', "price CSV with a header 'price'; '' = the embedded profile"),
+    ParamSpec('steps', PAPER_STEPS, 'steps to simulate; the node exits with 0 after them',
+              1, 10_000_000),
+    ParamSpec('dt', DEFAULT_DT_S, 'step length in seconds of sim time', 1e-3, 1e7),
+    ParamSpec('horizon', PAPER_HORIZON + 1, 'forecast length N + 1 (prices p(k..k+N))',
+              1, 100_000),
+    ParamSpec('lockstep', True, 'advance only when the command of the step has arrived'),
+    ParamSpec('command_timeout', 10.0,
+              'wall seconds to wait for a command (lockstep) or the step length (free-running)',
+              1e-3, 1e6),
+    ParamSpec('wait_for_controller', True,
+              'before the first command, wait for a publisher on the command topic'),
+    ParamSpec('command_tolerance', FEASIBILITY_TOL,
+              'largest constraint violation of an accepted command', 0.0, 1e3),
+]
+
+
+@dataclass(frozen=True)
+class PlantRun:
+    """
+    What the plant did so far.
+
+    Attributes
+    ----------
+    states : numpy.ndarray
+        ``x(0..k)``.
+    inputs : numpy.ndarray
+        Applied inputs ``u(0..k-1)``.
+    stage_costs : numpy.ndarray
+        ``l(x(j), u(j))`` for ``j < k``.
+    total_cost : float
+        Sum of the stage costs.
+    rejected : dict
+        Rejected commands by kind (see :data:`~pgmpc_ros.nodes.command_check.REASONS`).
+    missed : int
+        Steps without a command in time.
+    stale : int
+        Commands whose stamp was not the current step's.
+
+    """
+
+    states: np.ndarray
+    inputs: np.ndarray
+    stage_costs: np.ndarray
+    total_cost: float
+    rejected: Dict[str, int]
+    missed: int
+    stale: int
+
+
+class PlantSimNode(Node):
+    """The plant simulator (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__('plant_sim_node', **kwargs)
+        values = declare(self, SPECS)
+        self.dt_s = float(values['dt'])
+        self.steps = int(values['steps'])
+        self.lockstep = bool(values['lockstep'])
+        self.timeout_s = float(values['command_timeout'])
+        self.wait_for_controller = bool(values['wait_for_controller'])
+        self.horizon = int(values['horizon'])
+        try:
+            self.params = energy_params(values, self.dt_s)
+            self.prices = (default_prices() if not values['price_csv']
+                           else load_prices(values['price_csv']))
+        except (ValueError, ScenarioError) as exc:
+            raise NodeConfigError(str(exc)) from None
+        needed = self.steps + self.horizon - 1
+        if self.prices.size < needed:
+            raise NodeConfigError(
+                f'price profile has {self.prices.size} rows but steps + horizon - 1 = '
+                f'{needed} are needed')
+        self.ocp = energy_ocp(self.params, N=max(1, self.horizon - 1))
+        x0 = np.array(values['x0'], dtype=float)
+        if (x0.shape != (self.ocp.n_x,) or not np.all(np.isfinite(x0))
+                or state_violation(self.ocp, x0) > 0.0):
+            raise NodeConfigError(f'x0 must be {self.ocp.n_x} finite energies within the '
+                                  f'battery bounds, got {list(values["x0"])}')
+        self.check = CommandCheck(self.ocp, values['command_tolerance'])
+        self.grid_only = grid_only_input(self.params)
+
+        self._states: List[np.ndarray] = [x0]
+        self._inputs: List[np.ndarray] = []
+        self._costs: List[float] = []
+        self.rejected = dict.fromkeys(REASONS, 0)
+        self.missed = 0
+        self.stale = 0
+        self.k = 0
+        self.done = False
+        self._got_command = False
+        self._pending: Optional[np.ndarray] = None
+        self._step_started = time.monotonic()
+
+        self._clock_pub = self.create_publisher(ClockMsg, interface.CLOCK, qos.CLOCK_QOS)
+        self._state_pub = self.create_publisher(JointState, interface.STATE, qos.STATE_QOS)
+        self._forecast_pub = self.create_publisher(JointState, interface.PRICE_FORECAST,
+                                                   qos.FORECAST_QOS)
+        self._cost_pub = self.create_publisher(Float64, interface.PLANT_COST, qos.COST_QOS)
+        self.create_subscription(JointState, interface.COMMAND, self._on_command,
+                                 qos.COMMAND_QOS)
+        self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f'plant: {self.steps} steps of {self.dt_s:g} s, x0={x0.tolist()}, '
+            f'{"lockstep" if self.lockstep else "free-running"}, '
+            f'command_timeout={self.timeout_s:g} s')
+        self._publish_step()
+
+    @property
+    def total_cost(self) -> float:
+        """Return the sum of the stage costs so far (summed as the core sums them)."""
+        return float(np.sum(np.array(self._costs))) if self._costs else 0.0
+
+    def result(self) -> PlantRun:
+        """Return the run so far."""
+        return PlantRun(states=np.array(self._states),
+                        inputs=np.array(self._inputs).reshape(-1, self.ocp.n_u),
+                        stage_costs=np.array(self._costs), total_cost=self.total_cost,
+                        rejected=dict(self.rejected), missed=self.missed, stale=self.stale)
+
+    def flush(self, timeout_s: float = 2.0) -> bool:
+        """Wait until subscribers acknowledged what was published (e.g. before exiting)."""
+        timeout = Duration(nanoseconds=int(timeout_s * 1e9))
+        return all(pub.wait_for_all_acked(timeout)
+                   for pub in (self._state_pub, self._forecast_pub, self._cost_pub))
+
+    def _stamp(self, k: int):
+        return conv.stamp_of_step(k, self.dt_s)
+
+    def _publish_step(self) -> None:
+        """Publish ``/clock``, the state and the forecast of the current step."""
+        stamp = self._stamp(self.k)
+        self._clock_pub.publish(conv.clock_msg(stamp))
+        self._state_pub.publish(conv.state_msg(self._states[-1], stamp))
+        if not self.done:
+            window = self.prices[self.k:self.k + self.horizon]
+            self._forecast_pub.publish(conv.forecast_msg(window, stamp))
+        self._step_started = time.monotonic()
+
+    def _on_command(self, msg: JointState) -> None:
+        if self.done or conv.stamp_of(msg) != self._stamp(self.k):
+            self.stale += 1
+            self.get_logger().warning(
+                f'ignoring a command stamped for step {conv.step_of(msg, self.dt_s)} '
+                f'at step {self.k}', throttle_duration_sec=5.0)
+            return
+        self._got_command = True
+        u = conv.vector_of(msg)
+        kind, reason = self.check(self._states[-1], u, self.prices[self.k:self.k + 1])
+        if kind:
+            self.rejected[kind] += 1
+            self.get_logger().warning(
+                f'step {self.k}: rejected command ({reason}); applying grid-only '
+                f'({sum(self.rejected.values())} rejected so far)', throttle_duration_sec=5.0)
+            u = self.grid_only
+        if self.lockstep:
+            self._advance(u)
+        else:
+            self._pending = u
+
+    def _on_watchdog(self) -> None:
+        if self.done:
+            return
+        now = time.monotonic()
+        if (self.wait_for_controller and not self._got_command
+                and self.count_publishers(interface.COMMAND) == 0):
+            self._step_started = now
+            self.get_logger().info('waiting for a controller on ' + interface.COMMAND,
+                                   throttle_duration_sec=10.0)
+            return
+        if now - self._step_started < self.timeout_s:
+            return
+        if self._pending is not None:
+            u, self._pending = self._pending, None
+        else:
+            self.missed += 1
+            self.get_logger().warning(
+                f'step {self.k}: no command within {self.timeout_s:g} s; applying grid-only '
+                f'({self.missed} missed so far)', throttle_duration_sec=5.0)
+            u = self.grid_only
+        self._advance(u)
+
+    def _advance(self, u: np.ndarray) -> None:
+        """Apply ``u`` at the current step, account its cost and publish the next step."""
+        x, w_k = self._states[-1], self.prices[self.k:self.k + 1]
+        u = np.array(u, dtype=float)
+        self._inputs.append(u)
+        self._costs.append(float(self.ocp.l(x, u, w_k)))
+        self._states.append(np.asarray(self.ocp.f(x, u, w_k), dtype=float))
+        self.k += 1
+        self._cost_pub.publish(conv.cost_msg(self.total_cost))
+        if self.k >= self.steps:
+            self.done = True
+            self._publish_step()
+            self.get_logger().info(
+                f'done: steps={self.k} missed={self.missed} '
+                f'rejected={sum(self.rejected.values())} total_cost={self.total_cost!r}')
+            return
+        self._publish_step()
+
+
+def main(args=None) -> int:
+    """Run the plant until its last step; return the exit status."""
+    rclpy.init(args=args)
+    try:
+        node = PlantSimNode()
+    except (NodeConfigError, ParameterException) as exc:
+        print(f'plant_sim_node: error: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        while rclpy.ok() and not node.done:
+            rclpy.spin_once(node, timeout_sec=0.1)
+        if node.done:
+            node.flush()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130 if not node.done else 0
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

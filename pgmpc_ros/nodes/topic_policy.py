@@ -1,0 +1,93 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+A guiding policy ``pi(x, w)`` answered by ``policy_node`` over topics.
+
+:class:`TopicPolicy` is a plain callable, so the core's :class:`PolicyGuidedMPC` uses it
+like any other policy. Each call publishes a query (``[x..., w...]``, stamped with the step
+that asks, a fresh id in ``header.frame_id``) and blocks until the answer with that id
+arrives or the timeout passes (:class:`PolicyUnavailable`).
+
+Blocking needs the answer to be delivered by another thread: the node that owns the policy
+subscribes to the answers in a callback group of their own and spins in a
+``MultiThreadedExecutor``; :meth:`TopicPolicy.on_answer` is that subscription's callback.
+"""
+
+import threading
+from typing import Callable, Optional, Tuple
+
+import numpy as np
+from pgmpc_ros.nodes import conversions as conv
+from sensor_msgs.msg import JointState
+
+
+class PolicyUnavailable(RuntimeError):
+    """No answer from the policy node within the timeout."""
+
+
+class TopicPolicy:
+    """
+    ``pi(x, w)`` evaluated by a remote policy node.
+
+    Parameters
+    ----------
+    publish : callable
+        Publishes a query message (the publisher's ``publish``).
+    timeout_s : float
+        Seconds of wall time to wait for each answer.
+
+    Attributes
+    ----------
+    stamp : tuple of int
+        ``(sec, nanosec)`` put on the queries; the caller sets it to the step that asks.
+    queries : int
+        Queries sent.
+
+    """
+
+    def __init__(self, publish: Callable[[JointState], None], timeout_s: float):
+        self._publish = publish
+        self.timeout_s = float(timeout_s)
+        self.stamp: Tuple[int, int] = (0, 0)
+        self.queries = 0
+        self._lock = threading.Lock()
+        self._waiting: Optional[str] = None
+        self._answer: Optional[np.ndarray] = None
+        self._event = threading.Event()
+
+    def __call__(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Return ``pi(x)`` for the step data ``w`` as the policy node answers it."""
+        with self._lock:
+            self.queries += 1
+            query_id = f'q{self.queries}'
+            self._waiting, self._answer = query_id, None
+            self._event.clear()
+        self._publish(conv.query_msg(x, w, self.stamp, query_id))
+        if not self._event.wait(self.timeout_s):
+            with self._lock:
+                self._waiting = None
+            raise PolicyUnavailable(
+                f'no answer from the policy node within {self.timeout_s:g} s (query {query_id})')
+        with self._lock:
+            answer, self._waiting = self._answer, None
+        return answer
+
+    def on_answer(self, msg: JointState) -> None:
+        """Take an answer; one for a query no longer waited for is dropped."""
+        with self._lock:
+            if self._waiting is None or msg.header.frame_id != self._waiting:
+                return
+            self._answer = conv.vector_of(msg)
+            self._event.set()

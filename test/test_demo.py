@@ -1,0 +1,79 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``pgmpc_demo``: a short run with ``--json``, ``--bag``, and one-line errors on bad flags."""
+
+import json
+import math
+
+import numpy as np
+from pgmpc_ros import bags, interface
+from pgmpc_ros.cli import demo
+from pgmpc_ros.core.runs import run
+from pgmpc_ros.core.scenario import default_scenario
+import pytest
+
+
+def test_demo_json_matches_core(ros_isolated, capsys):
+    assert demo.main(['--steps', '48', '--json', '--baselines', 'pgmpc,policy']) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    record = json.loads(out[-1])
+    assert set(record) == {'pgmpc', 'policy'}
+    for row in record.values():
+        assert {'cost', 'max_violation', 'solve_ms_p50', 'wall_s'} <= set(row)
+    core = run('pgmpc', default_scenario(steps=48))
+    assert math.isclose(record['pgmpc']['cost'], core.total_cost, rel_tol=1e-6)
+    assert record['pgmpc']['source'] == 'ros' and record['pgmpc']['missed'] == 0
+    assert record['pgmpc']['rel_diff'] <= 1e-6
+    assert record['pgmpc']['max_violation'] <= 1e-6
+    assert record['policy']['cost'] == run('policy', default_scenario(steps=48)).total_cost
+    assert any(line.startswith('pgmpc (ROS)') for line in out)
+
+
+def test_run_demo_records_a_bag(ros_isolated, tmp_path):
+    scenario = default_scenario(steps=12)
+    bag_dir = tmp_path / 'bag'
+    result = demo.run_demo(scenario, bag_dir=bag_dir)
+    assert result['steps'] == 12 and result['bag_dir'] == str(bag_dir)
+    recorded = bags.read_run(bag_dir)
+    np.testing.assert_array_equal(recorded.state_steps, np.arange(13))
+    np.testing.assert_array_equal(recorded.x, result['states'])
+    np.testing.assert_array_equal(recorded.command_steps, np.arange(12))
+    np.testing.assert_array_equal(recorded.u, result['inputs'])
+    assert recorded.total_cost == result['cost']
+    topics = bags.read_topics(bag_dir, [interface.DIAGNOSTICS])
+    assert topics[interface.DIAGNOSTICS].steps.size == 12
+
+
+@pytest.mark.parametrize('argv, text', [
+    (['--steps', 'many'], 'steps'),
+    (['--steps', '100000'], 'steps + N'),
+    (['--x0', '1,2,3'], 'x0'),
+    (['--x0', '5000,0'], 'outside the battery bounds'),
+    (['--controller', 'lqr'], 'controller'),
+    (['--baselines', 'best'], 'baselines'),
+    (['--prices', '/nonexistent/prices.csv'], 'not found'),
+    (['--unknown-flag'], 'unrecognized'),
+])
+def test_bad_flags_give_one_line_and_exit_2(ros_isolated, capsys, argv, text):
+    assert demo.main(argv) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('pgmpc_demo: error:') and text in err[0]
+    assert captured.out == ''
+
+
+def test_existing_bag_directory_is_refused(ros_isolated, capsys, tmp_path):
+    assert demo.main(['--steps', '4', '--bag', str(tmp_path)]) == 2
+    assert 'already exists' in capsys.readouterr().err

@@ -1,0 +1,172 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The three nodes in one process close the loop in lockstep and match the core exactly.
+
+Each test has its own Context with DDS discovery OFF (fixture ``ros_context``).
+"""
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+from pgmpc_ros import interface
+from pgmpc_ros.core.runs import run
+from pgmpc_ros.core.scenario import default_scenario
+from pgmpc_ros.nodes import conversions as conv
+from pgmpc_ros.nodes import qos
+from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+from pgmpc_ros.nodes.policy_node import PolicyNode
+from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+
+STEPS = 48
+DT = 1800.0
+
+
+def deep(profile):
+    """Return ``profile`` with a deep history: a recorder must not drop a message."""
+    return QoSProfile(depth=1000, reliability=profile.reliability,
+                      durability=profile.durability)
+
+
+class Probe(Node):
+    """Record what the controller publishes."""
+
+    def __init__(self, **kwargs):
+        super().__init__('probe', **kwargs)
+        self.commands, self.plans, self.x_f, self.diagnostics = [], [], [], []
+        self.create_subscription(JointState, interface.COMMAND, self.commands.append,
+                                 deep(qos.COMMAND_QOS))
+        self.create_subscription(Float64MultiArray, interface.PLAN, self.plans.append,
+                                 deep(qos.PLAN_QOS))
+        self.create_subscription(JointState, interface.X_F, self.x_f.append,
+                                 deep(qos.X_F_QOS))
+        self.create_subscription(DiagnosticArray, interface.DIAGNOSTICS,
+                                 self.diagnostics.append, deep(qos.DIAGNOSTICS_QOS))
+
+
+def params(**values):
+    """Return ``Parameter`` overrides."""
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def run_loop(context, controller='pgmpc', policy_source='inline', steps=STEPS):
+    """Run plant, policy and (unless controller is 'policy') pgmpc nodes; return them."""
+    scenario = default_scenario(steps=steps)
+    nodes = []
+    pgmpc = None
+    if controller != 'policy':
+        pgmpc = PgmpcNode(context=context, parameter_overrides=params(
+            controller=controller, policy_source=policy_source, use_sim_time=True))
+        nodes.append(pgmpc)
+    policy = PolicyNode(context=context, parameter_overrides=params(
+        mode='control' if controller == 'policy' else 'guide', use_sim_time=True))
+    probe = Probe(context=context)
+    plant = PlantSimNode(context=context, parameter_overrides=params(
+        steps=steps, command_timeout=60.0))
+    nodes += [policy, probe, plant]
+    executor = make_executor(context, threaded=pgmpc is not None and pgmpc.needs_threads)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: plant.done, timeout_s=120.0), 'loop did not finish'
+        spin_until(executor, lambda: len(probe.diagnostics) >= steps, timeout_s=5.0)
+    finally:
+        stop_executor(executor, nodes)
+    return scenario, plant, pgmpc, policy, probe
+
+
+def assert_matches_core(scenario, plant, name):
+    """Assert the ROS run equals ``run(name, scenario)`` of the core."""
+    core = run(name, scenario)
+    ros = plant.result()
+    assert ros.missed == 0 and sum(ros.rejected.values()) == 0
+    assert ros.inputs.shape == core.inputs.shape
+    assert math.isclose(ros.total_cost, core.total_cost, rel_tol=1e-6, abs_tol=1e-9)
+    np.testing.assert_allclose(ros.states, core.states, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ros.inputs, core.inputs, rtol=1e-9, atol=1e-9)
+    return core
+
+
+@pytest.mark.parametrize('policy_source', ['inline', 'topic'])
+def test_pgmpc_loop_equals_core(ros_context, policy_source):
+    scenario, plant, pgmpc, policy, probe = run_loop(ros_context, 'pgmpc', policy_source)
+    core = assert_matches_core(scenario, plant, 'pgmpc')
+    if policy_source == 'topic':
+        assert policy.answered == pgmpc.topic_policy.queries >= 2 * STEPS
+    else:
+        assert policy.answered == 0
+    # One command per step, stamped with its step, as the plant applied it.
+    steps = [conv.step_of(m, DT) for m in probe.commands]
+    assert steps == list(range(STEPS))
+    np.testing.assert_array_equal(np.array([conv.vector_of(m) for m in probe.commands]),
+                                  plant.result().inputs)
+    # The centres x_f(k) are the core's.
+    np.testing.assert_allclose(np.array([conv.vector_of(m) for m in probe.x_f]),
+                               core.centres, rtol=1e-9, atol=1e-9)
+    # Plans: N + 1 rows of [x, u], the first row is the state, no input on the last.
+    plan = conv.plan_of(probe.plans[0])
+    assert plan.shape == (scenario.N + 1, 7)
+    np.testing.assert_array_equal(plan[0, :2], scenario.x0)
+    assert np.all(np.isnan(plan[-1, 2:])) and np.all(np.isfinite(plan[:-1]))
+    # Diagnostics: solved every step, terminal distance within tau.
+    assert len(probe.diagnostics) == STEPS
+    last = conv.diagnostic_values(probe.diagnostics[-1])
+    assert probe.diagnostics[-1].status[0].level == DiagnosticStatus.OK
+    assert last['fallback_level'] == 'solved' and last['count_solved'] == str(STEPS)
+    assert last['step'] == str(STEPS - 1)
+    assert float(last['terminal_distance']) <= scenario.terminal.tau + 1e-6
+    assert float(last['solve_ms']) > 0.0 and last['solve_status'].startswith('optimal')
+
+
+def test_mpc_controller_equals_core(ros_context):
+    scenario, plant, pgmpc, _, probe = run_loop(ros_context, 'mpc')
+    assert_matches_core(scenario, plant, 'mpc')
+    assert pgmpc.level_counts[0] == STEPS
+    assert len(probe.x_f) == 0, 'standard MPC has no terminal centre'
+    assert len(probe.plans) == STEPS
+
+
+def test_policy_node_control_mode_equals_core(ros_context):
+    scenario, plant, _, policy, _ = run_loop(ros_context, 'policy')
+    assert_matches_core(scenario, plant, 'policy')
+    assert policy.commands == STEPS
+
+
+def test_timer_trigger_on_sim_time_solves_each_due_step_once(ros_context):
+    """A sim-time timer never fires at t = 0: step 0 times out, then one solve per step."""
+    pgmpc = PgmpcNode(context=ros_context, parameter_overrides=params(
+        trigger='timer', use_sim_time=True))
+    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
+        steps=6, command_timeout=0.5))
+    executor = make_executor(ros_context, threaded=False)
+    for node in (pgmpc, plant):
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: plant.done, timeout_s=60.0)
+    finally:
+        stop_executor(executor, [pgmpc, plant])
+    run = plant.result()
+    assert run.missed == 1 and pgmpc.steps_done == 5
+    np.testing.assert_array_equal(run.inputs[0], plant.grid_only)
+    assert not np.array_equal(run.inputs[1], plant.grid_only)

@@ -1,0 +1,159 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Check the nodes' parameters and ``config/pgmpc.yaml``.
+
+Runtime tau/rho through the parameter services, read-only N, configuration errors, and
+the defaults in code equal to the YAML.
+
+Each test has its own Context with DDS discovery OFF (fixture ``ros_context``).
+"""
+
+from pathlib import Path
+
+from pgmpc_ros.nodes import pgmpc_node, plant_sim_node, policy_node
+from pgmpc_ros.nodes.parameters import defaults, NodeConfigError
+from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+from pgmpc_ros.nodes.policy_node import PolicyNode
+from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+import yaml
+
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'pgmpc.yaml'
+NODES = {'plant_sim_node': (PlantSimNode, plant_sim_node.SPECS),
+         'pgmpc_node': (PgmpcNode, pgmpc_node.SPECS),
+         'policy_node': (PolicyNode, policy_node.SPECS)}
+
+
+def yaml_parameters():
+    """Return node name -> ros__parameters of the shipped YAML."""
+    data = yaml.safe_load(CONFIG.read_text())
+    return {name: section['ros__parameters'] for name, section in data.items()}
+
+
+@pytest.fixture
+def pgmpc_with_client(ros_context):
+    """Yield ``(node, set_parameters)`` where the setter goes through the service."""
+    node = PgmpcNode(context=ros_context)
+    client_node = Node('param_client', context=ros_context)
+    client = AsyncParameterClient(client_node, 'pgmpc_node')
+    executor = make_executor(ros_context, threaded=False)
+    executor.add_node(node)
+    executor.add_node(client_node)
+    assert client.wait_for_services(timeout_sec=10.0)
+
+    def set_parameters(**values):
+        future = client.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done()
+        return future.result().results
+
+    try:
+        yield node, set_parameters
+    finally:
+        stop_executor(executor, [node, client_node])
+        client_node.destroy_node()
+        node.destroy_node()
+
+
+def test_tau_rho_change_at_runtime(pgmpc_with_client):
+    node, set_parameters = pgmpc_with_client
+    results = set_parameters(tau=840.0, rho=1.0)
+    assert all(r.successful for r in results)
+    assert (node.terminal.tau, node.terminal.rho) == (840.0, 1.0)
+    assert node.controller.terminal == node.terminal
+    assert node.controller.solver.terminal == node.terminal
+    assert node.get_parameter('tau').value == 840.0
+
+
+@pytest.mark.parametrize('change, reason', [
+    ({'tau': -1.0}, ''),                 # outside the declared range
+    ({'rho': 0.0}, 'rho'),               # in range, but rho must be > 0
+    ({'tau': float('nan')}, 'tau'),      # not finite
+    ({'tau': 'wide'}, 'type'),           # wrong type
+    ({'rho': 2}, 'type'),                # an integer is not a double
+    ({'horizon': 24}, 'read-only'),      # N is read-only
+])
+def test_invalid_runtime_change_is_rejected_and_changes_nothing(pgmpc_with_client, change,
+                                                                reason):
+    node, set_parameters = pgmpc_with_client
+    before = (node.terminal, node.controller.solver.terminal, node.ocp.N)
+    results = set_parameters(**change)
+    assert len(results) == 1 and not results[0].successful
+    assert results[0].reason and reason in results[0].reason
+    assert (node.terminal, node.controller.solver.terminal, node.ocp.N) == before
+    for name in change:
+        assert node.get_parameter(name).value == defaults(pgmpc_node.SPECS)[name]
+
+
+def test_yaml_holds_exactly_the_code_defaults():
+    config = yaml_parameters()
+    assert set(config) == set(NODES)
+    for name, (_, specs) in NODES.items():
+        assert config[name] == defaults(specs), name
+
+
+@pytest.mark.parametrize('name', sorted(NODES))
+def test_nodes_declare_the_yaml_values(ros_context, name):
+    cls, _ = NODES[name]
+    node = cls(context=ros_context)
+    try:
+        expected = yaml_parameters()[name]
+        declared = {p: node.get_parameter(p).value for p in expected}
+        assert {k: list(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v
+                for k, v in declared.items()} == expected
+        described = node.describe_parameters(list(expected))
+        assert all(d.description for d in described)
+        read_write = {d.name for d in described if not d.read_only}
+        assert read_write == ({'tau', 'rho'} if name == 'pgmpc_node' else set())
+    finally:
+        node.destroy_node()
+
+
+def test_params_file_is_applied(ros_isolated, tmp_path):
+    config = yaml_parameters()
+    config['pgmpc_node'].update(tau=840.0, controller='mpc')
+    path = tmp_path / 'params.yaml'
+    path.write_text(yaml.safe_dump({k: {'ros__parameters': v} for k, v in config.items()}))
+    context = Context()
+    rclpy.init(args=['--ros-args', '--params-file', str(path)], context=context)
+    try:
+        node = PgmpcNode(context=context)
+        assert node.terminal.tau == 840.0 and node.controller_name == 'mpc'
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('overrides, text', [
+    ({'controller': 'lqr'}, 'controller'),
+    ({'policy_source': 'remote'}, 'policy_source'),
+    ({'policy_class': 'no_such_module:Policy'}, 'no_such_module'),
+    ({'solver_backend': 'gurobi'}, 'gurobi'),
+    ({'eta2': 1.0, 'e_ref': 100.5}, 'e_ref'),
+])
+def test_bad_configuration_is_one_clear_error(ros_context, overrides, text):
+    with pytest.raises((NodeConfigError, rclpy.exceptions.ParameterException)) as info:
+        PgmpcNode(context=ros_context,
+                  parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
+    assert text in str(info.value)
+    assert len(str(info.value).splitlines()) == 1

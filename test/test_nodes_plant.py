@@ -1,0 +1,145 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The plant checks every command, applies grid-only instead of a bad one, and keeps lockstep.
+
+Each test has its own Context with DDS discovery OFF (fixture ``ros_context``).
+"""
+
+import math
+
+import numpy as np
+from pgmpc_ros import interface
+from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input
+from pgmpc_ros.core.price_profile import default_prices
+from pgmpc_ros.nodes import conversions as conv
+from pgmpc_ros.nodes import plant_sim_node, qos
+from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+
+DT = 1800.0
+GRID = grid_only_input(EnergyParams())
+PRICES = default_prices()
+
+
+def params(**values):
+    """Return ``Parameter`` overrides."""
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def expected_cost(inputs, x0):
+    """Return the plant's total for ``inputs`` from ``x0``, summed as the core sums it."""
+    ocp = energy_ocp()
+    x, costs = np.array(x0, float), []
+    for k, u in enumerate(inputs):
+        costs.append(float(ocp.l(x, u, PRICES[k:k + 1])))
+        x = ocp.f(x, u, PRICES[k:k + 1])
+    return float(np.array(costs).sum()), x
+
+
+def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
+    x0 = [10.0, 16800.0]
+    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
+        steps=6, x0=x0, command_timeout=30.0, wait_for_controller=False))
+    sender = Node('commander', context=ros_context)
+    pub = sender.create_publisher(JointState, interface.COMMAND, qos.COMMAND_QOS)
+    executor = make_executor(ros_context, threaded=False)
+    for node in (plant, sender):
+        executor.add_node(node)
+    valid = np.array([30.0, 0.0, 0.0, 5.0, 5.0])
+    commands = [
+        ('size', [40.0, 0.0, 0.0, 0.0]),
+        ('finite', [40.0, float('nan'), 0.0, 0.0, 0.0]),
+        ('bounds', [40.0, -5.0, 0.0, 0.0, 0.0]),     # demand met, u2 < 0
+        ('balance', [30.0, 0.0, 0.0, 0.0, 0.0]),
+        ('', valid),
+        ('state', [0.0, 0.0, 0.0, 40.0, 0.0]),   # draws more than the small battery holds
+    ]
+    try:
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0)
+        for k, (_, u) in enumerate(commands):
+            if k == 1:
+                # A command stamped for another step is ignored, not applied.
+                pub.publish(conv.command_msg(valid, conv.stamp_of_step(3, DT)))
+                spin_until(executor, lambda: plant.stale > 0, 10.0)
+                assert plant.k == 1
+            pub.publish(conv.command_msg(np.array(u), conv.stamp_of_step(k, DT)))
+            assert spin_until(executor, lambda: plant.k == k + 1, 10.0), f'step {k} stuck'
+    finally:
+        stop_executor(executor, [plant, sender])
+        sender.destroy_node()
+    run = plant.result()
+    assert plant.done and run.missed == 0 and run.stale == 1
+    assert run.rejected == {'size': 1, 'finite': 1, 'bounds': 1, 'balance': 1, 'state': 1}
+    applied = [valid if kind == '' else GRID for kind, _ in commands]
+    np.testing.assert_array_equal(run.inputs, np.array(applied))
+    total, x_end = expected_cost(applied, x0)
+    assert run.total_cost == total
+    np.testing.assert_array_equal(run.states[-1], x_end)
+    assert np.all(run.states >= 0.0)
+    plant.destroy_node()
+
+
+def test_lockstep_timeout_counts_missed_steps(ros_context):
+    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
+        steps=3, command_timeout=0.1, wait_for_controller=False))
+    executor = make_executor(ros_context, threaded=False)
+    executor.add_node(plant)
+    try:
+        assert spin_until(executor, lambda: plant.done, 10.0)
+    finally:
+        stop_executor(executor, [plant])
+    run = plant.result()
+    assert run.missed == 3
+    np.testing.assert_array_equal(run.inputs, np.tile(GRID, (3, 1)))
+    assert math.isclose(run.total_cost, 40.0 * float(np.sum(PRICES[:3])), rel_tol=1e-12)
+    plant.destroy_node()
+
+
+def test_plant_waits_for_a_controller_before_counting(ros_context):
+    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
+        steps=3, command_timeout=0.05))
+    executor = make_executor(ros_context, threaded=False)
+    executor.add_node(plant)
+    try:
+        spin_until(executor, lambda: False, 0.5)
+    finally:
+        stop_executor(executor, [plant])
+    assert plant.k == 0 and plant.missed == 0 and not plant.done
+    plant.destroy_node()
+
+
+def test_plant_main_exits_zero_with_total_cost_last(ros_isolated, capfd):
+    status = plant_sim_node.main(['plant_sim_node', '--ros-args', '-p', 'steps:=2',
+                                  '-p', 'command_timeout:=0.05',
+                                  '-p', 'wait_for_controller:=false'])
+    assert status == 0
+    lines = [ln for ln in capfd.readouterr().err.splitlines() if ln.strip()]
+    assert 'total_cost=' in lines[-1]
+    value = float(lines[-1].split('total_cost=')[1].split()[0])
+    assert value == float(np.array([40.0 * PRICES[0], 40.0 * PRICES[1]]).sum())
+
+
+def test_plant_main_bad_parameter_is_one_line_and_exit_2(ros_isolated, capfd, tmp_path):
+    for extra in (['-p', 'steps:=0'], ['-p', f'price_csv:={tmp_path / "missing.csv"}'],
+                  ['-p', 'x0:=[-1.0, 5.0]'], ['-p', 'steps:=5000']):
+        status = plant_sim_node.main(['plant_sim_node', '--ros-args'] + extra)
+        err = capfd.readouterr().err.strip().splitlines()
+        assert status == 2, extra
+        assert len(err) == 1 and err[0].startswith('plant_sim_node: error:'), err
