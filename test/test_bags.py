@@ -1,0 +1,362 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Bags: write/read round trip, recovery after a SIGKILL, comparison, the recorder node."""
+
+import os
+from pathlib import Path
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+from pgmpc_ros import bags, interface
+import pytest
+
+DT = 1800.0
+TS = bags.typestore()
+_T = TS.types['builtin_interfaces/msg/Time']
+_H = TS.types['std_msgs/msg/Header']
+
+
+def _stamp(k):
+    sec, nanosec = interface.stamp_of_step(k, DT)
+    return _T(sec=sec, nanosec=nanosec)
+
+
+def _joint(k, values, names=()):
+    return TS.types['sensor_msgs/msg/JointState'](
+        header=_H(stamp=_stamp(k), frame_id=''), name=list(names),
+        position=np.asarray(values, float), velocity=np.zeros(0), effort=np.zeros(0))
+
+
+def _plan(rows):
+    rows = np.asarray(rows, float)
+    dim = TS.types['std_msgs/msg/MultiArrayDimension']
+    layout = TS.types['std_msgs/msg/MultiArrayLayout'](
+        dim=[dim(label='rows', size=rows.shape[0], stride=rows.size),
+             dim(label='cols', size=rows.shape[1], stride=rows.shape[1])], data_offset=0)
+    return TS.types['std_msgs/msg/Float64MultiArray'](layout=layout, data=rows.ravel())
+
+
+def _diag(k, level):
+    status = TS.types['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=level, name='pgmpc', message='ok', hardware_id='',
+        values=[TS.types['diagnostic_msgs/msg/KeyValue'](key='solve_time_ms', value='3.5')])
+    return TS.types['diagnostic_msgs/msg/DiagnosticArray'](
+        header=_H(stamp=_stamp(k), frame_id=''), status=[status])
+
+
+def state_of(k):
+    """Return the synthetic state of step ``k``."""
+    return [100.0 + k, 2000.0 - 3.0 * k]
+
+
+def write_run(path, steps, storage='mcap', checkpoint=True, perturb=0.0, skip_cost=False):
+    """Write a synthetic run of ``steps`` steps with every topic of the interface."""
+    with bags.BagWriter(path, storage=storage, dt_s=DT, label='pgmpc') as writer:
+        for topic, msgtype in interface.TOPIC_TYPES.items():
+            writer.add_topic(topic, msgtype)
+        for k in range(steps):
+            t_ns = int(k * DT * 1e9)
+            writer.write_msg(interface.CLOCK, t_ns,
+                             TS.types['rosgraph_msgs/msg/Clock'](clock=_stamp(k)))
+            writer.write_msg(interface.STATE, t_ns, _joint(k, state_of(k), ['x1', 'x2']))
+            writer.write_msg(interface.PRICE_FORECAST, t_ns,
+                             _joint(k, 0.1 + 0.01 * np.arange(k, k + 5)))
+            writer.write_msg(interface.COMMAND, t_ns,
+                             _joint(k, [k + perturb, 0, 1, 2, 3], interface.INPUT_NAMES))
+            writer.write_msg(interface.X_F, t_ns, _joint(k, [50.0, 60.0], ['x1', 'x2']))
+            writer.write_msg(interface.PLAN, t_ns, _plan(np.full((4, 7), float(k))))
+            writer.write_msg(interface.DIAGNOSTICS, t_ns, _diag(k, k % 2))
+            if not skip_cost:
+                writer.write_msg(interface.PLANT_COST, t_ns,
+                                 TS.types['std_msgs/msg/Float64'](data=0.5 * k))
+            if checkpoint:
+                writer.checkpoint()
+    return Path(path)
+
+
+@pytest.mark.parametrize('storage', bags.STORAGES)
+def test_round_trip_per_topic_arrays(tmp_path, storage):
+    bag = write_run(tmp_path / 'bag', 6, storage=storage)
+    assert bags.is_complete(bag)
+    data = bags.read_topics(bag)
+    assert set(data) == set(interface.TOPIC_TYPES)
+    steps, x = data[interface.STATE]
+    assert steps.tolist() == list(range(6))
+    np.testing.assert_array_equal(x, [state_of(k) for k in range(6)])
+    assert data[interface.PLAN].values.shape == (6, 4, 7)
+    assert data[interface.PRICE_FORECAST].values.shape == (6, 5)
+    np.testing.assert_array_equal(data[interface.DIAGNOSTICS].values[:, 0], [0, 1] * 3)
+    np.testing.assert_allclose(data[interface.CLOCK].values[:, 0], np.arange(6) * DT)
+    assert data[interface.POLICY_QUERY].steps.size == 0
+    diag = bags.read_diagnostics(bag)
+    assert diag[3]['step'] == 3 and diag[3]['values'] == {'solve_time_ms': '3.5'}
+
+
+def test_read_run_gives_trajectories(tmp_path):
+    write_run(tmp_path / 'runs' / 'a', 5)
+    run = bags.read_run(tmp_path / 'runs' / 'a')
+    assert run.x.shape == (5, 2) and run.u.shape == (5, 5) and run.x_f.shape == (5, 2)
+    np.testing.assert_allclose(run.prices, 0.1 + 0.01 * np.arange(5))
+    assert run.total_cost == pytest.approx(2.0)
+    assert run.label == 'pgmpc' and run.dt_s == DT
+    np.testing.assert_array_equal(run.states, run.x)
+    runs = bags.read_runs(tmp_path / 'runs')
+    assert list(runs) == ['pgmpc']
+
+
+def test_compare_identical_and_within_tolerance(tmp_path):
+    a = write_run(tmp_path / 'a', 8)
+    b = write_run(tmp_path / 'b', 8, storage='sqlite3', perturb=1e-7)
+    report = bags.compare_bags(a, b, rtol=0.0, atol=1e-6)
+    assert report.ok, str(report)
+    assert len(report.lines) == len(interface.TOPIC_TYPES)
+
+
+def test_compare_reports_value_count_and_missing_topic(tmp_path):
+    a = write_run(tmp_path / 'a', 8)
+    b = write_run(tmp_path / 'b', 8, perturb=1e-3)
+    report = bags.compare_bags(a, b, rtol=0.0, atol=1e-6)
+    assert not report.ok
+    fails = [line for line in report.lines if line.startswith('FAIL')]
+    assert len(fails) == 1 and interface.COMMAND in fails[0] and 'step 0' in fails[0]
+    assert bags.compare_bags(a, b, atol={interface.COMMAND: 1e-2}).ok
+    c = write_run(tmp_path / 'c', 7)
+    assert 'FAIL /plant/state: 8 messages vs 7' in str(bags.compare_bags(a, c))
+    d = write_run(tmp_path / 'd', 8, skip_cost=True)
+    assert 'FAIL /plant/cost: 8 messages vs 0' in str(bags.compare_bags(a, d))
+    assert bags.compare_bags(a, d, ignore=[interface.PLANT_COST]).ok
+
+
+def test_writer_rejects_bad_input(tmp_path):
+    with pytest.raises(bags.BagError, match='storage must be one of'):
+        bags.BagWriter(tmp_path / 'x', storage='rosbag1')
+    write_run(tmp_path / 'y', 1)
+    with pytest.raises(bags.BagError, match='exists already'):
+        bags.BagWriter(tmp_path / 'y')
+    with pytest.raises(bags.BagError, match='not a bag directory'):
+        bags.read_topics(tmp_path / 'nothing')
+
+
+_KILLED_WRITER = textwrap.dedent("""
+    import sys, time
+    sys.path.insert(0, {test_dir!r})
+    import test_bags
+    from pgmpc_ros import bags, interface
+    orig = bags.BagWriter.checkpoint
+    count = [0]
+    def checkpoint(self):
+        orig(self)
+        count[0] += 1
+        if count[0] == {kill_at}:
+            print('checkpointed', flush=True)
+            time.sleep(60)
+    bags.BagWriter.checkpoint = checkpoint
+    test_bags.write_run({path!r}, 100, storage={storage!r})
+""")
+
+
+@pytest.mark.parametrize('storage', bags.STORAGES)
+def test_sigkilled_bag_is_readable_up_to_last_checkpoint(tmp_path, storage):
+    bag = tmp_path / 'killed'
+    code = _KILLED_WRITER.format(test_dir=str(Path(__file__).parent), kill_at=37,
+                                 path=str(bag), storage=storage)
+    proc = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'checkpointed'
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    assert not bags.is_complete(bag)
+    data = bags.read_topics(bag)
+    for topic in interface.TOPIC_TYPES:
+        if topic != interface.POLICY_QUERY and topic != interface.POLICY_ANSWER:
+            assert data[topic].steps.tolist() == list(range(37)), topic
+    fixed = bags.recover_bag(bag, tmp_path / 'recovered')
+    assert bags.is_complete(fixed)
+    reference = write_run(tmp_path / 'reference', 37)
+    assert bags.compare_bags(reference, fixed).ok
+
+
+def test_cut_mcap_file_yields_a_prefix(tmp_path):
+    bag = write_run(tmp_path / 'full', 12)
+    data = (bag / 'full.mcap').read_bytes()
+    seen = []
+    for cut in np.linspace(20, len(data), 25).astype(int):
+        part = tmp_path / f'cut{cut}'
+        part.mkdir()
+        shutil.copy(bag / bags.SIDECAR, part)
+        (part / 'cut.mcap').write_bytes(data[:cut])
+        steps = bags.read_topics(part).get(interface.STATE, bags.TopicSeries([], []))[0]
+        assert list(steps) == list(range(len(steps)))
+        seen.append(len(steps))
+    assert seen == sorted(seen) and seen[-1] == 12
+
+
+def test_compacted_golden_style_copy_is_smaller(tmp_path):
+    bag = write_run(tmp_path / 'full', 40)
+    small = bags.recover_bag(bag, tmp_path / 'small', compress=True)
+    assert bags.compare_bags(bag, small).ok
+    size = sum(f.stat().st_size for f in small.iterdir())
+    assert size < sum(f.stat().st_size for f in bag.iterdir()) / 2
+
+
+def test_clock_marks_place_unstamped_messages_by_publication_time():
+    marks = bags.ClockMarks()
+    assert marks.add(5, 'before any clock') == []
+    assert marks.add_mark(10, 0) == [(0, 'before any clock')]
+    assert marks.add(15, 'plan 0') == []          # held: the next tick may still arrive
+    # the tick of step 1 (published at 20) is delivered after a message published at 25
+    assert marks.add(25, 'plan 1') == []
+    assert marks.add_mark(20, 1800) == [(0, 'plan 0')]
+    assert marks.add_mark(30, 3600) == [(1800, 'plan 1')]
+    assert marks.add(29, 'late plan 1') == [(1800, 'late plan 1')]
+    assert marks.add(31, 'plan 2') == [] and marks.held == 1
+    assert marks.release() == [(3600, 'plan 2')]
+    assert bags.ClockMarks().add(1, 'x') == [] and bags.ClockMarks().release() == []
+    # sim time never goes back: a mark with an older stamp published later does not count
+    marks = bags.ClockMarks()
+    marks.add_mark(10, 3600)
+    marks.add_mark(20, 1800)
+    assert marks.add(25, 'cost') == [] and marks.release() == [(3600, 'cost')]
+    # a mark inserted out of order updates the marks published after it
+    marks.add_mark(5, 7200)
+    assert marks.sim_ns_at(12) == 7200 and marks.sim_ns_at(6) == 7200
+
+
+# --- the recorder node ------------------------------------------------------------------
+
+def _spin_until(executor, predicate, timeout=10.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not predicate():
+        executor.spin_once(timeout_sec=0.05)
+    return predicate()
+
+
+def _publish_steps(node, executor, pubs, steps, clock_msg, joint_msg, float_msg):
+    for k in steps:
+        sec, nanosec = interface.stamp_of_step(k, DT)
+        clock = clock_msg()
+        clock.clock.sec, clock.clock.nanosec = sec, nanosec
+        pubs['clock'].publish(clock)
+        executor.spin_once(timeout_sec=0.01)
+        state = joint_msg(name=['x1', 'x2'], position=state_of(k))
+        state.header.stamp.sec, state.header.stamp.nanosec = sec, nanosec
+        pubs['state'].publish(state)
+        pubs['cost'].publish(float_msg(data=0.5 * k))
+        executor.spin_once(timeout_sec=0.01)
+
+
+def test_recorder_node_in_process(ros_context, tmp_path):
+    from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
+    from pgmpc_ros.nodes import qos
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    recorder = BagRecorderNode(tmp_path / 'rec', topics=[interface.CLOCK, interface.STATE,
+                                                         interface.PLANT_COST],
+                               context=ros_context)
+    source = Node('source', context=ros_context)
+    pubs = {'clock': source.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS),
+            'state': source.create_publisher(JointState, interface.STATE, qos.STATE_QOS),
+            'cost': source.create_publisher(Float64, interface.PLANT_COST, qos.COST_QOS)}
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(recorder)
+    executor.add_node(source)
+    try:
+        assert _spin_until(executor, lambda: all(
+            p.get_subscription_count() for p in pubs.values()))
+        _publish_steps(source, executor, pubs, range(10), Clock, JointState, Float64)
+        assert _spin_until(executor, lambda: recorder.counts[interface.PLANT_COST] == 10)
+    finally:
+        executor.shutdown()
+        recorder.destroy_node()
+        source.destroy_node()
+    data = bags.read_topics(tmp_path / 'rec')
+    assert data[interface.STATE].steps.tolist() == list(range(10))
+    np.testing.assert_array_equal(data[interface.STATE].values,
+                                  [state_of(k) for k in range(10)])
+    # the unstamped cost is logged at the step of the latest /clock
+    assert data[interface.PLANT_COST].steps.tolist() == list(range(10))
+    assert bags.is_complete(tmp_path / 'rec')
+
+
+def _start_recorder(env, bag, *extra):
+    return subprocess.Popen(
+        [sys.executable, '-m', 'pgmpc_ros.nodes.bag_recorder_node', '--ros-args',
+         '-p', f'bag_dir:={bag}', '-p', 'flush_period:=0.2', *extra],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.mark.parametrize('storage, sig', [('mcap', signal.SIGKILL),
+                                          ('sqlite3', signal.SIGKILL),
+                                          ('mcap', signal.SIGINT),
+                                          ('sqlite3', signal.SIGTERM)])
+def test_recorder_process_killed_or_stopped(ros_domain, tmp_path, storage, sig):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from pgmpc_ros.nodes import qos
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    bag = tmp_path / 'bag'
+    proc = _start_recorder(ros_domain, bag, '-p', f'storage:={storage}')
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = Node('source', context=context)
+        pubs = {'clock': node.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS),
+                'state': node.create_publisher(JointState, interface.STATE, qos.STATE_QOS),
+                'cost': node.create_publisher(Float64, interface.PLANT_COST, qos.COST_QOS)}
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        assert _spin_until(executor, lambda: all(
+            p.get_subscription_count() for p in pubs.values()), timeout=30.0), \
+            'the recorder process did not subscribe'
+        _spin_until(executor, lambda: False, timeout=1.0)  # let the recorder match us too
+        _publish_steps(node, executor, pubs, range(20), Clock, JointState, Float64)
+        _spin_until(executor, lambda: False, timeout=1.0)  # > flush_period
+        proc.send_signal(sig)
+        assert proc.wait(timeout=20) == (-signal.SIGKILL if sig == signal.SIGKILL else 0)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate(timeout=10)
+        rclpy.try_shutdown(context=context)
+    assert bags.is_complete(bag) == (sig != signal.SIGKILL)
+    data = bags.read_topics(bag)
+    assert data[interface.STATE].steps.tolist() == list(range(20))
+    assert data[interface.PLANT_COST].steps.tolist() == list(range(20))
+    np.testing.assert_allclose(data[interface.PLANT_COST].values[:, 0], 0.5 * np.arange(20))
+
+
+def test_recorder_bad_parameter_is_one_line_exit_2(tmp_path):
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='OFF')
+    for extra in (['-p', 'storage:=rosbag1'], ['-p', 'dt:=1']):
+        proc = _start_recorder(env, tmp_path / 'b', *extra)
+        out, _ = proc.communicate(timeout=30)
+        assert proc.returncode == 2, out
+        assert out.strip().startswith('bag_recorder_node: ') and 'Traceback' not in out
+    assert not (tmp_path / 'b').exists()

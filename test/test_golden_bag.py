@@ -1,0 +1,124 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Golden-bag regression: a 96-step ROS closed loop compared topic by topic with a stored bag.
+
+The run is ``pgmpc_demo``'s closed loop (plant, policy and pgmpc nodes and the recorder in
+one process, default scenario, first 96 steps). Regenerate the golden bag, only when a
+change of behaviour is intended, with::
+
+    python -m pytest test/test_golden_bag.py --regen-golden
+    # or: PGMPC_REGEN_GOLDEN=1 python -m pytest test/test_golden_bag.py
+"""
+
+from pathlib import Path
+import shutil
+
+import numpy as np
+from pgmpc_ros import bags, interface
+import pytest
+
+GOLDEN = Path(__file__).parent / 'golden' / 'demo_pgmpc_96'
+STEPS = 96
+REGEN = 'python -m pytest test/test_golden_bag.py --regen-golden'
+
+#: Topics kept in the golden bag (the plan, 49 x 7 numbers a step, would make it ~200 KB).
+GOLDEN_TOPICS = (
+    interface.CLOCK, interface.STATE, interface.PRICE_FORECAST, interface.COMMAND,
+    interface.X_F, interface.DIAGNOSTICS, interface.PLANT_COST,
+)
+
+#: Tolerances per topic: the solver's optimum is reproducible to ~1e-8 (kWh, kW, EUR).
+RTOL = 1e-6
+ATOL = {interface.CLOCK: 0.0, interface.DIAGNOSTICS: 0.0, interface.PRICE_FORECAST: 1e-12,
+        interface.STATE: 1e-5, interface.COMMAND: 1e-5, interface.X_F: 1e-5,
+        interface.PLANT_COST: 1e-6}
+
+
+@pytest.fixture(scope='module')
+def demo_bag(tmp_path_factory):
+    """Run the demo's closed loop for 96 steps with the recorder; return (result, bag)."""
+    from pgmpc_ros.cli.demo import run_demo
+    from pgmpc_ros.core.price_profile import DEFAULT_X0, default_prices
+    from pgmpc_ros.core.scenario import Scenario
+
+    bag = tmp_path_factory.mktemp('golden') / 'run'
+    scenario = Scenario(prices=default_prices(), x0=DEFAULT_X0, steps=STEPS)
+    result = run_demo(scenario, bag_dir=bag, discovery='OFF')
+    return result, bag, scenario
+
+
+def _fallback_levels(bag):
+    return [d['values'].get('fallback_level') for d in bags.read_diagnostics(bag)]
+
+
+def test_run_bag_holds_every_step(demo_bag):
+    from pgmpc_ros.core.runs import run as core_run
+
+    result, bag, scenario = demo_bag
+    assert bags.is_complete(bag)
+    data = bags.read_topics(bag)
+    for topic in (interface.COMMAND, interface.X_F, interface.PLAN, interface.PLANT_COST,
+                  interface.PRICE_FORECAST, interface.DIAGNOSTICS):
+        assert data[topic].steps.tolist() == list(range(STEPS)), topic
+    assert data[interface.STATE].steps.tolist() == list(range(STEPS + 1))
+    run = bags.read_run(bag)
+    np.testing.assert_allclose(run.x, result['states'], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(run.u, result['inputs'], rtol=0, atol=1e-9)
+    assert run.total_cost == pytest.approx(result['cost'], rel=1e-12)
+    assert run.label == 'pgmpc'
+    assert run.total_cost == pytest.approx(core_run('pgmpc', scenario).total_cost, rel=1e-6)
+
+
+def test_matches_golden_bag(demo_bag, regen_golden, tmp_path):
+    _, bag, _ = demo_bag
+    if regen_golden:
+        if GOLDEN.exists():
+            shutil.rmtree(GOLDEN)
+        GOLDEN.parent.mkdir(parents=True, exist_ok=True)
+        bags.copy_bag(bag, GOLDEN, topics=GOLDEN_TOPICS, compress=True)
+        size = sum(f.stat().st_size for f in GOLDEN.iterdir())
+        pytest.skip(f'regenerated {GOLDEN} ({size} bytes); review and commit it')
+    assert bags.is_complete(GOLDEN), f'no golden bag at {GOLDEN}: run {REGEN}'
+    report = bags.compare_bags(GOLDEN, bag, rtol=RTOL, atol=ATOL, topics=GOLDEN_TOPICS)
+    assert report.ok, (f'the run differs from the golden bag (golden first):\n{report}\n'
+                       f'if the change is intended: {REGEN}')
+    assert _fallback_levels(bag) == _fallback_levels(GOLDEN)
+    assert bags.read_run(bag).total_cost == pytest.approx(
+        bags.read_run(GOLDEN).total_cost, rel=1e-6)
+
+
+def test_golden_bag_is_small_and_detects_a_change(tmp_path):
+    assert bags.is_complete(GOLDEN), f'no golden bag at {GOLDEN}: run {REGEN}'
+    assert sum(f.stat().st_size for f in GOLDEN.iterdir()) < 100_000
+    # a copy with one command perturbed by 1e-3 kW must fail the comparison
+    ts = bags.typestore()
+    changed = tmp_path / 'changed'
+    with bags.BagWriter(changed, dt_s=bags.bag_dt_s(GOLDEN)) as writer:
+        for topic, msgtype in bags.bag_topics(GOLDEN).items():
+            writer.add_topic(topic, msgtype)
+        done = False
+        for msg in bags.read_messages(GOLDEN):
+            data = msg.data
+            if msg.topic == interface.COMMAND and not done:
+                cmd = ts.deserialize_cdr(msg.data, msg.msgtype)
+                cmd.position = cmd.position + np.eye(1, cmd.position.size)[0] * 1e-3
+                data = ts.serialize_cdr(cmd, msg.msgtype)
+                done = True
+            writer.write_raw(msg.topic, msg.t_ns, data)
+    report = bags.compare_bags(GOLDEN, changed, rtol=RTOL, atol=ATOL)
+    assert not report.ok
+    assert [line.split(':')[0] for line in report.lines if line.startswith('FAIL')] == [
+        f'FAIL {interface.COMMAND}']

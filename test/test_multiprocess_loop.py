@@ -1,0 +1,117 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The three nodes (and the recorder) as separate OS processes over DDS on loopback.
+
+plant_sim_node, policy_node (``mode: guide``), pgmpc_node (``policy_source: topic``) and
+bag_recorder_node run as four processes with ``--params-file config/pgmpc.yaml``, a unique
+``ROS_DOMAIN_ID`` and localhost-only discovery, and complete a 48-step lockstep loop. The
+plant's total equals the core closed loop's on the same scenario within 1e-6 relative.
+"""
+
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+from pgmpc_ros import bags, interface
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / 'config' / 'pgmpc.yaml'
+STEPS = 48
+
+pytestmark = pytest.mark.slow
+
+
+def _node(module, env, *params):
+    args = [sys.executable, '-m', f'pgmpc_ros.nodes.{module}', '--ros-args',
+            '--params-file', str(CONFIG)]
+    for name, value in params:
+        args += ['-p', f'{name}:={value}']
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+def _stop(proc, timeout=20.0):
+    """SIGINT a process, wait for it; return (exit status, output)."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate(timeout=10)
+    return proc.returncode, out
+
+
+def test_three_processes_complete_48_steps(ros_domain, tmp_path):
+    from pgmpc_ros.core.runs import run
+    from pgmpc_ros.core.scenario import default_scenario, write_prices
+
+    scenario = default_scenario(STEPS)
+    prices = tmp_path / 'prices.csv'
+    write_prices(prices, scenario.prices)
+    x0 = '[' + ', '.join(repr(float(v)) for v in scenario.x0) + ']'
+    bag = tmp_path / 'loop_bag'
+    terminal = [('tau', repr(float(scenario.terminal.tau))),
+                ('rho', repr(float(scenario.terminal.rho)))]
+    procs = {
+        'bag_recorder_node': _node('bag_recorder_node', ros_domain, ('bag_dir', bag),
+                                   ('label', 'pgmpc')),
+        'policy_node': _node('policy_node', ros_domain, ('mode', 'guide'),
+                             ('use_sim_time', 'true')),
+        'pgmpc_node': _node('pgmpc_node', ros_domain, ('policy_source', 'topic'),
+                            ('use_sim_time', 'true'), ('horizon', scenario.N), *terminal),
+    }
+    time.sleep(2.0)  # let the others start; the plant waits for the controller anyway
+    plant = _node('plant_sim_node', ros_domain, ('steps', STEPS), ('x0', x0),
+                  ('price_csv', prices),
+                  ('horizon', scenario.N + 1), ('command_timeout', 30.0))
+    try:
+        out, _ = plant.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        plant.kill()
+        out, _ = plant.communicate(timeout=10)
+        logs = {name: _stop(p)[1] for name, p in procs.items()}
+        pytest.fail(f'the loop did not finish in 240 s; plant:\n{out}\n'
+                    + '\n'.join(f'--- {n}:\n{text}' for n, text in logs.items()))
+    finally:
+        time.sleep(0.5)  # the recorder takes the last messages
+        results = {name: _stop(p) for name, p in procs.items()}
+    assert plant.returncode == 0, f'plant_sim_node exited {plant.returncode}:\n{out}'
+    last = [line for line in out.splitlines() if line.strip()][-1]
+    match = re.search(r'total_cost=([-+0-9.eE]+|nan|inf)', last)
+    assert match, f'the last log line has no total_cost=: {last!r}'
+    assert 'missed=0' in last, last
+    for name, (status, text) in results.items():
+        assert status == 0, f'{name} exited {status}:\n{text}'
+    ros_total = float(match.group(1))
+    core_total = run('pgmpc', scenario).total_cost
+    assert ros_total == pytest.approx(core_total, rel=1e-6)
+
+    # the recorder process saw the whole loop, each message at its step
+    data = bags.read_topics(bag)
+    assert data[interface.COMMAND].steps.tolist() == list(range(STEPS))
+    assert data[interface.STATE].steps.tolist() == list(range(STEPS + 1))
+    assert len(data[interface.POLICY_QUERY].steps) >= STEPS
+    answers, queries = data[interface.POLICY_ANSWER], data[interface.POLICY_QUERY]
+    assert answers.steps.tolist() == queries.steps.tolist()
+    run_bag = bags.read_run(bag)
+    assert run_bag.total_cost == pytest.approx(ros_total, rel=1e-12)
+    assert np.all(np.diff(run_bag.cost_steps) == 1)
