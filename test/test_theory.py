@@ -1,0 +1,272 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The paper's closed-loop guarantees (section III) checked on closed-loop runs.
+
+With ``gamma = 0.97`` and ``d = 0`` (``tau = 0``; or ``rho`` above the sampled ``L`` with a
+margin; or ``rho`` at the rule policy's analytic bound on ``L``) the cost-decrease
+inequality must hold at every step and the transient bound for every ``T``, within
+``CHECK_RTOL`` (1e-6) of the run's cost scale. Negative controls show the checks can fail.
+"""
+
+import functools
+
+from hypothesis import given, HealthCheck, settings, strategies as st
+import numpy as np
+from pgmpc_ros.core import theory
+from pgmpc_ros.core.energy import energy_ocp, EnergyParams, RulePolicy
+from pgmpc_ros.core.pgmpc import PolicyGuidedMPC, predict, x_f0, x_f_update
+from pgmpc_ros.core.policy import phi_pi
+from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
+from pgmpc_ros.core.problem import TerminalIngredients
+from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
+from pgmpc_ros.solvers.factory import make_solver
+import pytest
+
+GAMMA = 0.97
+N = 24
+STEPS = 80
+TAU = 1680.0
+PARAMS = EnergyParams()
+POLICY = RulePolicy(PARAMS)
+OCP = energy_ocp(PARAMS, N=N, gamma=GAMMA)
+W = default_prices().reshape(-1, 1)
+X0 = np.array(DEFAULT_X0)
+END = theory.tail_end(W.shape[0], STEPS, N, GAMMA)
+
+
+def run_checks(ocp, terminal, w, x0, steps, d_claim, controller_cls=PolicyGuidedMPC,
+               solver=None, backend='cvxpy'):
+    """Run ``controller_cls`` in closed loop and return (trace, cost decrease, transient)."""
+    if solver is None:
+        solver = make_solver(ocp, terminal, backend)
+    else:
+        solver.set_terminal(terminal)
+    controller = controller_cls(ocp, POLICY, solver, terminal)
+    trace = theory.trace_pgmpc(controller, x0, w, steps)
+    end = theory.tail_end(w.shape[0], steps, ocp.N, ocp.gamma)
+    decrease = theory.check_cost_decrease(ocp, POLICY, terminal, trace, w, d_claim, end)
+    transient = theory.check_transient_bound(ocp, POLICY, x0, trace.stage_costs, w,
+                                             d_claim, end, Vbar=decrease.Vbar)
+    return trace, decrease, transient
+
+
+@pytest.fixture(scope='module')
+def estimate():
+    """Sample ``L`` over the steps the run's centres belong to (seeded)."""
+    return theory.lipschitz_estimate(OCP, POLICY, W, n_pairs=150, seed=3, margin=0.5,
+                                     k_max=STEPS + N, end=END)
+
+
+def test_truncation_length_makes_the_tail_negligible():
+    K = theory.truncation_length(GAMMA)
+    assert GAMMA ** K <= theory.TRUNCATION_RTOL * (1 - GAMMA) < GAMMA ** (K - 1)
+    assert theory.truncation_length(1.0) is None
+    assert END == min(W.shape[0], STEPS + N + K)
+    # Cutting the rollout K steps later changes J_pi by at most rtol * max stage cost.
+    short = theory.J_pi_at(OCP, POLICY, X0, W, 0, K)
+    longer = theory.J_pi_at(OCP, POLICY, X0, W, 0, W.shape[0])
+    max_stage = 90.0 * float(W.max())
+    assert 0.0 <= longer - short <= theory.TRUNCATION_RTOL * max_stage
+
+
+@pytest.mark.parametrize('backend', ['cvxpy', 'production', 'casadi'])
+def test_solver_objective_is_V_N(backend):
+    # cvxpy minimises gamma^N rho t with t >= |x(N) - x_f|: t must be tight at the optimum.
+    terminal = TerminalIngredients(TAU, 1.5)
+    solver = make_solver(OCP, terminal, backend)
+    x_f = x_f0(OCP, POLICY, X0, W[:N])
+    objective = theory.V_N0(solver, X0, x_f, W[:N])
+    plan = solver.solve(X0, W[:N], x_f)
+    assert plan.ok
+    assert objective == pytest.approx(
+        theory.V_N(OCP, terminal, X0, x_f, plan.u, W[:N]), rel=1e-7, abs=1e-6)
+    assert np.linalg.norm(plan.x[N] - x_f) <= TAU + 1e-6  # the optimum is in U_N(x, x_f)
+
+
+def test_shifted_cost_starts_below_J_pi():
+    terminal = TerminalIngredients(TAU, 1.5)
+    solver = CvxpySolver(OCP, terminal)
+    x_f = x_f0(OCP, POLICY, X0, W[:N])
+    objective = theory.V_N0(solver, X0, x_f, W[:N])
+    # The policy's own inputs reach x_f exactly: V_N of them plus gamma^N J_pi(x_f) is
+    # J_pi(x0) (the Bellman equation unrolled), and the optimum can only be lower.
+    _, inputs = phi_pi(OCP, POLICY, X0, W[:N])
+    J0 = theory.J_pi_at(OCP, POLICY, X0, W, 0, END)
+    V_policy = theory.V_N(OCP, terminal, X0, x_f, inputs, W[:N])
+    assert V_policy + GAMMA ** N * theory.J_pi_at(OCP, POLICY, x_f, W, N, END) == \
+        pytest.approx(J0, rel=1e-12)
+    vbar = theory.Vbar_N0(OCP, POLICY, objective, x_f, W, 0, END)
+    assert vbar <= J0 + 1e-6 * J0
+    assert vbar < 0.99 * J0  # the optimisation finds something cheaper than the policy
+
+
+def test_d_zero_for_tau_zero_or_rho_above_L_positive_otherwise(estimate):
+    L = estimate.L
+    assert L == pytest.approx(1.5 * estimate.L_sampled)
+    assert theory.policy_approximation_error(estimate, TerminalIngredients(0.0, 0.1)) == 0.0
+    assert theory.policy_approximation_error(estimate, TerminalIngredients(TAU, L)) == 0.0
+    assert theory.policy_approximation_error(estimate,
+                                             TerminalIngredients(TAU, 2 * L)) == 0.0
+    low = TerminalIngredients(TAU, 0.5 * L)
+    assert theory.policy_approximation_error(estimate, low) == pytest.approx(0.5 * L * TAU)
+    assert theory.policy_approximation_error(2.0, TerminalIngredients(10.0, 1.5)) == 5.0
+
+
+def test_sampled_L_is_below_the_analytic_bound_and_reproducible(estimate):
+    bound = theory.rule_policy_lipschitz_bound(PARAMS, W[:END, 0], GAMMA, STEPS + N)
+    assert 0.5 < estimate.L_sampled <= bound + 1e-9
+    pair = (estimate.worst_x1, estimate.worst_x2)
+    slope = abs(theory.J_pi_at(OCP, POLICY, pair[0], W, estimate.worst_step, END)
+                - theory.J_pi_at(OCP, POLICY, pair[1], W, estimate.worst_step, END)) \
+        / np.linalg.norm(pair[0] - pair[1])
+    assert slope == pytest.approx(estimate.L_sampled)
+    # Seeded: the same seed gives the same estimate.
+    small = [theory.lipschitz_estimate(OCP, POLICY, W, n_pairs=20, seed=5, k_max=30,
+                                       end=400, refine=False) for _ in range(2)]
+    assert (small[0].L_sampled, small[0].worst_step) == \
+        (small[1].L_sampled, small[1].worst_step)
+    np.testing.assert_array_equal(small[0].worst_x1, small[1].worst_x1)
+    # The analytic bound is attained up to the discount: from an empty large battery at a
+    # step with price >= p_bar both states of a pair discharge to 0 at once.
+    k = int(np.argmax(W[:END - 1, 0]))
+    assert W[k, 0] >= PARAMS.p_bar
+    a, b = np.array([0.0, 10.0]), np.array([0.0, 20.0])
+    slope = abs(theory.J_pi_at(OCP, POLICY, a, W, k, END)
+                - theory.J_pi_at(OCP, POLICY, b, W, k, END)) / 10.0
+    assert slope == pytest.approx(PARAMS.eta2 * W[k, 0], rel=1e-9)
+    assert slope <= theory.rule_policy_lipschitz_bound(PARAMS, W[:END, 0], GAMMA) + 1e-9
+
+
+@pytest.mark.parametrize('setting, backend', [
+    ('tau0', 'cvxpy'), ('rho_above_sampled_L', 'cvxpy'),
+    ('tau0', 'production'), ('rho_above_sampled_L', 'production'), ('tau0', 'casadi')])
+def test_guarantees_hold_at_every_step_on_the_energy_example(setting, backend, estimate):
+    if setting == 'tau0':
+        terminal = TerminalIngredients(0.0, 1.5)
+    else:
+        terminal = TerminalIngredients(TAU, estimate.L)
+    d_claim = theory.policy_approximation_error(estimate, terminal)
+    assert d_claim == 0.0
+    trace, decrease, transient = run_checks(OCP, terminal, W, X0, STEPS, d_claim,
+                                            backend=backend)
+    assert np.all(trace.levels == 0)
+    assert decrease.margins.shape == (STEPS - 1,)
+    assert decrease.min_margin >= -theory.CHECK_RTOL * decrease.scale
+    assert np.max(decrease.objective_gap) <= theory.CHECK_RTOL * decrease.scale
+    assert decrease.holds()
+    assert transient.margins.shape == (STEPS,)
+    assert transient.tail_margins.shape == (STEPS - 1,)
+    assert transient.min_margin >= -theory.CHECK_RTOL * transient.scale
+    assert transient.min_tail_margin >= -theory.CHECK_RTOL * transient.scale
+    assert transient.holds()
+    if setting == 'rho_above_sampled_L':
+        # Not vacuous: the plans do use the region (they end away from the centre).
+        ends = [predict(OCP, trace.states[k], trace.plan_u[k], W[k:k + N])[N]
+                for k in range(STEPS)]
+        gaps = [np.linalg.norm(e - c) for e, c in zip(ends, trace.centres[:STEPS])]
+        assert max(gaps) > 1.0
+
+
+class OffByOneCentre(PolicyGuidedMPC):
+    """A bug on purpose: ``x_f+ = f(x0(N), pi(x0(N)))`` with the price of step k+N-1."""
+
+    def step(self, x, w):
+        decision = super().step(x, w)
+        x0_N = decision.plan_x[self.ocp.N]
+        self.x_f = x_f_update(self.ocp, self.policy, x0_N, w[self.ocp.N - 1])
+        return decision
+
+
+def test_checker_catches_a_wrong_centre_update():
+    # A daily price cycle through p_bar, so that the policy's decision at step k+N-1 and at
+    # step k+N differ now and then (a fixed profile: independent of the default's tuning).
+    k = np.arange(STEPS + N + theory.truncation_length(GAMMA))
+    w = (PARAMS.p_bar + 0.8 * np.sin(2 * np.pi * k / 48)).reshape(-1, 1)
+    terminal = TerminalIngredients(0.0, 1.5)
+    _, right, _ = run_checks(OCP, terminal, w, X0, STEPS, 0.0)
+    assert right.holds()
+    _, wrong, _ = run_checks(OCP, terminal, w, X0, STEPS, 0.0, OffByOneCentre)
+    assert np.all(wrong.solved)
+    assert not wrong.holds()
+    assert wrong.min_margin < -100 * theory.CHECK_RTOL * wrong.scale
+
+
+def test_checker_catches_a_controller_worse_than_the_policy():
+    # Always charge the large battery at the top rate and buy the demand: never cheaper
+    # than the policy, so the transient bound must fail once the extra cost adds up.
+    u = np.array([PARAMS.e_ref, 0.0, PARAMS.u_max, 0.0, 0.0])
+    costs = [float(OCP.l(X0, u, W[k])) for k in range(STEPS)]
+    transient = theory.check_transient_bound(OCP, POLICY, X0, costs, W, 0.0, END)
+    assert not transient.holds()
+    assert transient.margins[0] > 0.0 > transient.margins[-1]
+    # A generous enough d claim restores the bound: the checks use d as the paper does.
+    generous = theory.check_transient_bound(OCP, POLICY, X0, costs, W, 1e4, END)
+    assert generous.holds()
+
+
+# --- property-based: random price profiles and initial states --------------------------
+
+H_STEPS, H_N = 40, 12
+H_OCP = energy_ocp(PARAMS, N=H_N, gamma=GAMMA)
+H_ROWS = H_STEPS + H_N + theory.truncation_length(GAMMA)
+
+
+@functools.lru_cache(maxsize=None)
+def h_solver(tau):
+    """One production solver per region radius, reused (only parameter values change)."""
+    return make_solver(H_OCP, TerminalIngredients(tau, 1.0), 'production')
+
+
+stretches = st.lists(
+    st.tuples(st.integers(3, 30), st.floats(0.0, 1.99), st.integers(3, 30),
+              st.floats(2.0, 5.0)),
+    min_size=1, max_size=4)
+
+
+def build_profile(pattern, noise_seed):
+    """Alternate cheap and expensive stretches, repeat, add seeded noise (clipped >= 0)."""
+    cycle = np.concatenate([np.r_[np.full(n1, p1), np.full(n2, p2)]
+                            for n1, p1, n2, p2 in pattern])
+    prices = np.resize(cycle, H_ROWS)
+    prices = prices + 0.05 * np.random.default_rng(noise_seed).standard_normal(H_ROWS)
+    return np.maximum(prices, 0.0).reshape(-1, 1)
+
+
+@settings(max_examples=25, deadline=30000, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(pattern=stretches, noise_seed=st.integers(0, 2 ** 16),
+       x1=st.floats(0.0, PARAMS.x1_max), x2=st.floats(0.0, PARAMS.x2_max),
+       use_region=st.booleans())
+def test_guarantees_hold_for_random_prices_and_initial_states(
+        pattern, noise_seed, x1, x2, use_region):
+    w = build_profile(pattern, noise_seed)
+    x0 = np.array([x1, x2])
+    if use_region:
+        # rho at the rule policy's analytic bound on L: d = 0 is guaranteed.
+        end = theory.tail_end(w.shape[0], H_STEPS, H_N, GAMMA)
+        rho = max(1e-3, theory.rule_policy_lipschitz_bound(PARAMS, w[:end, 0], GAMMA,
+                                                           H_STEPS + H_N))
+        terminal = TerminalIngredients(TAU, rho)
+    else:
+        terminal = TerminalIngredients(0.0, 1.0)
+    assert theory.policy_approximation_error(terminal.rho, terminal) == 0.0
+    trace, decrease, transient = run_checks(H_OCP, terminal, w, x0, H_STEPS, 0.0,
+                                            solver=h_solver(terminal.tau))
+    assert np.all(trace.levels == 0)
+    assert decrease.min_margin >= -theory.CHECK_RTOL * decrease.scale, decrease.margins
+    assert decrease.holds()
+    assert transient.min_margin >= -theory.CHECK_RTOL * transient.scale
+    assert transient.min_tail_margin >= -theory.CHECK_RTOL * transient.scale
