@@ -49,6 +49,8 @@ pgmpc_node:
     rho: 1.5                  # runtime: > 0
     control_period: 1800.0
     trigger: pair             # pair | timer
+    max_state_age: 3600.0     # ROS-time seconds a state stamp may lag (or lead) now
+    forecast_timeout: 0.0     # wall s a state waits for its forecast; 0 = wait
 
 policy_node:
   ros__parameters:

@@ -30,7 +30,10 @@ import pytest
 PARAMS = EnergyParams()
 OCP = energy_ocp(PARAMS, N=4)
 #: A short episode that starts nearly empty, so the batteries hit their lower bound.
-LOW = default_scenario(steps=48).replace(x0=np.array([100.0, 300.0]))
+# A nearly empty plant on expensive days (day 3 on of the default profile), when the
+# controllers discharge the batteries to the bottom.
+_DEFAULT = default_scenario(steps=48)
+LOW = _DEFAULT.replace(prices=_DEFAULT.prices[3 * 48:], x0=np.array([100.0, 300.0]))
 
 
 def test_the_nominal_plant_is_the_model():

@@ -35,6 +35,7 @@ import numpy as np
 from pgmpc_ros.core.policy import phi_pi, Policy
 from pgmpc_ros.core.problem import (EconomicOCP, input_violation, snap_input,
                                     state_violation, TerminalIngredients)
+from pgmpc_ros.core.safety import repair_input
 from pgmpc_ros.core.terminal import terminal_distance
 from pgmpc_ros.solvers.base import HorizonSolver, Plan
 
@@ -339,7 +340,7 @@ class PolicyGuidedMPC:
                 or self.candidate.shape != u_plan.shape
                 or not np.all(np.isfinite(self.candidate))):
             self._forget()
-        return Decision(u=snap_input(self.ocp, u_plan[0]), level=level, status=status,
+        return Decision(u=applied_input(self.ocp, u_plan[0]), level=level, status=status,
                         solve_s=solve_s, plan_u=u_plan, plan_x=x_plan, x_f=x_f_used,
                         x_f_next=self.x_f,
                         terminal_distance=terminal_distance(self.ocp, x0_N, x_f_used))
@@ -352,6 +353,20 @@ class PolicyGuidedMPC:
             u, level = np.asarray(self.safe_input(x, w[0]), dtype=float), SAFE
         self._forget()
         return Decision(u=u, level=level, status=status, solve_s=solve_s)
+
+
+def applied_input(ocp: EconomicOCP, u: np.ndarray) -> np.ndarray:
+    """
+    Return the solved first input ``u0(0)`` without its round-off, as it is applied.
+
+    :func:`~pgmpc_ros.core.problem.snap_input` removes the solver's round-off, then
+    :func:`~pgmpc_ros.core.safety.repair_input` makes ``E u = e`` hold to float precision, so
+    that the final check :func:`~pgmpc_ros.core.safety.safe_command` passes the input
+    unchanged (the ROS node applies that check; the core loop then equals it bit for bit).
+    """
+    snapped = snap_input(ocp, u)
+    exact = repair_input(ocp, snapped)
+    return snapped if exact is None else exact
 
 
 def _try_solve(solver: HorizonSolver, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray],
@@ -430,7 +445,7 @@ class StandardMPC:
         x = np.asarray(x, float)
         plan, status, solve_s = _try_solve(self.solver, x, w[:self.ocp.N], None, None)
         if plan is not None and _plan_usable(self.ocp, x, plan, w):
-            return Decision(u=snap_input(self.ocp, plan.u[0]), level=SOLVED,
+            return Decision(u=applied_input(self.ocp, plan.u[0]), level=SOLVED,
                             status=status, solve_s=solve_s, plan_u=plan.u, plan_x=plan.x)
         return Decision(u=_call_policy(self.fallback, x, w[0]), level=POLICY,
                         status=status, solve_s=solve_s)

@@ -260,7 +260,10 @@ def repair_input(ocp: EconomicOCP, u: np.ndarray) -> Optional[np.ndarray]:
         An input with :func:`input_exact`, or None when none was found this way.
 
     """
-    u = np.clip(np.asarray(u, dtype=float), ocp.u_lb, ocp.u_ub)
+    u = np.asarray(u, dtype=float)
+    if input_exact(ocp, u):
+        return u.copy()     # already exact: the check must not move a controller's input
+    u = np.clip(u, ocp.u_lb, ocp.u_ub)
     if ocp.E.shape[0]:
         pivots = list(pivot_columns(ocp.E))
         others = [j for j in range(ocp.n_u) if j not in pivots]

@@ -18,7 +18,9 @@ Match the state and the price forecast of one step by their stamps.
 The controller acts on a step only when it holds the state and the forecast stamped with
 that step's time. :class:`StepPairs` keeps the newest of each and hands out every matched
 pair once, newest first; older pairs that were never used are dropped (a late controller
-acts on the current step, not on history).
+acts on the current step, not on history). A state whose forecast never comes can be taken
+alone (:meth:`StepPairs.take_state`); the newest forecast held (of an earlier step) then
+still gives the step data of the current step.
 """
 
 from typing import Optional, Tuple
@@ -64,3 +66,23 @@ class StepPairs:
             return None
         self.last_taken = stamp
         return stamp, self._state[1], self._forecast[1]
+
+    def pending_state(self) -> Optional[Tuple[Stamp, np.ndarray]]:
+        """Return ``(stamp, x)`` of the newest state not yet taken (matched or not), or None."""
+        if self._state is None:
+            return None
+        if self.last_taken is not None and self._state[0] <= self.last_taken:
+            return None
+        return self._state
+
+    def take_state(self) -> Optional[Tuple[Stamp, np.ndarray]]:
+        """Return ``(stamp, x)`` of :meth:`pending_state` and mark its step taken, or None."""
+        pending = self.pending_state()
+        if pending is not None:
+            self.last_taken = pending[0]
+        return pending
+
+    @property
+    def forecast(self) -> Optional[Tuple[Stamp, np.ndarray]]:
+        """Return the newest forecast held ``(stamp, prices)``, or None."""
+        return self._forecast

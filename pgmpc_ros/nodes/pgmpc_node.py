@@ -38,31 +38,63 @@ own (see :mod:`pgmpc_ros.nodes.topic_policy`). Both give the identical closed lo
 
 ``tau`` and ``rho`` may be changed at runtime (validated, then applied with
 ``PolicyGuidedMPC.set_terminal``); everything else is read-only.
+
+Reliability (issue 4):
+
+* Every received state and forecast passes :class:`~pgmpc_ros.nodes.input_check.InputGate`
+  (the core's ``check_state`` / ``check_forecast``: finite, right size, within the bounds,
+  stamp not older than ``max_state_age`` nor as far ahead, not going backwards, at least
+  ``N + 1`` prices). A rejected message is not used: a throttled error, a ``/diagnostics``
+  ERROR with the reason, counted by kind. Without a valid state of a step nothing is
+  published for it (a lockstep plant applies grid-only after its ``command_timeout``).
+  Until the first ``/clock`` arrives (sim time, e.g. just after a restart) the age is not
+  checked, only the order, so a restarted node acts on the plant's latched state at once.
+* A valid state whose forecast is rejected (or has not come within ``forecast_timeout``
+  wall seconds, when that is > 0) is acted on without a solve: the first input of the
+  candidate ``zeta`` of the previous step's plan if the controller made one at the previous
+  step, else the safe grid-only input; the step data ``w(k)`` is the row of step ``k`` of the
+  newest valid forecast held. The controller is reset (it re-centres at the next solve).
+  When no valid forecast covers the step, nothing is published.
+* Every command goes through :func:`pgmpc_ros.core.safety.safe_command` in one place just
+  before it is published (:meth:`PgmpcNode._emit`), with the grid-only input as the fallback.
+  A command the check has blended or replaced was not the controller's plan, so the
+  controller is reset; an ``unsafe`` result is not published at all.
+* A step that follows a step this node did not command (a rejected state, a restart) starts
+  the controller afresh from the current state (``x_f = phi_pi(N; x)``): the centre and the
+  candidate it held were meant for another step.
+* With ``policy_source: topic``, a policy node that stops answering costs at most one
+  ``policy_timeout`` per step (see :mod:`pgmpc_ros.nodes.topic_policy`); the core's chain
+  then falls back to the candidate, or to the safe input.
 """
 
+import math
 import sys
 import threading
+import time
 from typing import List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input
-from pgmpc_ros.core.pgmpc import (Decision, FALLBACK_NAMES, PolicyGuidedMPC, SAFE, SOLVED,
-                                  StandardMPC)
+from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
+                                  PolicyGuidedMPC, SAFE, SOLVED, StandardMPC)
 from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport
 from pgmpc_ros.core.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
+from pgmpc_ros.nodes.input_check import InputGate, KINDS
 from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL)
-from pgmpc_ros.nodes.topic_policy import PolicyUnavailable, TopicPolicy
+from pgmpc_ros.nodes.topic_policy import TopicPolicy
 from pgmpc_ros.solvers.factory import make_solver
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
                              SingleThreadedExecutor)
@@ -76,6 +108,8 @@ POLICY_SOURCES = ('inline', 'topic')
 TRIGGERS = ('pair', 'timer')
 DEFAULT_POLICY_CLASS = 'pgmpc_ros.core.energy:RulePolicy'
 DIAGNOSTIC_NAME = 'pgmpc_node: controller'
+#: How often the node looks whether a held state has waited ``forecast_timeout`` (wall s).
+FORECAST_WATCH_PERIOD_S = 0.02
 
 SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('controller', 'pgmpc', "'pgmpc' (PG-MPC) or 'mpc' (standard economic MPC)"),
@@ -97,6 +131,12 @@ SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('control_period', 1800.0, 'step length in seconds of ROS time', 1e-3, 1e7),
     ParamSpec('trigger', 'pair',
               "'pair' (act on each matched state+forecast) or 'timer' (at control_period)"),
+    ParamSpec('max_state_age', 3600.0,
+              'seconds of ROS time a state stamp may be older (or newer) than now; '
+              'use >= control_period', 0.0, 1e9),
+    ParamSpec('forecast_timeout', 0.0,
+              'wall seconds a valid state waits for its forecast before the node acts '
+              'without a solve; 0 = wait (no command)', 0.0, 1e6),
 ]
 
 
@@ -163,14 +203,27 @@ class PgmpcNode(Node):
         except ValueError as exc:
             raise NodeConfigError(str(exc)) from None
         self.safe_input = grid_only_input(self.params)
+        self.solver_time_limit = float(values['solver_time_limit'])
+        self.max_age_steps = int(math.floor(values['max_state_age'] / self.dt_s + 1e-9))
+        self.forecast_timeout = float(values['forecast_timeout'])
 
         self._lock = threading.Lock()
         self._pairs = StepPairs()
         self._due: Optional[tuple] = None
+        self.gate = InputGate(self.ocp, self.max_age_steps)
         self.solve_s: List[float] = []
         self.level_counts = [0] * len(FALLBACK_NAMES)
+        self.safety_counts = dict.fromkeys(ACTIONS, 0)
+        self.last_report: Optional[SafetyReport] = None
         self.errors = 0
         self.steps_done = 0
+        self.controller_errors = 0
+        self.controller_resets = 0
+        self.without_forecast = 0
+        self.held_steps = 0
+        self._bad_forecast_stamp: Optional[tuple] = None
+        self._state_wall: Optional[float] = None
+        self._last_step: Optional[int] = None
 
         self._command_pub = self.create_publisher(JointState, interface.COMMAND,
                                                   qos.COMMAND_QOS)
@@ -183,97 +236,233 @@ class PgmpcNode(Node):
                                  qos.FORECAST_QOS)
         if self.trigger == 'timer':
             self.create_timer(values['control_period'], self._on_tick)
+        if self.forecast_timeout > 0.0:
+            self.create_timer(min(FORECAST_WATCH_PERIOD_S, self.forecast_timeout),
+                              self._try_solve, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.get_logger().info(
             f'{self.controller_name}: N={self.ocp.N} gamma={self.ocp.gamma:g} '
             f'tau={self.terminal.tau:g} rho={self.terminal.rho:g} '
             f'policy={self.policy_source} backend={values["solver_backend"]} '
-            f'trigger={self.trigger}')
+            f'trigger={self.trigger} time_limit={self.solver_time_limit:g} s '
+            f'max_state_age={self.max_age_steps} steps')
 
     @property
     def needs_threads(self) -> bool:
         """Return whether the node must spin in a multi-threaded executor (topic policy)."""
         return self.topic_policy is not None
 
+    def _step(self, stamp) -> int:
+        return interface.step_of_stamp(stamp[0], stamp[1], self.dt_s)
+
+    def _now(self) -> tuple:
+        return self.get_clock().now().seconds_nanoseconds()
+
+    def _now_step(self) -> Optional[int]:
+        """Return the node's current step, None before its clock started (sim time)."""
+        sec, nanosec = self._now()
+        if sec == 0 and nanosec == 0:
+            return None
+        return interface.step_of_stamp(sec, nanosec, self.dt_s)
+
     def _on_state(self, msg: JointState) -> None:
-        self._pairs.add_state(conv.stamp_of(msg), conv.vector_of(msg))
+        stamp, x = conv.stamp_of(msg), conv.vector_of(msg)
+        verdict = self.gate.state(x, self._step(stamp), self._now_step())
+        if not verdict.ok:
+            self._reject('state', verdict.reason)
+            return
+        self._pairs.add_state(stamp, x)
+        self._state_wall = time.monotonic()
         self._try_solve()
 
     def _on_forecast(self, msg: JointState) -> None:
-        self._pairs.add_forecast(conv.stamp_of(msg), conv.vector_of(msg))
+        stamp, prices = conv.stamp_of(msg), conv.vector_of(msg)
+        verdict = self.gate.forecast(prices)
+        if not verdict.ok:
+            self._bad_forecast_stamp = stamp
+            self._reject('forecast', verdict.reason)
+        else:
+            self._pairs.add_forecast(stamp, prices)
         self._try_solve()
 
     def _on_tick(self) -> None:
-        self._due = self.get_clock().now().seconds_nanoseconds()
+        self._due = self._now()
         self._try_solve()
 
     def _try_solve(self) -> None:
+        """Act on a new matched pair, or on a held state whose forecast is bad or late."""
+        if self.trigger == 'timer' and self._due is None:
+            return
         stamp = self._pairs.peek()
-        if stamp is None:
+        if stamp is not None:
+            if self.trigger == 'timer' and stamp > self._due:
+                return
+            stamp, x, prices = self._pairs.take()
+            self._solve(stamp, x, prices)
             return
-        if self.trigger == 'timer' and (self._due is None or stamp > self._due):
+        pending = self._pairs.pending_state()
+        if pending is None or (self.trigger == 'timer' and pending[0] > self._due):
             return
-        stamp, x, prices = self._pairs.take()
-        self._solve(stamp, x, prices)
+        late = (self.forecast_timeout > 0.0 and self._state_wall is not None
+                and time.monotonic() - self._state_wall >= self.forecast_timeout)
+        if pending[0] == self._bad_forecast_stamp or late:
+            stamp, x = self._pairs.take_state()
+            self._act_without_forecast(stamp, x, 'late' if late else 'rejected')
 
     def _solve(self, stamp, x: np.ndarray, prices: np.ndarray) -> None:
         """Run the controller for the step of ``stamp`` and publish what it decided."""
         w = prices.reshape(-1, self.ocp.n_w)
-        if w.shape[0] < self.ocp.N + 1:
-            self.errors += 1
-            self.get_logger().error(
-                f'forecast has {w.shape[0]} prices, {self.ocp.N + 1} needed; step skipped',
-                throttle_duration_sec=5.0)
-            return
+        k = self._step(stamp)
+        if self._last_step is not None and k != self._last_step + 1:
+            # A step went by without this node's command (rejected input, late start):
+            # the centre and the candidate were meant for another step. Start afresh.
+            self._reset_controller()
+            self.get_logger().warning(f'step {k} after step {self._last_step}: controller '
+                                      're-initialised from the current state',
+                                      throttle_duration_sec=5.0)
         if self.topic_policy is not None:
-            self.topic_policy.stamp = stamp
+            self.topic_policy.begin_step(stamp)
         try:
             with self._lock:
                 decision = self.controller.step(x, w)
-        except PolicyUnavailable as exc:
+        except Exception as exc:  # noqa: B902 - the node must outlive a faulty controller
             self.errors += 1
-            self.controller.reset()
-            self.get_logger().error(f'{exc}; publishing the safe command',
+            self.controller_errors += 1
+            self._reset_controller()
+            first = f'{type(exc).__name__}: {exc}'.splitlines()[0]
+            self.get_logger().error(f'controller failed ({first}); using the safe command',
                                     throttle_duration_sec=5.0)
-            decision = Decision(u=self.safe_input, level=SAFE, status='', solve_s=0.0)
-        self._publish(stamp, decision)
+            decision = Decision(u=self.safe_input, level=SAFE, status='controller_error',
+                                solve_s=0.0)
+        self._last_step = k
+        self._emit(stamp, x, w[0], decision)
 
-    def _publish(self, stamp, decision: Decision) -> None:
+    def _act_without_forecast(self, stamp, x: np.ndarray, why: str) -> None:
+        """
+        Act on a valid state without a usable forecast (rejected or late).
+
+        The step data ``w(k)`` is taken from the newest valid forecast held (of an earlier
+        step) if it covers step ``k``; the command is the first input of the candidate
+        ``zeta`` when the controller made one at the previous step, else the safe input.
+        """
+        k = self._step(stamp)
+        held = self._pairs.forecast
+        w_k = None
+        if held is not None:
+            rows = held[1].reshape(-1, self.ocp.n_w)
+            offset = k - self._step(held[0])
+            if 0 <= offset < rows.shape[0]:
+                w_k = rows[offset]
+        if w_k is None:
+            self.errors += 1
+            self.held_steps += 1
+            self.get_logger().error(f'step {k}: forecast {why} and no earlier forecast covers '
+                                    'the step; no command', throttle_duration_sec=5.0)
+            self._diag_pub.publish(self._status_msg(
+                self._now(), DiagnosticStatus.ERROR,
+                f'no command: forecast {why}, no step data for step {k}', {}))
+            return
+        candidate = getattr(self.controller, 'candidate', None)
+        if candidate is not None and self._last_step == k - 1:
+            decision = Decision(u=np.asarray(candidate[0], dtype=float), level=CANDIDATE,
+                                status='', solve_s=0.0)
+        else:
+            decision = Decision(u=self.safe_input, level=SAFE, status='', solve_s=0.0)
+        self.without_forecast += 1
+        self._reset_controller()
+        self._last_step = k
+        self.get_logger().error(f'step {k}: forecast {why}; using the '
+                                f'{FALLBACK_NAMES[decision.level]} command without a solve',
+                                throttle_duration_sec=5.0)
+        self._emit(stamp, x, w_k, decision, f'forecast {why}')
+
+    def _reset_controller(self) -> None:
+        with self._lock:
+            self.controller.reset()
+        self.controller_resets += 1
+
+    def _reject(self, what: str, reason: str) -> None:
+        """Count, log and report a rejected state or forecast."""
+        self.errors += 1
+        self.get_logger().error(f'{what} rejected: {reason}', throttle_duration_sec=5.0)
+        self._diag_pub.publish(self._status_msg(self._now(), DiagnosticStatus.ERROR,
+                                                f'{what} rejected: {reason}', {}))
+
+    def _emit(self, stamp, x: np.ndarray, w_k: np.ndarray, decision: Decision,
+              note: str = '') -> None:
+        """Check the decided command with ``safe_command`` and publish it (the one place)."""
+        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input)
+        self.safety_counts[report.action] += 1
+        self.last_report = report
+        if not report.safe:
+            self.errors += 1
+            self._reset_controller()
+            self.get_logger().error(f'step {self._step(stamp)}: no safe command '
+                                    f'({report.reason}); nothing published',
+                                    throttle_duration_sec=5.0)
+            self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
+            return
+        if report.action in ('blended', 'fallback') and decision.level < POLICY:
+            self._reset_controller()   # the plan behind the centre was not applied
         self.steps_done += 1
         self.level_counts[decision.level] += 1
         if decision.status:
             self.solve_s.append(decision.solve_s)
-        self._command_pub.publish(conv.command_msg(decision.u, stamp))
+        self._command_pub.publish(conv.command_msg(u, stamp))
         if decision.plan_x is not None:
             self._plan_pub.publish(conv.plan_msg(decision.plan_x, decision.plan_u))
         if decision.x_f is not None:
             self._x_f_pub.publish(conv.state_msg(decision.x_f, stamp))
-        self._diag_pub.publish(self._diagnostics(stamp, decision))
+        self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
 
-    def _diagnostics(self, stamp, decision: Decision) -> DiagnosticArray:
-        if decision.level == SOLVED:
-            level = DiagnosticStatus.OK
-        elif decision.level == SAFE:
-            level = DiagnosticStatus.ERROR
-        else:
-            level = DiagnosticStatus.WARN
+    def _diagnostics(self, stamp, decision: Decision, report: SafetyReport,
+                     note: str = '') -> DiagnosticArray:
         fallback = FALLBACK_NAMES[decision.level]
+        if decision.level == SAFE or report.action in ('fallback', 'unsafe'):
+            level = DiagnosticStatus.ERROR
+        elif decision.level != SOLVED or report.action == 'blended' or note:
+            level = DiagnosticStatus.WARN
+        else:
+            level = DiagnosticStatus.OK
         values = {
-            'step': interface.step_of_stamp(stamp[0], stamp[1], self.dt_s),
+            'step': self._step(stamp),
             'controller': self.controller_name,
             'solve_status': decision.status,
             'solve_ms': decision.solve_s * 1e3,
             'terminal_distance': decision.terminal_distance,
             'fallback_level': fallback,
+            'safety_action': report.action,
+            'safety_reason': report.reason,
+            'safety_change': report.change,
+        }
+        message = f'{fallback} ({decision.status or "no solve"}), command {report.action}'
+        if note:
+            message += f'; {note}'
+        return self._status_msg(stamp, level, message, values)
+
+    def _status_msg(self, stamp, level, message: str, values: dict) -> DiagnosticArray:
+        """Return the status with ``values`` and every counter of the node."""
+        values = dict(values)
+        values.update({
             'tau': self.terminal.tau,
             'rho': self.terminal.rho,
+            'solver_time_limit': self.solver_time_limit,
             'recentre_count': getattr(self.controller, 'recentre_count', 0),
+            'controller_resets': self.controller_resets,
             'errors': self.errors,
-        }
-        counts = zip(FALLBACK_NAMES, self.level_counts)
-        values.update({f'count_{name}': n for name, n in counts})
-        message = f'{fallback} ({decision.status or "no solve"})'
+            'input_accepted': self.gate.accepted,
+            'input_rejected': self.gate.rejected,
+            'last_input_error': self.gate.last_reason,
+            'without_forecast': self.without_forecast,
+            'held_steps': self.held_steps,
+            'controller_errors': self.controller_errors,
+            'policy_timeouts': (self.topic_policy.timeouts if self.topic_policy is not None
+                                else 0),
+        })
+        values.update({f'count_{name}': n for name, n in zip(FALLBACK_NAMES, self.level_counts)})
+        values.update({f'safety_{name}': self.safety_counts[name] for name in ACTIONS})
+        values.update({f'rejected_{kind}': self.gate.counts[kind] for kind in KINDS})
         return conv.diagnostics_msg(stamp, DIAGNOSTIC_NAME, level, message, values)
 
     def _validate_parameters(self, parameters) -> SetParametersResult:

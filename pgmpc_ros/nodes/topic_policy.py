@@ -23,6 +23,11 @@ arrives or the timeout passes (:class:`PolicyUnavailable`).
 Blocking needs the answer to be delivered by another thread: the node that owns the policy
 subscribes to the answers in a callback group of their own and spins in a
 ``MultiThreadedExecutor``; :meth:`TopicPolicy.on_answer` is that subscription's callback.
+
+A policy node that stops answering must not stall the controller for many timeouts in one
+step (a PG-MPC step asks up to N + 2 times): after a timeout, every further query of the
+same step fails at once, so one step waits at most one ``timeout_s``. The caller marks the
+start of each step with :meth:`TopicPolicy.begin_step`; the next step tries again.
 """
 
 import threading
@@ -54,6 +59,10 @@ class TopicPolicy:
         ``(sec, nanosec)`` put on the queries; the caller sets it to the step that asks.
     queries : int
         Queries sent.
+    timeouts : int
+        Queries that were not answered within the timeout.
+    failed_fast : int
+        Queries refused at once because the policy already timed out in this step.
 
     """
 
@@ -62,14 +71,26 @@ class TopicPolicy:
         self.timeout_s = float(timeout_s)
         self.stamp: Tuple[int, int] = (0, 0)
         self.queries = 0
+        self.timeouts = 0
+        self.failed_fast = 0
+        self._down_this_step = False
         self._lock = threading.Lock()
         self._waiting: Optional[str] = None
         self._answer: Optional[np.ndarray] = None
         self._event = threading.Event()
 
+    def begin_step(self, stamp: Tuple[int, int]) -> None:
+        """Start the queries of the step of ``stamp``: stamp them, wait again on a timeout."""
+        with self._lock:
+            self.stamp = stamp
+            self._down_this_step = False
+
     def __call__(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Return ``pi(x)`` for the step data ``w`` as the policy node answers it."""
         with self._lock:
+            if self._down_this_step:
+                self.failed_fast += 1
+                raise PolicyUnavailable('the policy node did not answer in this step')
             self.queries += 1
             query_id = f'q{self.queries}'
             self._waiting, self._answer = query_id, None
@@ -78,6 +99,8 @@ class TopicPolicy:
         if not self._event.wait(self.timeout_s):
             with self._lock:
                 self._waiting = None
+                self.timeouts += 1
+                self._down_this_step = True
             raise PolicyUnavailable(
                 f'no answer from the policy node within {self.timeout_s:g} s (query {query_id})')
         with self._lock:

@@ -22,7 +22,7 @@ from typing import Optional
 
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 
-BACKENDS = ('production', 'cvxpy')
+BACKENDS = ('production', 'clarabel', 'cvxpy', 'casadi')
 
 
 def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
@@ -47,7 +47,13 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
         The solver.
 
     """
-    if backend in ('production', 'cvxpy'):
+    if backend in ('production', 'clarabel'):
+        from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
+        return ClarabelSolver(ocp, terminal, time_limit=time_limit)
+    if backend == 'cvxpy':
         from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
         return CvxpySolver(ocp, terminal, time_limit=time_limit)
+    if backend == 'casadi':
+        from pgmpc_ros.solvers.casadi_solver import CasadiSolver
+        return CasadiSolver(ocp, terminal, time_limit=time_limit)
     raise ValueError(f'unknown solver backend {backend!r}; choose one of {", ".join(BACKENDS)}')

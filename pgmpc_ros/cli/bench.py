@@ -1,0 +1,602 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``pgmpc_bench``: per-step solve latency of the solver paths, scaling, fleet and ROS loop.
+
+Example::
+
+    pgmpc_bench                  # the full benchmark on the default scenario (a few minutes)
+    pgmpc_bench --quick --json   # a smoke run (< 30 s); the last line is one JSON object
+
+All paths solve the same problems: the ones PG-MPC meets in closed loop on the default
+scenario with the production solver. (a) is timed as ``pgmpc_compare`` times
+``solve_ms_p50``: the wall time of the production solver's update and solve call.
+Bad input gives a one-line error on stderr and exit status 2.
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+import tracemalloc
+from typing import Callable, Dict, List, Optional, Sequence
+import warnings
+
+import numpy as np
+
+from pgmpc_ros.core.closed_loop import full_horizon_optimum, simulate
+from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.core.runs import build_controller
+from pgmpc_ros.core.scenario import default_scenario, Scenario
+from pgmpc_ros.solvers.base import Plan
+from pgmpc_ros.solvers.factory import make_solver
+
+#: Paths of the latency table, in order, with their labels.
+PATHS = {
+    'a': 'production (Clarabel direct, fixed pattern)',
+    'b': 'cvxpy rebuilt every step',
+    'c': 'cvxpy DPP + Clarabel (CvxpySolver)',
+    'd': 'CasADi + IPOPT',
+    'e': 'do-mpc',
+    'f': 'Clarabel solve time reported for (c)',
+}
+DEFAULT_HORIZONS = (24, 48, 96, 192, 384)
+DEFAULT_SITES = (10, 100)
+FULL_STEPS = 11520
+QUICK = {'steps': 48, 'horizons': (24, 48, 96), 'sites': (2, 4), 'sample': 4,
+         'scale_steps': 6, 'full_steps': 480, 'ref_steps': 240, 'periods': 2, 'ros_steps': 24}
+FULL = {'sample': 60, 'scale_steps': 48, 'full_steps': FULL_STEPS, 'ref_steps': 1152,
+        'periods': 5, 'ros_steps': None}
+
+
+class BenchError(ValueError):
+    """Bad benchmark input; the message is one line meant for the user."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit status 2."""
+
+    def error(self, message):
+        raise BenchError(message)
+
+
+def _int_list(text: str, name: str) -> List[int]:
+    try:
+        values = [int(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise BenchError(f'{name} must be a comma list of integers, got {text!r}') from None
+    if not values or min(values) < 1:
+        raise BenchError(f'{name} must be a comma list of integers >= 1, got {text!r}')
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``pgmpc_bench``."""
+    parser = _Parser(prog='pgmpc_bench', description=__doc__.strip().splitlines()[0])
+    parser.add_argument('--steps', type=int, default=None,
+                        help='closed-loop steps timed for (a), (c), (f) and the loops '
+                             '(default 1152; --quick 48)')
+    parser.add_argument('--horizons', default=None,
+                        help='horizons of the scaling fit (default 24,48,96,192,384)')
+    parser.add_argument('--sites', default=None, help='fleet sizes (default 10,100)')
+    parser.add_argument('--sample', type=int, default=None,
+                        help='problems sampled for the slow paths (b), (d), (e) (default 60)')
+    parser.add_argument('--quick', action='store_true', help='a smoke run in under 30 s')
+    parser.add_argument('--no-ros', action='store_true', help='skip the ROS lockstep loop')
+    parser.add_argument('--json', action='store_true',
+                        help='print the results as one JSON object on the last line')
+    return parser
+
+
+def tiled_scenario(steps: int, N: int, x0: Optional[np.ndarray] = None,
+                   shift: int = 0) -> Scenario:
+    """Return the default scenario with ``N`` and the default profile tiled to ``steps + N``."""
+    base = default_scenario()
+    episode = base.prices[:base.steps]
+    rows = steps + N + 1
+    if shift == 0 and rows <= base.prices.size:
+        prices = base.prices[:rows]            # the default scenario itself
+    else:
+        prices = np.roll(np.tile(episode, rows // episode.size + 2), -shift)[:rows]
+    return base.replace(prices=prices, steps=steps, N=N,
+                        x0=base.x0 if x0 is None else x0)
+
+
+def percentiles(seconds: Sequence[float]) -> Dict[str, float]:
+    """Return ``p50``, ``p95`` and ``max`` in ms and the sample size."""
+    ms = np.asarray(seconds, dtype=float) * 1e3
+    return {'p50_ms': float(np.percentile(ms, 50)), 'p95_ms': float(np.percentile(ms, 95)),
+            'max_ms': float(ms.max()), 'n': int(ms.size)}
+
+
+class RecordingSolver:
+    """A :class:`HorizonSolver` that passes calls on and keeps each problem it was given."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.calls = []
+        self.cpu_s = []
+
+    def solve(self, x, w, x_f=None, warm_u=None) -> Plan:
+        """Solve with the inner solver and record ``(x, w, x_f, warm_u, plan)``."""
+        start = time.thread_time()
+        plan = self.inner.solve(x, w, x_f, warm_u)
+        self.cpu_s.append(time.thread_time() - start)
+        self.calls.append((np.array(x), np.array(w), None if x_f is None else np.array(x_f),
+                           None if warm_u is None else np.array(warm_u), plan))
+        return plan
+
+    def set_terminal(self, terminal: TerminalIngredients) -> None:
+        """Pass on."""
+        self.inner.set_terminal(terminal)
+
+
+def solve_rebuilt(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray,
+                  w: np.ndarray, x_f: np.ndarray):
+    """
+    Build the horizon problem in cvxpy with the step's numbers as constants, and solve it.
+
+    Path (b): the straightforward way, rebuilt and canonicalised at every step. Returns
+    the objective and the wall time of build plus solve.
+    """
+    import cvxpy as cp
+    start = time.perf_counter()
+    N, lin = ocp.N, ocp.linear
+    discount = ocp.gamma ** np.arange(N)
+    u = cp.Variable((N, ocp.n_u))
+    xs = cp.Variable((N + 1, ocp.n_x))
+    idx = list(ocp.terminal_idx)
+    dist = cp.norm(xs[N, idx] - np.asarray(x_f)[idx], 2)
+    cost = (cp.sum(cp.multiply(discount[:, None] * (w[:N] @ lin.G), u))
+            + ocp.gamma ** N * terminal.rho * dist)
+    cons = [xs[0] == x, xs[1:] == xs[:-1] @ lin.A.T + u @ lin.B.T,
+            u >= ocp.u_lb, u <= ocp.u_ub, xs[1:] >= ocp.x_lb, xs[1:] <= ocp.x_ub,
+            u @ ocp.E.T == np.tile(ocp.e, (N, 1)), dist <= terminal.tau]
+    problem = cp.Problem(cp.Minimize(cost), cons)
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')       # cvxpy's note on its canonicalisation backend
+        problem.solve(solver=cp.CLARABEL)
+    return float(problem.value), time.perf_counter() - start
+
+
+class DoMpcPeer:
+    """
+    Path (e): the same horizon problem written for do-mpc (CasADi + IPOPT underneath).
+
+    do-mpc has neither input equalities, discounting nor a terminal set of its own, so:
+    ``E u = e`` is two non-linear inequalities; ``gamma^k`` enters the stage cost as a
+    time-varying parameter; ``|x(N) - x_f| <= tau`` is imposed at the last stage on
+    ``A x + B u`` (that is ``x(N)``), switched on by a time-varying flag; the state bounds of
+    ``x(N)`` are do-mpc's terminal bounds. ``V_f`` is smoothed as in the CasADi backend
+    (``rho (sqrt(|.|^2 + eps^2) - eps)``); the objective returned is the paper's ``V_N``.
+    """
+
+    def __init__(self, ocp: EconomicOCP, terminal: TerminalIngredients, eps: float = 1e-3):
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')   # do-mpc's notes on its optional features
+            import casadi
+            import do_mpc
+        lin, N, idx = ocp.linear, ocp.N, list(ocp.terminal_idx)
+        model = do_mpc.model.Model('discrete', 'SX')
+        x = model.set_variable('_x', 'x', shape=(ocp.n_x, 1))
+        u = model.set_variable('_u', 'u', shape=(ocp.n_u, 1))
+        model.set_variable('_tvp', 'w', shape=(ocp.n_w, 1))
+        model.set_variable('_tvp', 'x_f', shape=(ocp.n_x, 1))
+        model.set_variable('_tvp', 'discount')
+        model.set_variable('_tvp', 'last')
+        model.set_rhs('x', casadi.mtimes(lin.A, x) + casadi.mtimes(lin.B, u))
+        model.setup()
+        x, u, w = model.x['x'], model.u['u'], model.tvp['w']
+        x_f, disc, last = model.tvp['x_f'], model.tvp['discount'], model.tvp['last']
+        x_next = casadi.mtimes(lin.A, x) + casadi.mtimes(lin.B, u)
+        mpc = do_mpc.controller.MPC(model)
+        mpc.settings.n_horizon = N
+        mpc.settings.t_step = 1.0
+        mpc.settings.store_full_solution = False
+        mpc.settings.nlpsol_opts = {'ipopt.print_level': 0, 'ipopt.sb': 'yes', 'print_time': 0}
+        gap = (x - x_f)[idx]
+        mterm = ocp.gamma ** N * terminal.rho * (casadi.sqrt(casadi.sumsqr(gap) + eps ** 2) - eps)
+        mpc.set_objective(mterm=mterm, lterm=disc * casadi.mtimes(casadi.mtimes(w.T, lin.G), u))
+        mpc.set_rterm(u=np.zeros(ocp.n_u))
+        mpc.bounds['lower', '_u', 'u'] = ocp.u_lb
+        mpc.bounds['upper', '_u', 'u'] = ocp.u_ub
+        mpc.bounds['lower', '_x', 'x'] = ocp.x_lb
+        mpc.bounds['upper', '_x', 'x'] = ocp.x_ub
+        mpc.terminal_bounds['lower', 'x'] = ocp.x_lb
+        mpc.terminal_bounds['upper', 'x'] = ocp.x_ub
+        for r in range(ocp.E.shape[0]):
+            row = casadi.mtimes(ocp.E[r:r + 1], u)
+            mpc.set_nl_cons(f'balance{r}_hi', row, ub=float(ocp.e[r]))
+            mpc.set_nl_cons(f'balance{r}_lo', -row, ub=-float(ocp.e[r]))
+        mpc.set_nl_cons('terminal_region',
+                        last * (casadi.sumsqr((x_next - x_f)[idx]) - terminal.tau ** 2), ub=0.0)
+        template = mpc.get_tvp_template()
+        self._w, self._x_f = np.zeros((N, ocp.n_w)), np.zeros(ocp.n_x)
+
+        def tvp_fun(t_now):
+            for k in range(N + 1):
+                template['_tvp', k, 'w'] = self._w[min(k, N - 1)]
+                template['_tvp', k, 'x_f'] = self._x_f
+                template['_tvp', k, 'discount'] = ocp.gamma ** k
+                template['_tvp', k, 'last'] = 1.0 if k == N - 1 else 0.0
+            return template
+
+        mpc.set_tvp_fun(tvp_fun)
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            mpc.setup()
+        self.mpc, self.ocp, self.terminal = mpc, ocp, terminal
+        self._started = False
+
+    def solve(self, x: np.ndarray, w: np.ndarray, x_f: np.ndarray):
+        """Return ``(ok, V_N, wall seconds of make_step)`` for one horizon problem."""
+        from pgmpc_ros.solvers.cvxpy_solver import discounted_weights
+        ocp, mpc = self.ocp, self.mpc
+        self._w = np.asarray(w, float)[:ocp.N]
+        self._x_f = np.asarray(x_f, float)
+        x0 = np.asarray(x, float).reshape(-1, 1)
+        if not self._started:
+            mpc.x0 = x0
+            mpc.set_initial_guess()
+            self._started = True
+        start = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            mpc.make_step(x0)
+        elapsed = time.perf_counter() - start
+        u = np.array([np.asarray(mpc.opt_x_num['_u', k, 0]).ravel() for k in range(ocp.N)])
+        x_N = np.asarray(mpc.opt_x_num['_x', ocp.N, 0, -1]).ravel()
+        idx = list(ocp.terminal_idx)
+        value = (float(np.sum(discounted_weights(ocp, self._w) * u))
+                 + ocp.gamma ** ocp.N * self.terminal.rho
+                 * float(np.linalg.norm(x_N[idx] - self._x_f[idx])))
+        return bool(mpc.solver_stats['success']), value, elapsed
+
+
+def _p50_ms(seconds: Sequence[float]) -> float:
+    return float(np.median(seconds) * 1e3)
+
+
+def _fit_exponent(N: Sequence[int], values: Sequence[float]) -> float:
+    if len(N) < 2:
+        return float('nan')
+    return float(np.polyfit(np.log(N), np.log(values), 1)[0])
+
+
+def _sample(calls: list, count: int) -> list:
+    if len(calls) <= count:
+        return list(calls)
+    picks = np.unique(np.linspace(0, len(calls) - 1, count).round().astype(int))
+    return [calls[i] for i in picks]
+
+
+def _rel(a: float, b: float, scale: float) -> float:
+    return abs(a - b) / max(abs(b), scale)
+
+
+def latency(steps: int, sample: int, notes: List[str]) -> dict:
+    """Time paths (a) to (f) on the problems of one PG-MPC closed loop, N = 48."""
+    scenario = tiled_scenario(steps, 48)
+    ocp, terminal = scenario.ocp, scenario.terminal
+    controller = build_controller('pgmpc', scenario)
+    recorder = RecordingSolver(controller.solver)
+    controller.solver = recorder
+    loop = simulate(ocp, controller, scenario.x0, scenario.w, scenario.steps)
+    calls = [c for c in recorder.calls if c[4].ok]
+    scale = scenario.params.e_ref * float(np.mean(scenario.prices)) * ocp.N
+    out = {'a': dict(percentiles(loop.solve_s), cpu_p50_ms=_p50_ms(recorder.cpu_s))}
+    agree = {}
+    # (c) and (f): the DPP reference on every problem of the loop.
+    ref = make_solver(ocp, terminal, 'cvxpy')
+    c_s, c_cpu, f_s, diffs = [], [], [], []
+    for x, w, x_f, _, plan in calls:
+        start = time.thread_time()
+        ref_plan = ref.solve(x, w, x_f)
+        c_cpu.append(time.thread_time() - start)
+        c_s.append(ref_plan.solve_s)
+        f_s.append(ref._problem.solver_stats.solve_time)
+        diffs.append(_rel(plan.objective, ref_plan.objective, scale))
+    out['c'] = dict(percentiles(c_s), cpu_p50_ms=_p50_ms(c_cpu))
+    out['f'] = percentiles(f_s)
+    agree['c'] = max(diffs)
+    # (b): rebuilt every step, on a sample.
+    b_s, diffs = [], []
+    for x, w, x_f, _, plan in _sample(calls, sample):
+        value, elapsed = solve_rebuilt(ocp, terminal, x, w, x_f)
+        b_s.append(elapsed)
+        diffs.append(_rel(plan.objective, value, scale))
+    out['b'] = percentiles(b_s)
+    agree['b'] = max(diffs)
+    # (d): CasADi + IPOPT, warm-started from the candidate zeta as in the closed loop.
+    try:
+        casadi_solver = make_solver(ocp, terminal, 'casadi')
+    except (ImportError, ValueError) as exc:
+        casadi_solver = None
+        out['d'] = {'skipped': f'casadi backend unavailable: {exc}'.splitlines()[0]}
+    if casadi_solver is not None:
+        d_s, diffs = [], []
+        for x, w, x_f, warm_u, plan in _sample(calls, sample):
+            other = casadi_solver.solve(x, w, x_f, warm_u=warm_u)
+            d_s.append(other.solve_s)
+            if other.ok:
+                diffs.append(_rel(plan.objective, other.objective, scale))
+        out['d'] = percentiles(d_s)
+        agree['d'] = max(diffs) if diffs else float('nan')
+    # (e): do-mpc, an optional extra, warm-started from its own last solution.
+    try:
+        peer = DoMpcPeer(ocp, terminal)
+    except ImportError:
+        peer = None
+        out['e'] = {'skipped': 'do-mpc not installed (optional: pip install do-mpc)'}
+    if peer is not None:
+        e_s, diffs = [], []
+        for x, w, x_f, _, plan in _sample(calls, sample):
+            ok, objective, elapsed = peer.solve(x, w, x_f)
+            e_s.append(elapsed)
+            if ok:
+                diffs.append(_rel(plan.objective, objective, scale))
+        out['e'] = percentiles(e_s)
+        agree['e'] = max(diffs) if diffs else float('nan')
+    for key in ('d', 'e'):
+        if 'skipped' in out[key]:
+            notes.append(f'({key}) skipped: {out[key]["skipped"]}')
+    return {'paths': out, 'objective_rel_diff_vs_a': agree, 'core_loop_wall_s': loop.wall_s,
+            'core_loop_cost': loop.total_cost,
+            'fallback_steps': int(np.count_nonzero(loop.levels != 0)),
+            'steps': steps, 'N': ocp.N, 'problems': len(calls)}
+
+
+def ratios(paths: dict) -> Dict[str, float]:
+    """Return each path's p50 over the production p50."""
+    base = paths['a']['p50_ms']
+    return {key: row['p50_ms'] / base for key, row in paths.items()
+            if key != 'a' and 'p50_ms' in row}
+
+
+def horizon_scaling(horizons: Sequence[int], steps: int) -> dict:
+    """Return the production p50 per N over a short PG-MPC loop, and the fitted exponent."""
+    rows = []
+    for N in horizons:
+        scenario = tiled_scenario(steps, N)
+        controller = build_controller('pgmpc', scenario)
+        recorder = RecordingSolver(controller.solver)
+        controller.solver = recorder
+        loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
+        rows.append({'N': int(N), **percentiles(loop.solve_s),
+                     'cpu_p50_ms': _p50_ms(recorder.cpu_s)})
+    Ns = [r['N'] for r in rows]
+    return {'rows': rows, 'exponent': _fit_exponent(Ns, [r['p50_ms'] for r in rows]),
+            'cpu_exponent': _fit_exponent(Ns, [r['cpu_p50_ms'] for r in rows])}
+
+
+def full_horizon(steps: int, ref_steps: int) -> dict:
+    """
+    Time the full-horizon optimum over ``steps`` steps (default profile tiled).
+
+    The cvxpy reference is timed beside the production solver on ``ref_steps`` only: its
+    DPP parameter tensor grows as ``steps^2`` (at 11520 steps numpy asks for ~25 GiB).
+    """
+    from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
+    from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
+    out = {'steps': steps, 'ref_steps': ref_steps}
+    for label, n, factory in (('production', steps, ClarabelSolver),
+                              ('production_ref', ref_steps, ClarabelSolver),
+                              ('cvxpy_ref', ref_steps, CvxpySolver)):
+        scenario = tiled_scenario(n, 1)
+        start = time.perf_counter()
+        result = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, n,
+                                      solver_factory=factory)
+        out[f'{label}_s'] = time.perf_counter() - start
+        out[f'{label}_cost'] = result.total_cost
+        if label == 'production':
+            out['cost'], out['max_violation'] = result.total_cost, result.max_violation
+    return out
+
+
+def _rss_bytes() -> Optional[int]:
+    try:
+        with open('/proc/self/statm') as handle:
+            return int(handle.read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def fleet(sites: int, periods: int) -> dict:
+    """Step ``sites`` independent PG-MPC controllers one period each, ``periods`` times."""
+    base = default_scenario()
+    rss0 = _rss_bytes()
+    tracemalloc.start()
+    members = []
+    for i in range(sites):
+        x0 = base.x0 * (0.5 + (i % 10) / 10.0)
+        scenario = tiled_scenario(periods, base.N, x0=x0, shift=17 * i)
+        members.append([scenario, build_controller('pgmpc', scenario), scenario.x0.copy()])
+    py_bytes = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    period_s = []
+    N = base.N
+    for k in range(periods):
+        start = time.perf_counter()
+        for member in members:
+            scenario, controller, x = member
+            w = scenario.w
+            decision = controller.step(x, w[k:k + N + 1])
+            member[2] = scenario.ocp.f(x, decision.u, w[k])
+        period_s.append(time.perf_counter() - start)
+    rss1 = _rss_bytes()
+    period_ms = float(np.median(period_s) * 1e3)
+    return {'sites': sites, 'period_ms_p50': period_ms, 'per_site_ms': period_ms / sites,
+            'rss_mb_per_site': (None if rss0 is None or rss1 is None
+                                else (rss1 - rss0) / sites / 2 ** 20),
+            'python_kb_per_site': py_bytes / sites / 1024.0}
+
+
+def ros_lockstep(steps: int, core_wall_s: Optional[float], notes: List[str]) -> dict:
+    """
+    Time the ROS lockstep loop against the core loop (hook on ``pgmpc_ros.cli.demo``).
+
+    It needs ``run_demo(scenario, controller=..., backend=..., discovery=...)`` returning a
+    dict with ``wall_s`` (the loop, without node set-up).
+    """
+    try:
+        from pgmpc_ros.cli import demo
+        run_demo: Callable = demo.run_demo
+    except (ImportError, AttributeError) as exc:
+        notes.append(f'ROS lockstep skipped: {exc}'.splitlines()[0])
+        return {'skipped': str(exc).splitlines()[0]}
+    scenario = tiled_scenario(steps, 48)
+    if core_wall_s is None:
+        core = simulate(scenario.ocp, build_controller('pgmpc', scenario), scenario.x0,
+                        scenario.w, scenario.steps)
+        core_wall_s = core.wall_s
+    try:
+        ros = run_demo(scenario, controller='pgmpc', backend='production', discovery='OFF')
+    except Exception as exc:  # noqa: B902 - a failed ROS run is a note, not a crash
+        notes.append(f'ROS lockstep failed: {exc}'.splitlines()[0])
+        return {'skipped': f'failed: {exc}'.splitlines()[0]}
+    return {'steps': steps, 'ros_wall_s': float(ros['wall_s']), 'core_wall_s': core_wall_s,
+            'ratio': float(ros['wall_s']) / core_wall_s,
+            'missed': ros.get('missed'), 'rejected': ros.get('rejected')}
+
+
+def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample: int,
+              quick: bool, with_ros: bool = True,
+              progress: Callable[[str], None] = lambda text: None) -> dict:
+    """Run every part of the benchmark and return the results as one dict."""
+    cfg = QUICK if quick else FULL
+    notes: List[str] = []
+    progress('latency (a)-(f)')
+    lat = latency(steps, sample, notes)
+    progress('horizon scaling')
+    scaling = horizon_scaling(horizons, cfg['scale_steps'])
+    progress('full-horizon optimum')
+    full = full_horizon(cfg['full_steps'], cfg['ref_steps'])
+    progress('fleet')
+    fleets = [fleet(m, cfg['periods']) for m in sites]
+    ros = {'skipped': '--no-ros'}
+    if with_ros:
+        progress('ROS lockstep loop')
+        ros_steps = cfg['ros_steps'] or steps
+        ros = ros_lockstep(ros_steps, lat['core_loop_wall_s'] if ros_steps == steps else None,
+                           notes)
+    r = ratios(lat['paths'])
+    paths = lat['paths']
+    cpu_ratio = paths['c']['cpu_p50_ms'] / paths['a']['cpu_p50_ms']
+    targets = {
+        'c_over_a_p50': r.get('c'), 'c_over_a_p50_at_least_3': bool(r.get('c', 0.0) >= 3.0),
+        'c_over_a_cpu_p50': cpu_ratio,
+        'horizon_exponent': scaling['exponent'],
+        'horizon_cpu_exponent': scaling['cpu_exponent'],
+        'horizon_cpu_exponent_at_most_1': bool(scaling['cpu_exponent'] <= 1.0),
+        'ros_over_core': ros.get('ratio'),
+    }
+    return {'latency': lat, 'ratios': r, 'horizons': scaling, 'full_horizon': full,
+            'fleet': fleets, 'ros': ros, 'targets': targets, 'notes': notes,
+            'quick': quick}
+
+
+def _fmt(value, spec='.2f') -> str:
+    return '-' if value is None or (isinstance(value, float) and np.isnan(value)) \
+        else format(value, spec)
+
+
+def format_report(res: dict) -> str:
+    """Return the human-readable tables of a benchmark result."""
+    lat = res['latency']
+    lines = [f'per-step solve latency, default scenario, N = {lat["N"]}, '
+             f'{lat["problems"]} closed-loop problems (PG-MPC total {lat["core_loop_cost"]:.1f}, '
+             f'{lat["fallback_steps"]} steps not solved first time)',
+             f'{"path":<48} {"p50 [ms]":>9} {"p95 [ms]":>9} {"max [ms]":>9} {"n":>5} '
+             f'{"x (a)":>7} {"obj diff":>9} {"cpu p50":>8}']
+    lines.append('-' * len(lines[-1]))
+    for key, label in PATHS.items():
+        row = lat['paths'][key]
+        name = f'({key}) {label}'
+        if 'skipped' in row:
+            lines.append(f'{name:<48} skipped: {row["skipped"]}')
+            continue
+        ratio = 1.0 if key == 'a' else res['ratios'][key]
+        diff = lat['objective_rel_diff_vs_a'].get(key)
+        lines.append(f'{name:<48} {row["p50_ms"]:9.2f} {row["p95_ms"]:9.2f} '
+                     f'{row["max_ms"]:9.2f} {row["n"]:5d} {ratio:7.2f} {_fmt(diff, ".1e"):>9} '
+                     f'{_fmt(row.get("cpu_p50_ms")):>8}')
+    lines += ['', 'per-step cost against N (production, PG-MPC closed loop)',
+              f'{"N":>5} {"p50 [ms]":>9} {"p95 [ms]":>9} {"cpu p50 [ms]":>13}']
+    for row in res['horizons']['rows']:
+        lines.append(f'{row["N"]:5d} {row["p50_ms"]:9.2f} {row["p95_ms"]:9.2f} '
+                     f'{row["cpu_p50_ms"]:13.2f}')
+    lines.append(f'fitted exponent p50 ~ N^k: k = {_fmt(res["horizons"]["exponent"])} (wall), '
+                 f'{_fmt(res["horizons"]["cpu_exponent"])} (thread CPU time)')
+    full = res['full_horizon']
+    lines += ['', f'full-horizon optimum, {full["steps"]} steps (profile tiled): '
+              f'{full["production_s"]:.2f} s (production), cost {full["cost"]:.1f}',
+              f'  at {full["ref_steps"]} steps: {full["production_ref_s"]:.2f} s (production) '
+              f'against {full["cvxpy_ref_s"]:.2f} s (cvxpy reference, the default of '
+              f'full_horizon_optimum); costs {full["production_ref_cost"]:.1f} and '
+              f'{full["cvxpy_ref_cost"]:.1f}']
+    lines += ['', 'fleet: M independent PG-MPC sites in one process, one period each',
+              f'{"M":>5} {"period [ms]":>12} {"per site [ms]":>14} {"RSS/site [MB]":>14} '
+              f'{"py heap/site [kB]":>18}']
+    for row in res['fleet']:
+        lines.append(f'{row["sites"]:5d} {row["period_ms_p50"]:12.1f} {row["per_site_ms"]:14.2f} '
+                     f'{_fmt(row["rss_mb_per_site"]):>14} {row["python_kb_per_site"]:18.1f}')
+    ros = res['ros']
+    lines.append('')
+    if 'skipped' in ros:
+        lines.append(f'ROS lockstep loop: skipped ({ros["skipped"]})')
+    else:
+        lines.append(f'ROS lockstep loop, {ros["steps"]} steps: {ros["ros_wall_s"]:.2f} s '
+                     f'against the core loop {ros["core_wall_s"]:.2f} s '
+                     f'(x {ros["ratio"]:.2f})')
+    t = res['targets']
+    lines += ['', f'targets: (c)/(a) p50 = {_fmt(t["c_over_a_p50"])} wall, '
+              f'{_fmt(t["c_over_a_cpu_p50"])} CPU (>= 3: {t["c_over_a_p50_at_least_3"]}); '
+              f'exponent = {_fmt(t["horizon_exponent"])} wall, '
+              f'{_fmt(t["horizon_cpu_exponent"])} CPU '
+              f'(<= 1: {t["horizon_cpu_exponent_at_most_1"]}); '
+              f'ROS/core = {_fmt(t["ros_over_core"])}']
+    lines += [f'note: {note}' for note in res['notes']]
+    return '\n'.join(lines)
+
+
+def main(args=None) -> int:
+    """Run ``pgmpc_bench``; return the exit status."""
+    try:
+        ns = build_parser().parse_args(args)
+        cfg = QUICK if ns.quick else FULL
+        steps = ns.steps if ns.steps is not None else (QUICK['steps'] if ns.quick else 1152)
+        if steps < 1:
+            raise BenchError(f'--steps must be >= 1, got {steps}')
+        horizons = (_int_list(ns.horizons, '--horizons') if ns.horizons is not None
+                    else list(QUICK['horizons'] if ns.quick else DEFAULT_HORIZONS))
+        sites = (_int_list(ns.sites, '--sites') if ns.sites is not None
+                 else list(QUICK['sites'] if ns.quick else DEFAULT_SITES))
+        sample = ns.sample if ns.sample is not None else cfg['sample']
+        if sample < 1:
+            raise BenchError(f'--sample must be >= 1, got {sample}')
+    except BenchError as exc:
+        print(f'pgmpc_bench: error: {exc}', file=sys.stderr)
+        return 2
+    res = run_bench(steps, horizons, sites, sample, ns.quick, with_ros=not ns.no_ros,
+                    progress=lambda text: print(f'[bench] {text} ...', file=sys.stderr))
+    print(format_report(res))
+    if ns.json:
+        print(json.dumps(res, default=float))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,152 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+``pgmpc_plot``: draw the paper's Figure 1 from the bags of ROS runs, or from core runs.
+
+One bag per controller; the controller is read from the bag's ``controller`` metadata
+or its name (``mpc``, ``policy``/``rule``, ``pgmpc``, ``optimum``), or given as
+``NAME=BAG``. Without an ``optimum`` bag the full-horizon optimum is computed from the
+bags' prices and initial state (``--no-optimum`` leaves it out). ``--from-core`` runs the
+four core controllers on the scenario instead (no ROS needed).
+
+Example::
+
+    pgmpc_plot bags/mpc bags/policy bags/pgmpc -o figure1.png
+    pgmpc_plot --from-core -o figure1.png
+
+Bad input gives a one-line error on stderr and exit status 2.
+"""
+
+import argparse
+import math
+from pathlib import Path
+import sys
+from typing import Optional
+
+import numpy as np
+
+from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
+from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
+from pgmpc_ros.core.runs import CONTROLLERS, run
+from pgmpc_ros.core.scenario import (load_prices, make_terminal, PAPER_HORIZON, PAPER_RHO,
+                                     PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)
+from pgmpc_ros.solvers.factory import BACKENDS
+
+IMAGE_SUFFIXES = ('.png', '.pdf', '.svg')
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line and exit status 2."""
+
+    def error(self, message):
+        raise ScenarioError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the command-line parser of ``pgmpc_plot``."""
+    parser = _Parser(prog='pgmpc_plot', description=__doc__.strip().splitlines()[0])
+    parser.add_argument('bags', nargs='*', metavar='BAG',
+                        help='rosbag2 directory of one run, or NAME=BAG')
+    parser.add_argument('-o', '--output', required=True, metavar='IMAGE',
+                        help='image to write (.png, .pdf or .svg)')
+    parser.add_argument('--no-optimum', action='store_true',
+                        help='do not compute the full-horizon optimum when no bag has it')
+    core = parser.add_argument_group('--from-core: run the core controllers instead of bags')
+    core.add_argument('--from-core', action='store_true',
+                      help='run optimum, pgmpc, mpc and policy on the scenario below')
+    core.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
+    core.add_argument('--prices', metavar='CSV',
+                      help='price CSV with a header "price" (default: the embedded profile)')
+    core.add_argument('--x0', metavar='X1,X2', help='initial battery energies')
+    core.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
+    core.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
+    core.add_argument('--backend', default='production', choices=BACKENDS,
+                      help='solver backend (default: production)')
+    add_quiet_argument(parser)
+    return parser
+
+
+def parse_x0(text: Optional[str]) -> np.ndarray:
+    """Parse ``X1,X2`` (None gives the default initial state)."""
+    if text is None:
+        return np.array(DEFAULT_X0)
+    try:
+        values = [float(part) for part in text.split(',')]
+    except ValueError:
+        raise ScenarioError(f'--x0 must be two numbers X1,X2, got {text!r}') from None
+    if len(values) != 2 or not all(math.isfinite(v) for v in values):
+        raise ScenarioError(f'--x0 must be two finite numbers X1,X2, got {text!r}')
+    return np.array(values)
+
+
+def core_runs(scenario: Scenario, backend: str = 'production', quiet: bool = False) -> dict:
+    """Run the four core controllers on ``scenario`` with one progress bar over all steps."""
+    closed_loop = [name for name in CONTROLLERS if name != 'optimum']
+    results = {}
+    with progress_bar(len(closed_loop) * scenario.steps, 'figure 1', quiet=quiet) as bar:
+        for name in CONTROLLERS:
+            bar.set_postfix_str(name)
+            results[name] = run(name, scenario, backend,
+                                progress=None if name == 'optimum' else step_hook(bar))
+    return results
+
+
+def _check(ns: argparse.Namespace) -> None:
+    if Path(ns.output).suffix.lower() not in IMAGE_SUFFIXES:
+        raise ScenarioError(f'-o must end in {", ".join(IMAGE_SUFFIXES)}, got {ns.output}')
+    if ns.from_core and ns.bags:
+        raise ScenarioError('give bags or --from-core, not both')
+    if not ns.from_core and not ns.bags:
+        raise ScenarioError('give at least one BAG, or --from-core')
+    parent = Path(ns.output).resolve().parent
+    if not parent.is_dir():
+        raise ScenarioError(f'output directory {parent} does not exist')
+
+
+def main(args=None) -> int:
+    """Run ``pgmpc_plot``; return the exit status."""
+    from pgmpc_ros import plotting
+    from pgmpc_ros.bags import BagError
+    try:
+        ns = build_parser().parse_args(args)
+        _check(ns)
+        if ns.from_core:
+            prices = default_prices() if ns.prices is None else load_prices(ns.prices)
+            scenario = Scenario(prices=prices, x0=parse_x0(ns.x0), steps=ns.steps,
+                                N=PAPER_HORIZON, terminal=make_terminal(ns.tau, ns.rho))
+    except ScenarioError as exc:
+        print(f'pgmpc_plot: error: {exc}', file=sys.stderr)
+        return 2
+    try:
+        if ns.from_core:
+            results = core_runs(scenario, ns.backend, ns.quiet)
+            if ns.no_optimum:
+                results.pop('optimum')
+            fig = plotting.figure1(scenario.prices, results, ns.output,
+                                   p_bar=scenario.params.p_bar)
+        else:
+            fig = plotting.figure1_from_bags(ns.bags, ns.output,
+                                             add_optimum=not ns.no_optimum)
+    except (BagError, OSError, RuntimeError, ValueError) as exc:
+        print(f'pgmpc_plot: error: {exc}', file=sys.stderr)
+        return 2
+    for ax in fig.axes[1:]:
+        print(ax.get_title(loc='left'))
+    print(f'wrote {ns.output}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

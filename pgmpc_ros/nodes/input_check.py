@@ -1,0 +1,124 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The controller's gate for received states and forecasts (the checks are the core's).
+
+:class:`InputGate` calls :func:`pgmpc_ros.core.safety.check_state` and
+:func:`~pgmpc_ros.core.safety.check_forecast` with the node's bookkeeping (the step of the
+last accepted state, the node's current step, the age limit in steps) and counts every
+rejection by kind (:data:`KINDS`), so that the node can report the counts in
+``/diagnostics``.
+"""
+
+from typing import Dict, Optional
+
+import numpy as np
+
+from pgmpc_ros.core.problem import EconomicOCP
+from pgmpc_ros.core.safety import check_forecast, check_state, Verdict
+
+#: Kinds of rejected input, as counted and reported (``rejected_<kind>``).
+KINDS = ('state_size', 'state_finite', 'state_bounds', 'state_stale', 'state_future',
+         'state_backwards', 'forecast_format', 'forecast_finite', 'forecast_negative',
+         'forecast_short')
+
+# The first words of the core's reasons that name each kind (see core.safety).
+_STATE_WORDS = (('entries, expected', 'state_size'), ('not a list', 'state_size'),
+                ('not finite', 'state_finite'), ('outside', 'state_bounds'),
+                ('stale', 'state_stale'), ('ahead of now', 'state_future'),
+                ('backwards', 'state_backwards'))
+_FORECAST_WORDS = (('not a list', 'forecast_format'), ('not a multiple', 'forecast_format'),
+                   ('not finite', 'forecast_finite'), ('negative', 'forecast_negative'),
+                   ('needed', 'forecast_short'))
+
+
+def kind_of(reason: str, words) -> str:
+    """Return the kind whose words occur in the core's ``reason`` (the last kind if none)."""
+    for word, kind in words:
+        if word in reason:
+            return kind
+    return words[-1][1]
+
+
+class InputGate:
+    """
+    Accept or reject states and forecasts, remembering what the checks need.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        Gives the sizes, the bounds and ``N``.
+    max_age_steps : int
+        A state stamped more than this many steps before (or after) the node's current
+        step is rejected.
+
+    Attributes
+    ----------
+    counts : dict
+        Rejections by kind (:data:`KINDS`).
+    last_state_step : int or None
+        The step of the last accepted state.
+    last_reason : str
+        The reason of the last rejection ('' before the first).
+
+    """
+
+    def __init__(self, ocp: EconomicOCP, max_age_steps: int):
+        self.ocp = ocp
+        self.max_age_steps = int(max_age_steps)
+        self.counts: Dict[str, int] = dict.fromkeys(KINDS, 0)
+        self.last_state_step: Optional[int] = None
+        self.last_reason = ''
+        self.accepted = 0
+
+    @property
+    def rejected(self) -> int:
+        """Return the number of rejected messages."""
+        return sum(self.counts.values())
+
+    def state(self, x: np.ndarray, stamp_step: int, now_step: Optional[int]) -> Verdict:
+        """
+        Check a received state; an accepted one becomes the last accepted state.
+
+        Parameters
+        ----------
+        x : numpy.ndarray
+            The state as received.
+        stamp_step : int
+            The step its stamp names.
+        now_step : int or None
+            The node's current step; None when the node's clock has not started (sim time
+            before the first ``/clock``): then the age is not checked, only the order.
+
+        """
+        now = stamp_step if now_step is None else now_step
+        verdict = check_state(x, stamp_step, self.last_state_step, now, self.max_age_steps,
+                              self.ocp)
+        if verdict.ok:
+            self.last_state_step = int(stamp_step)
+        return self._count(verdict, _STATE_WORDS)
+
+    def forecast(self, prices: np.ndarray) -> Verdict:
+        """Check a received forecast: finite, non-negative, at least ``N + 1`` rows."""
+        verdict = check_forecast(prices, self.ocp.N + 1, self.ocp.n_w)
+        return self._count(verdict, _FORECAST_WORDS)
+
+    def _count(self, verdict: Verdict, words) -> Verdict:
+        if verdict.ok:
+            self.accepted += 1
+        else:
+            self.counts[kind_of(verdict.reason, words)] += 1
+            self.last_reason = verdict.reason
+        return verdict

@@ -1,0 +1,363 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Production horizon solver: Clarabel called directly on a fixed sparsity pattern.
+
+The same problem as :class:`~pgmpc_ros.solvers.cvxpy_solver.CvxpySolver` (paper, eq.
+(pgmpc)), written once as the conic program ``min q^T z`` s.t. ``b - A z in K`` and, per
+step, only updated in ``q`` (prices, ``rho``) and ``b`` (``x``, ``x_f``, ``tau``) with
+``solver.update(q=..., b=...)``: no modelling layer, no canonicalisation, no new
+factorisation pattern. The formulation is leaner than the reference:
+
+* the equalities ``E u = e`` are eliminated through pivot columns (in the energy example
+  ``u1 = E_ref - u4 - u5``), so ``u = u_c + T v`` with the free inputs ``v``;
+* input bound rows that the other input constraints imply are dropped (``u1 <= 100``,
+  ``u4 <= 100``, ``u5 <= 100``; :func:`input_rows`), and so are infinite bounds;
+* the states stay sparse variables (``x+ = A x + B u`` as equality rows): the KKT system
+  is banded and its cost grows linearly in ``N``; they are scaled to the input range
+  (:func:`variable_scaling`);
+* ``t >= |x(N) - x_f|`` and ``|x(N) - x_f| <= tau`` are one second-order cone each;
+  ``tau`` enters ``b`` only and ``rho`` enters ``q`` only, so ``set_terminal`` is a data
+  update as well.
+"""
+
+from dataclasses import dataclass
+import time
+from typing import Optional
+
+import clarabel
+import numpy as np
+from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.solvers.base import failed_plan, Plan
+from scipy import sparse
+
+#: Clarabel status -> the status word the cvxpy reference reports for it.
+STATUS_WORDS = {
+    'Solved': 'optimal',
+    'AlmostSolved': 'optimal_inaccurate',
+    'PrimalInfeasible': 'infeasible',
+    'AlmostPrimalInfeasible': 'infeasible_inaccurate',
+    'DualInfeasible': 'unbounded',
+    'AlmostDualInfeasible': 'unbounded_inaccurate',
+    'MaxTime': 'time_limit',
+    'MaxIterations': 'max_iter',
+    'NumericalError': 'numerical_error',
+    'InsufficientProgress': 'insufficient_progress',
+}
+_OK = ('optimal', 'optimal_inaccurate')
+
+#: Settings of the production path (measured by ``pgmpc_bench``): iterative refinement of
+#: the KKT solves roughly doubles the cost per interior-point iteration on these banded
+#: problems and does not change the solution beyond the solver tolerance.
+PRODUCTION_SETTINGS = {'iterative_refinement_enable': False}
+_PIVOT_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class InputElimination:
+    """
+    The inputs written as ``u = u_c + T v`` with ``E u = e`` for every free ``v``.
+
+    Attributes
+    ----------
+    T : numpy.ndarray
+        Shape ``(n_u, n_v)``; the rows of the free columns form an identity.
+    u_c : numpy.ndarray
+        Shape ``(n_u,)``; zero in the free columns.
+    free : tuple of int
+        Input components kept as variables ``v``.
+    pivots : tuple of int
+        Input components eliminated through ``E u = e``.
+    E_rest, e_rest : numpy.ndarray
+        Equalities that could not be eliminated, in terms of ``v`` (``E_rest v = e_rest``).
+
+    """
+
+    T: np.ndarray
+    u_c: np.ndarray
+    free: tuple
+    pivots: tuple
+    E_rest: np.ndarray
+    e_rest: np.ndarray
+
+
+def eliminate_inputs(ocp: EconomicOCP) -> InputElimination:
+    """
+    Eliminate ``E u = e`` through pivot columns where ``E`` allows it.
+
+    Gauss-Jordan elimination on ``[E | e]``; each row's pivot is the column that keeps the
+    reduced problem sparsest: one that does not enter the dynamics (zero column of ``B``),
+    then the fewest non-zeros in ``E``, then the largest entry. If ``E`` has dependent rows
+    that are consistent they are dropped; an inconsistent ``E u = e`` is kept as equality
+    rows so that the solver reports it infeasible.
+    """
+    n_u = ocp.n_u
+    M = np.hstack([np.array(ocp.E, float), np.array(ocp.e, float)[:, None]])
+    B = ocp.linear.B
+    in_dynamics = np.any(B != 0.0, axis=0)
+    pivots, rest = [], []
+    scale = max(1.0, float(np.max(np.abs(M[:, :n_u]), initial=0.0)))
+    for r in range(M.shape[0]):
+        row = M[r, :n_u]
+        cand = [j for j in range(n_u) if abs(row[j]) > _PIVOT_TOL * scale]
+        if not cand:
+            if abs(M[r, n_u]) > _PIVOT_TOL * scale:
+                rest.append(r)          # 0 = e_r != 0: kept, the solver reports infeasible
+            continue
+        j = min(cand, key=lambda c: (bool(in_dynamics[c]),
+                                     int(np.count_nonzero(np.abs(M[:, c]) > _PIVOT_TOL)),
+                                     -abs(row[c])))
+        M[r] = M[r] / M[r, j]
+        for other in range(M.shape[0]):
+            if other != r and M[other, j] != 0.0:
+                M[other] = M[other] - M[other, j] * M[r]
+        pivots.append((r, j))
+    pivot_cols = [j for _, j in pivots]
+    free = tuple(j for j in range(n_u) if j not in pivot_cols)
+    T = np.zeros((n_u, len(free)))
+    u_c = np.zeros(n_u)
+    for col, j in enumerate(free):
+        T[j, col] = 1.0
+    for r, j in pivots:
+        T[j] = -M[r, list(free)]
+        u_c[j] = M[r, n_u]
+    E_rest = M[rest][:, list(free)] if rest else np.zeros((0, len(free)))
+    e_rest = M[rest, n_u] if rest else np.zeros(0)
+    return InputElimination(T=T, u_c=u_c, free=free, pivots=tuple(pivot_cols),
+                            E_rest=E_rest, e_rest=e_rest)
+
+
+def input_rows(ocp: EconomicOCP, elim: InputElimination):
+    """
+    Return ``(G, h)``: ``G v <= h`` is ``u_lb <= u_c + T v <= u_ub`` without redundant rows.
+
+    Infinite bounds give no row. A row is redundant when the other rows (and the
+    equalities that could not be eliminated) already imply it: ``max g_i v`` over them,
+    a small LP solved once at build time, is at most ``h_i``. Rows are dropped one at a
+    time, each checked against the rows still kept. In the example ``u1 <= 100``
+    (``u4 + u5 >= -60``), ``u4 <= 100`` and ``u5 <= 100`` go: ``u1 >= 0`` (``u4 + u5 <= 40``)
+    and ``u4, u5 >= 0`` imply them. 7 rows per step remain of 10.
+    """
+    from scipy.optimize import linprog
+    rows, rhs = [], []
+    for i in range(ocp.n_u):
+        for sign, bound in ((1.0, ocp.u_ub[i]), (-1.0, ocp.u_lb[i])):
+            if np.isfinite(bound):
+                rows.append(sign * elim.T[i])
+                rhs.append(sign * (bound - elim.u_c[i]))
+    G = np.array(rows).reshape(-1, elim.T.shape[1])
+    h = np.array(rhs)
+    keep = list(range(G.shape[0]))
+    eq = ({'A_eq': elim.E_rest, 'b_eq': elim.e_rest} if elim.E_rest.shape[0] else {})
+    for i in range(G.shape[0]):
+        others = [j for j in keep if j != i]
+        if not others:
+            continue
+        result = linprog(-G[i], A_ub=G[others], b_ub=h[others], bounds=(None, None),
+                         method='highs', **eq)
+        if result.status == 0 and -result.fun <= h[i] + 1e-12 * max(1.0, abs(h[i])):
+            keep.remove(i)
+    return G[keep], h[keep]
+
+
+def variable_scaling(ocp: EconomicOCP, elim: InputElimination):
+    """
+    Return the column scales ``(d_v, d_x, d_t)``: the solver works on ``z / d``.
+
+    ``d_x = sqrt(range(x) / mean range(v))`` brings the states half-way (in log scale) to
+    the units of the inputs (in the example ``x1 / 4.9`` and ``x2 / 18.3``) and ``t``
+    is scaled like the states it bounds. Clarabel's own equilibration leaves much of the
+    1e4:1 spread between battery energies and input rates in place; this cuts the
+    interior-point iterations (full-horizon problem of 11520 steps: 173 -> 74). Scaling
+    all the way (``d_x = range(x) / mean range(v)``) saves a few more iterations but
+    leaves state residuals of ~1e-6 in energy units, the core's feasibility tolerance.
+    """
+    free = list(elim.free)
+    ranges = ocp.u_ub[free] - ocp.u_lb[free]
+    finite = ranges[np.isfinite(ranges) & (ranges > 0.0)]
+    ref = float(np.mean(finite)) if finite.size else 1.0
+    x_range = ocp.x_ub - ocp.x_lb
+    d_x = np.sqrt(np.where(np.isfinite(x_range) & (x_range > 0.0), x_range / ref, 1.0))
+    d_t = float(np.mean(d_x[list(ocp.terminal_idx)])) if ocp.terminal_idx else 1.0
+    return np.ones(len(free)), d_x, d_t
+
+
+class ClarabelSolver:
+    """
+    The horizon problem as one fixed conic program, updated in place each step.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        A problem with linear structure.
+    terminal : TerminalIngredients or None
+        PG-MPC terminal ingredients; None gives the standard economic MPC problem.
+    time_limit : float or None
+        Clarabel's ``time_limit`` in seconds (None: no limit).
+    settings : dict, optional
+        More Clarabel settings (attribute names of ``clarabel.DefaultSettings``).
+
+    """
+
+    def __init__(self, ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
+                 time_limit: Optional[float] = None, settings: Optional[dict] = None):
+        if ocp.linear is None:
+            raise ValueError('the clarabel solver needs a problem with linear structure')
+        self.ocp = ocp
+        self.terminal = terminal
+        self.elim = eliminate_inputs(ocp)
+        self._build(settings or {}, time_limit)
+
+    # -- construction -------------------------------------------------------------------
+
+    def _build(self, extra: dict, time_limit: Optional[float]) -> None:
+        ocp, elim = self.ocp, self.elim
+        N, n_x = ocp.N, ocp.n_x
+        A, B = ocp.linear.A, ocp.linear.B
+        n_v = elim.T.shape[1]
+        BT = B @ elim.T
+        self._n_v = n_v
+        self._x_off = N * n_v
+        n_z = N * (n_v + n_x) + (1 if self.terminal is not None else 0)
+        eye_N = sparse.identity(N, format='csr')
+        shift = sparse.eye(N, N, k=-1, format='csr')
+        blocks, b_parts, cones = [], [], []
+        # Dynamics x(k+1) - A x(k) - B T v(k) = B u_c (+ A x(0) for k = 0): zero cone.
+        dyn = sparse.hstack([sparse.kron(eye_N, -BT),
+                             sparse.kron(eye_N, sparse.identity(n_x))
+                             - sparse.kron(shift, A)])
+        blocks.append(dyn)
+        b_parts.append(np.tile(B @ elim.u_c, N))
+        n_eq = N * n_x
+        if elim.E_rest.shape[0]:
+            blocks.append(sparse.hstack([sparse.kron(eye_N, elim.E_rest),
+                                         sparse.csr_matrix((N * elim.E_rest.shape[0],
+                                                            N * n_x))]))
+            b_parts.append(np.tile(elim.e_rest, N))
+            n_eq += N * elim.E_rest.shape[0]
+        cones.append(clarabel.ZeroConeT(n_eq))
+        # Input and state bounds: non-negative cone.
+        G_u, h_u = input_rows(ocp, elim)
+        sel = [np.isfinite(ocp.x_ub), np.isfinite(ocp.x_lb)]
+        G_x = np.vstack([np.eye(n_x)[sel[0]], -np.eye(n_x)[sel[1]]])
+        h_x = np.concatenate([ocp.x_ub[sel[0]], -ocp.x_lb[sel[1]]])
+        blocks.append(sparse.hstack([sparse.kron(eye_N, G_u),
+                                     sparse.csr_matrix((N * G_u.shape[0], N * n_x))]))
+        blocks.append(sparse.hstack([sparse.csr_matrix((N * G_x.shape[0], N * n_v)),
+                                     sparse.kron(eye_N, G_x)]))
+        b_parts += [np.tile(h_u, N), np.tile(h_x, N)]
+        cones.append(clarabel.NonnegativeConeT(N * (G_u.shape[0] + G_x.shape[0])))
+        rows = sum(blk.shape[0] for blk in blocks)
+        A_c = sparse.vstack(blocks, format='csr')
+        d_v, d_x, d_t = variable_scaling(ocp, elim)
+        self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N)]
+                                 + ([np.array([d_t])] if self.terminal is not None else []))
+        if self.terminal is not None:
+            A_c = sparse.hstack([A_c, sparse.csr_matrix((rows, 1))], format='csr')
+        if self.terminal is not None:
+            idx = list(ocp.terminal_idx)
+            n_t = len(idx)
+            cols = [self._x_off + (N - 1) * n_x + i for i in idx]
+            sel_N = sparse.csr_matrix((np.full(n_t, -1.0), (np.arange(n_t), cols)),
+                                      shape=(n_t, n_z))
+            t_row = sparse.csr_matrix(([-1.0], ([0], [n_z - 1])), shape=(1, n_z))
+            # (t, x(N) - x_f) in SOC  and  (tau, x(N) - x_f) in SOC.
+            A_c = sparse.vstack([A_c, t_row, sel_N, sparse.csr_matrix((1, n_z)), sel_N],
+                                format='csr')
+            self._row_soc = rows
+            b_parts += [np.zeros(1 + n_t), np.zeros(1 + n_t)]
+            cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.SecondOrderConeT(1 + n_t)]
+            self._n_t = n_t
+        self._b = np.concatenate(b_parts)
+        self._q = np.zeros(n_z)
+        self._Ax0 = A
+        self._B_uc = B @ elim.u_c
+        # Per step only these change: q (prices, rho) and b rows of x(0), x_f and tau.
+        self._disc = ocp.gamma ** np.arange(N)
+        self._GT = ocp.linear.G @ elim.T
+        self._G_uc = ocp.linear.G @ elim.u_c
+        self._b_rows = list(range(n_x))
+        if self.terminal is not None:
+            self._b_rows += list(range(self._row_soc + 1, self._row_soc + 2 * self._n_t + 2))
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.presolve_enable = False          # data updates need the original rows
+        settings.input_sparse_dropzeros = False   # keep the pattern fixed
+        if time_limit is not None:
+            settings.time_limit = float(time_limit)
+        for key, value in {**PRODUCTION_SETTINGS, **extra}.items():
+            setattr(settings, key, value)
+        P = sparse.csc_matrix((n_z, n_z))
+        A_c = A_c @ sparse.diags(self._D)
+        self._solver = clarabel.DefaultSolver(P, self._q, A_c.tocsc(), self._b, cones,
+                                              settings)
+        if not self._solver.is_data_update_allowed():
+            raise RuntimeError('clarabel does not allow data updates with these settings')
+        self.n_variables, self.n_constraints = n_z, A_c.shape[0]
+        if self.terminal is not None:
+            self.set_terminal(self.terminal)
+
+    # -- HorizonSolver ------------------------------------------------------------------
+
+    def set_terminal(self, terminal: TerminalIngredients) -> None:
+        """Change ``tau`` (in ``b``) and ``rho`` (in ``q``): a data update, no rebuild."""
+        if self.terminal is None:
+            raise ValueError('this solver was built without terminal ingredients')
+        self.terminal = terminal
+        self._b[self._row_soc + 1 + self._n_t] = terminal.tau
+        self._q[-1] = self.ocp.gamma ** self.ocp.N * terminal.rho
+
+    def solve(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray] = None,
+              warm_u: Optional[np.ndarray] = None) -> Plan:
+        """
+        Solve for state ``x``, data ``w(k..k+N-1)`` and centre ``x_f`` (see HorizonSolver).
+
+        Clarabel is an interior-point method without warm start, so ``warm_u`` is ignored.
+        ``Plan.solve_s`` is the wall time of ``update`` plus ``solve``.
+        """
+        ocp, elim = self.ocp, self.elim
+        N, n_x, n_v = ocp.N, ocp.n_x, self._n_v
+        x = np.asarray(x, dtype=float).reshape(n_x)
+        w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)[:N]
+        if w.shape[0] != N:
+            raise ValueError(f'solve needs {N} rows of step data, got {w.shape[0]}')
+        q, b = self._q, self._b
+        # q(v(k)) = gamma^k T^T G^T w(k), the cost of u(k) = u_c + T v(k) less a constant.
+        q[:self._x_off] = (self._disc[:, None] * (w @ self._GT)).ravel()
+        b[:n_x] = self._B_uc + self._Ax0 @ x
+        if self.terminal is not None:
+            if x_f is None:
+                raise ValueError('PG-MPC solve needs x_f')
+            centre = np.asarray(x_f, dtype=float)[list(ocp.terminal_idx)]
+            start_t = self._row_soc + 1
+            b[start_t:start_t + self._n_t] = -centre
+            b[start_t + self._n_t + 1:start_t + 2 * self._n_t + 1] = -centre
+        start = time.perf_counter()
+        self._solver.update(q=q * self._D, b=(self._b_rows, b[self._b_rows].tolist()))
+        solution = self._solver.solve()
+        elapsed = time.perf_counter() - start
+        status = STATUS_WORDS.get(str(solution.status).split('.')[-1],
+                                  str(solution.status).lower())
+        z = np.asarray(solution.x, dtype=float)
+        if status not in _OK or z.shape[0] != q.shape[0] or not np.all(np.isfinite(z)):
+            return failed_plan(status, N, n_x, ocp.n_u, elapsed)
+        z = z * self._D
+        v = z[:self._x_off].reshape(N, n_v)
+        u = elim.u_c[None, :] + v @ elim.T.T
+        xs = np.vstack([x[None, :], z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)])
+        objective = float(solution.obj_val) + float(self._disc @ (w @ self._G_uc))
+        if not np.isfinite(objective):
+            return failed_plan(status, N, n_x, ocp.n_u, elapsed)
+        return Plan(ok=True, status=status, u=u, x=xs, objective=objective, solve_s=elapsed)

@@ -1,0 +1,115 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``pgmpc_bench --quick``: every row is there and holds sane numbers (speed is not tested)."""
+
+import json
+import math
+
+import numpy as np
+from pgmpc_ros.cli import bench
+import pytest
+
+
+def positive(value) -> bool:
+    """Return whether ``value`` is a finite number > 0."""
+    return isinstance(value, (int, float)) and math.isfinite(value) and value > 0
+
+
+@pytest.fixture(scope='module')
+def quick_run():
+    """Run the smoke benchmark once for the whole module; return (exit status, stdout)."""
+    import contextlib
+    import io
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        status = bench.main(['--quick', '--json'])
+    return status, out.getvalue()
+
+
+def test_quick_run_has_every_row(quick_run):
+    status, text = quick_run
+    assert status == 0
+    lines = text.strip().splitlines()
+    res = json.loads(lines[-1])
+    report = '\n'.join(lines[:-1])
+    for key, label in bench.PATHS.items():
+        assert f'({key}) {label}' in report
+    paths = res['latency']['paths']
+    assert set(paths) == set(bench.PATHS)
+    for key in ('a', 'b', 'c', 'f'):
+        row = paths[key]
+        assert all(positive(row[k]) for k in ('p50_ms', 'p95_ms', 'max_ms'))
+        assert row['p50_ms'] <= row['p95_ms'] <= row['max_ms']
+    assert paths['a']['n'] == res['latency']['steps'] == 48
+    assert res['latency']['fallback_steps'] == 0
+    for key in ('d', 'e'):
+        assert 'skipped' in paths[key] or positive(paths[key]['p50_ms'])
+    # Every path solved the same problems as the production path.
+    for key, diff in res['latency']['objective_rel_diff_vs_a'].items():
+        assert diff <= 1e-5, key
+    # (f) is the bare solve inside (c): it cannot take longer than the call around it.
+    assert paths['f']['p50_ms'] <= paths['c']['p50_ms']
+    assert all(positive(v) for v in res['ratios'].values())
+
+
+def test_quick_run_scaling_fleet_and_loops(quick_run):
+    res = json.loads(quick_run[1].strip().splitlines()[-1])
+    rows = res['horizons']['rows']
+    assert [r['N'] for r in rows] == list(bench.QUICK['horizons'])
+    assert all(positive(r['p50_ms']) and positive(r['cpu_p50_ms']) for r in rows)
+    assert math.isfinite(res['horizons']['exponent'])
+    assert math.isfinite(res['horizons']['cpu_exponent'])
+    full = res['full_horizon']
+    assert full['steps'] == bench.QUICK['full_steps'] and positive(full['production_s'])
+    assert full['max_violation'] <= 1e-6 and full['cost'] >= 0.0
+    assert positive(full['production_ref_s']) and positive(full['cvxpy_ref_s'])
+    ref = full['cvxpy_ref_cost']
+    assert abs(full['production_ref_cost'] - ref) <= 1e-6 * max(abs(ref), 100.0)
+    assert [f['sites'] for f in res['fleet']] == list(bench.QUICK['sites'])
+    for row in res['fleet']:
+        assert positive(row['period_ms_p50']) and positive(row['per_site_ms'])
+        assert positive(row['python_kb_per_site'])
+        assert row['rss_mb_per_site'] is None or row['rss_mb_per_site'] >= 0.0
+    ros = res['ros']
+    assert 'skipped' in ros or (positive(ros['ratio']) and ros['missed'] == 0)
+    for key in ('c_over_a_p50', 'c_over_a_cpu_p50', 'horizon_cpu_exponent'):
+        assert key in res['targets']
+
+
+def test_percentiles_and_fit():
+    stats = bench.percentiles([0.001, 0.002, 0.003])
+    assert stats == {'p50_ms': pytest.approx(2.0), 'p95_ms': pytest.approx(2.9),
+                     'max_ms': pytest.approx(3.0), 'n': 3}
+    N = np.array([24, 48, 96])
+    assert bench._fit_exponent(N, 0.5 * N ** 1.0) == pytest.approx(1.0)
+    assert bench._fit_exponent(N, 0.5 * N ** 2.0) == pytest.approx(2.0)
+
+
+def test_tiled_scenario_is_the_default_where_it_fits():
+    from pgmpc_ros.core.scenario import default_scenario
+    base = default_scenario()
+    same = bench.tiled_scenario(1152, 48)
+    np.testing.assert_array_equal(same.w, base.w)
+    long = bench.tiled_scenario(11520, 1)
+    assert long.prices.size == 11522
+    np.testing.assert_array_equal(long.prices[1152:2304], base.prices[:1152])
+
+
+@pytest.mark.parametrize('argv', [['--steps', '0'], ['--horizons', 'a,b'], ['--sites', '0'],
+                                  ['--sample', '0'], ['--bogus']])
+def test_bad_input_is_one_line_and_status_2(argv, capsys):
+    assert bench.main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith('pgmpc_bench: error:') and '\n' not in err

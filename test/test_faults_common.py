@@ -1,0 +1,322 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The fault-injection harness shared by ``test_faults_*.py`` and ``test_restart.py``.
+
+* :class:`FaultyPlant`: the real ``plant_sim_node`` whose state and forecast messages of
+  chosen steps are replaced by garbage (or not published) by a fault function.
+* :func:`run_loop`: plant, controller, policy node, the bag recorder and a probe in one
+  Context; returns the nodes, the probe and the bag.
+* :func:`audit`: every recorded command against the core's ``input_violation``, the exact
+  input bounds and the next state's bounds, and the bag against what the plant did.
+* :func:`report`: prints one line of figures (run pytest with ``-s`` to see them).
+
+The tests at the end check the harness itself: the audit does count a violating command.
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+from pgmpc_ros import bags, interface
+from pgmpc_ros.core.energy import energy_ocp, EnergyParams
+from pgmpc_ros.core.problem import input_violation, state_violation
+from pgmpc_ros.nodes import conversions as conv
+from pgmpc_ros.nodes import qos
+from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
+from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+from pgmpc_ros.nodes.policy_node import PolicyNode
+from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+
+DT = 1800.0
+#: Round-off allowed on E u = e of a published command (safe_command: 1e-12 relative).
+BALANCE_TOL = 1e-9
+#: Next state allowance (core.safety.STATE_TOL).
+STATE_TOL = 1e-6
+
+#: Figures of every run in this session: name -> dict.
+FIGURES = {}
+
+
+def params(**values):
+    """Return ``Parameter`` overrides."""
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def deep(profile):
+    """Return ``profile`` with a deep history (a probe must not drop a message)."""
+    return QoSProfile(depth=1000, reliability=profile.reliability,
+                      durability=profile.durability)
+
+
+class Probe(Node):
+    """Record the commands and the diagnostics."""
+
+    def __init__(self, **kwargs):
+        super().__init__('fault_probe', **kwargs)
+        self.commands, self.diagnostics = [], []
+        self.create_subscription(JointState, interface.COMMAND, self.commands.append,
+                                 deep(qos.COMMAND_QOS))
+        self.create_subscription(DiagnosticArray, interface.DIAGNOSTICS,
+                                 self.diagnostics.append, deep(qos.DIAGNOSTICS_QOS))
+
+    def statuses(self):
+        """Return ``[(level, message, values)]`` of every diagnostics message received."""
+        return [(m.status[0].level, m.status[0].message, conv.diagnostic_values(m))
+                for m in self.diagnostics]
+
+
+class FaultyPlant(PlantSimNode):
+    """
+    The plant, with the state/forecast messages of some steps replaced.
+
+    ``faults`` maps a step to ``fault(state_msg, forecast_msg, k) -> (state, forecast)``;
+    a None message is not published. The plant's own state and accounting are untouched.
+    """
+
+    def __init__(self, faults, **kwargs):
+        self.faults = dict(faults)
+        self.injected = []
+        super().__init__(**kwargs)
+
+    def _publish_step(self) -> None:
+        fault = None if self.done else self.faults.get(self.k)
+        if fault is None:
+            super()._publish_step()
+            return
+        stamp = self._stamp(self.k)
+        state = conv.state_msg(self._states[-1], stamp)
+        forecast = conv.forecast_msg(self.prices[self.k:self.k + self.horizon], stamp)
+        state, forecast = fault(state, forecast, self.k)
+        self.injected.append(self.k)
+        self._clock_pub.publish(conv.clock_msg(stamp))
+        if state is not None:
+            self._state_pub.publish(state)
+        if forecast is not None:
+            self._forecast_pub.publish(forecast)
+        self._step_started = time.monotonic()
+
+
+# Fault functions ------------------------------------------------------------------------
+
+def state_values(values):
+    """Return a fault replacing the state's numbers by ``values``."""
+    def fault(state, forecast, k):
+        state.position = [float(v) for v in values]
+        return state, forecast
+    return fault
+
+
+def state_nan(state, forecast, k):
+    """Replace x1 by NaN."""
+    state.position = [float('nan'), state.position[1]]
+    return state, forecast
+
+
+def state_inf(state, forecast, k):
+    """Replace x2 by +inf."""
+    state.position = [state.position[0], float('inf')]
+    return state, forecast
+
+
+def state_stamp(offset_steps):
+    """Return a fault stamping the (correct) state ``offset_steps`` steps off."""
+    def fault(state, forecast, k):
+        state.header.stamp = conv.stamp_msg(conv.stamp_of_step(k + offset_steps, DT))
+        return state, forecast
+    return fault
+
+
+def forecast_values(make):
+    """Return a fault replacing the forecast's prices by ``make(prices)``."""
+    def fault(state, forecast, k):
+        forecast.position = [float(v) for v in make(np.array(forecast.position))]
+        return state, forecast
+    return fault
+
+
+def forecast_missing(state, forecast, k):
+    """Do not publish the forecast."""
+    return state, None
+
+
+def nothing(state, forecast, k):
+    """Publish neither state nor forecast."""
+    return None, None
+
+
+# The loop --------------------------------------------------------------------------------
+
+class Loop:
+    """The nodes of one run and what they recorded."""
+
+    def __init__(self, plant, pgmpc, probe, bag_dir, wall_s):
+        self.plant, self.pgmpc, self.probe = plant, pgmpc, probe
+        self.bag_dir, self.wall_s = bag_dir, wall_s
+        self.run = plant.result()
+
+
+def make_pgmpc(context, **overrides):
+    """Return a pgmpc_node on sim time with ``overrides``."""
+    return PgmpcNode(context=context, parameter_overrides=params(use_sim_time=True,
+                                                                 **overrides))
+
+
+def run_loop(context, bag_dir, steps, faults=(), pgmpc=None, plant=None, policy=None,
+             between=None, timeout_s=120.0):
+    """
+    Run the loop of ``steps`` steps; return a :class:`Loop`.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context
+        The test's own Context.
+    bag_dir : pathlib.Path
+        The (new) bag directory of the recorder.
+    steps : int
+        Steps of the plant.
+    faults : dict
+        Step -> fault function of :class:`FaultyPlant`.
+    pgmpc, plant, policy : dict
+        Parameter overrides of the nodes (policy: None = no policy node).
+    between : callable, optional
+        ``between(executor, nodes) -> None``, called once after the start to change the
+        graph mid-run (kill and restart nodes); it spins the executor itself.
+    timeout_s : float
+        Wall seconds the loop may take.
+
+    """
+    pgmpc_node = make_pgmpc(context, **(pgmpc or {}))
+    nodes = {'pgmpc': pgmpc_node}
+    if policy is not None:
+        nodes['policy'] = PolicyNode(context=context, parameter_overrides=params(
+            use_sim_time=True, **policy))
+    nodes['probe'] = Probe(context=context)
+    nodes['recorder'] = BagRecorderNode(str(bag_dir), dt_s=DT, label='faults',
+                                        context=context)
+    plant_values = {'steps': steps, 'command_timeout': 5.0}
+    plant_values.update(plant or {})
+    plant_node = FaultyPlant(dict(faults), context=context,
+                             parameter_overrides=params(**plant_values))
+    nodes['plant'] = plant_node
+    executor = make_executor(context, threaded=True)
+    for node in nodes.values():
+        executor.add_node(node)
+    start = time.monotonic()
+    try:
+        if between is not None:
+            between(executor, nodes)
+        assert spin_until(executor, lambda: plant_node.done, timeout_s), \
+            f'the loop did not finish: step {plant_node.k} of {steps}'
+        spin_until(executor, lambda: False, 0.3)   # the last messages reach probe, bag
+    finally:
+        wall_s = time.monotonic() - start
+        live = [n for n in nodes.values() if n.handle is not None]
+        stop_executor(executor, live)
+        nodes['recorder'].close()
+        for node in live:
+            node.destroy_node()
+    return Loop(plant_node, nodes['pgmpc'], nodes['probe'], bag_dir, wall_s)
+
+
+def remove_node(executor, node) -> None:
+    """Take ``node`` out of the running loop and destroy it (a node that dies)."""
+    executor.remove_node(node)
+    deadline = time.monotonic() + 5.0
+    for task in list(getattr(executor, '_futures', [])):
+        while not task.done() and time.monotonic() < deadline:
+            time.sleep(0.001)
+    node.destroy_node()
+
+
+def command_violation(ocp, x, u, w_k) -> float:
+    """Return how far ``u`` breaks a constraint at state ``x`` (0 when it keeps them all)."""
+    u = np.asarray(u, dtype=float)
+    if u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
+        return float('inf')
+    bounds = max(0.0, float(np.max(ocp.u_lb - u)), float(np.max(u - ocp.u_ub)))
+    balance = max(0.0, input_violation(ocp, u) - BALANCE_TOL)
+    beyond = max(0.0, state_violation(ocp, ocp.f(x, u, w_k)) - STATE_TOL)
+    return max(bounds, balance, beyond)
+
+
+def audit(loop, steps):
+    """
+    Check every command recorded in the bag and the bag against the plant; return figures.
+
+    Asserts that the loop completed, that the bag holds exactly the probe's commands (one
+    per commanded step, in order), that the plant applied each of them, that its states
+    are in the bag, and counts the commands that break a constraint.
+    """
+    run, plant, ocp = loop.run, loop.plant, loop.plant.ocp
+    assert plant.done and run.inputs.shape == (steps, ocp.n_u)
+    assert np.all(np.isfinite(run.states))
+    data = bags.read_topics(loop.bag_dir, [interface.COMMAND, interface.STATE])
+    cmd = data[interface.COMMAND]
+    probe_steps = [conv.step_of(m, DT) for m in loop.probe.commands]
+    assert cmd.steps.tolist() == probe_steps, 'the bag lost or added commands'
+    np.testing.assert_array_equal(
+        cmd.values, np.array([conv.vector_of(m) for m in loop.probe.commands]))
+    assert probe_steps == sorted(set(probe_steps)), 'a step was commanded twice'
+    violating = 0
+    for k, u in zip(cmd.steps, cmd.values):
+        w_k = plant.prices[k:k + 1]
+        violating += command_violation(ocp, run.states[k], u, w_k) > 0.0
+        np.testing.assert_array_equal(run.inputs[k], u)   # the plant applied it
+    # Every true state the plant published is in the bag (a replaced one was not sent).
+    state = data[interface.STATE]
+    n_x = ocp.n_x   # the bag pads shorter rows with NaN when a garbage state was longer
+    good = {int(k) for k, x in zip(state.steps, state.values)
+            if 0 <= k <= steps and np.array_equal(x[:n_x], run.states[k])
+            and np.all(np.isnan(x[n_x:]))}
+    published = set(range(steps + 1)) - set(plant.injected)
+    assert published <= good, f'states missing from the bag: {sorted(published - good)}'
+    return {'commands': len(probe_steps), 'violating': int(violating),
+            'missed': run.missed, 'rejected_by_plant': sum(run.rejected.values())}
+
+
+def report(name, **figures):
+    """Store and print one line of figures."""
+    FIGURES[name] = figures
+    print(f'\nFIGURES {name}: ' + ' '.join(f'{k}={v}' for k, v in figures.items()))
+
+
+# Tests of the harness itself -------------------------------------------------------------
+
+def test_command_violation_counts_every_kind_of_broken_command():
+    ocp = energy_ocp(EnergyParams())
+    x, w_k = np.array([1200.0, 6720.0]), np.array([1.0])
+    good = np.array([40.0, 0.0, 0.0, 0.0, 0.0])
+    assert command_violation(ocp, x, good, w_k) == 0.0
+    assert command_violation(ocp, x, good + [1e-6, 0, 0, 0, 0], w_k) > 0.0   # balance
+    assert command_violation(ocp, x, [40.0, -1e-12, 0, 0, 0], w_k) > 0.0     # bound
+    assert command_violation(ocp, x, [np.nan, 0, 0, 0, 0], w_k) == float('inf')
+    assert command_violation(ocp, x, [40.0, 0, 0], w_k) == float('inf')
+    empty = np.array([0.0, 6720.0])
+    assert command_violation(ocp, empty, [0.0, 0, 0, 40.0, 0], w_k) > 0.0    # x1 < 0
+
+
+def test_faulty_plant_replaces_only_the_chosen_steps(ros_context, tmp_path):
+    loop = run_loop(ros_context, tmp_path / 'bag', 4, faults={2: nothing},
+                    plant={'command_timeout': 0.5})
+    assert loop.plant.injected == [2]
+    assert loop.run.missed == 1 and loop.pgmpc.steps_done == 3
+    figures = audit(loop, 4)
+    assert figures['commands'] == 3 and figures['violating'] == 0

@@ -1,0 +1,123 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+Fault injection on the inputs of pgmpc_node: garbage states and bad or missing forecasts.
+
+The real plant publishes garbage instead of its state or forecast at chosen steps
+(:class:`test_faults_common.FaultyPlant`). Each test asserts that the loop completes, that
+no recorded command breaks a constraint, that the bag holds what was published, and what
+the node did with each fault (counted by kind, reported in /diagnostics).
+"""
+
+from diagnostic_msgs.msg import DiagnosticStatus
+import numpy as np
+from pgmpc_ros.core.pgmpc import CANDIDATE, SAFE, SOLVED
+from test_faults_common import (audit, forecast_missing, forecast_values, nothing, report,
+                                run_loop, state_inf, state_nan, state_stamp, state_values)
+
+STEPS = 30
+# Garbage states, three steps apart (a fault right after another changes which check
+# fires first, e.g. "backwards" needs an accepted state just before).
+STATE_FAULTS = {
+    3: ('state_finite', state_nan),
+    6: ('state_finite', state_inf),
+    9: ('state_size', state_values([1200.0, 6720.0, 1.0])),
+    12: ('state_size', state_values([1200.0])),
+    15: ('state_bounds', state_values([2400.0 + 100.0, 6720.0])),
+    18: ('state_bounds', state_values([1200.0, -50.0])),
+    21: ('state_stale', state_stamp(-5)),
+    24: ('state_backwards', state_stamp(-2)),
+    27: ('state_future', state_stamp(+100)),
+}
+
+
+def test_garbage_states_are_rejected_and_no_command_is_published_for_them(ros_context,
+                                                                          tmp_path):
+    faults = {k: fault for k, (_, fault) in STATE_FAULTS.items()}
+    loop = run_loop(ros_context, tmp_path / 'bag', STEPS, faults,
+                    plant={'command_timeout': 1.5})
+    figures = audit(loop, STEPS)
+    node, run = loop.pgmpc, loop.run
+    # Each fault was counted under its kind, and nothing else was rejected.
+    expected = {}
+    for kind, _ in STATE_FAULTS.values():
+        expected[kind] = expected.get(kind, 0) + 1
+    assert {k: n for k, n in node.gate.counts.items() if n} == expected
+    # No command for a step without a valid state: the plant timed out and applied
+    # grid-only there; every other step was solved.
+    commanded = [c.header.stamp.sec // 1800 for c in loop.probe.commands]
+    assert sorted(set(range(STEPS)) - set(commanded)) == sorted(STATE_FAULTS)
+    assert run.missed == len(STATE_FAULTS) and figures['rejected_by_plant'] == 0
+    for k in STATE_FAULTS:
+        np.testing.assert_array_equal(run.inputs[k], loop.plant.grid_only)
+    assert node.level_counts[SOLVED] == STEPS - len(STATE_FAULTS)
+    # After each gap the controller starts afresh from the current state.
+    assert node.controller_resets == len(STATE_FAULTS)
+    # /diagnostics: an ERROR with the reason for each rejected state.
+    errors = [(m, v) for level, m, v in loop.probe.statuses()
+              if level == DiagnosticStatus.ERROR and m.startswith('state rejected')]
+    assert len(errors) == len(STATE_FAULTS)
+    assert any('stale' in m for m, _ in errors) and any('backwards' in m for m, _ in errors)
+    last = loop.probe.statuses()[-1][2]
+    assert last['input_rejected'] == str(len(STATE_FAULTS))
+    assert last['rejected_state_bounds'] == '2'
+    assert figures['violating'] == 0
+    report('garbage_states', inputs=node.gate.accepted + node.gate.rejected,
+           faults=len(STATE_FAULTS), survived=len(STATE_FAULTS), **figures)
+
+
+FORECAST_FAULTS = {
+    4: ('forecast_finite', forecast_values(lambda p: np.where(np.arange(p.size) == 7,
+                                                              np.nan, p))),
+    8: ('forecast_short', forecast_values(lambda p: p[:10])),
+    12: ('forecast_negative', forecast_values(lambda p: -p)),
+    16: ('', forecast_missing),     # the price feed stops for three steps
+    17: ('', forecast_missing),
+    18: ('', forecast_missing),
+    24: ('', nothing),              # the plant publishes nothing at all
+}
+
+
+def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_context,
+                                                                         tmp_path):
+    faults = {k: fault for k, (_, fault) in FORECAST_FAULTS.items()}
+    loop = run_loop(ros_context, tmp_path / 'bag', STEPS, faults,
+                    pgmpc={'forecast_timeout': 0.3}, plant={'command_timeout': 1.5})
+    figures = audit(loop, STEPS)
+    node, run = loop.pgmpc, loop.run
+    assert {k: n for k, n in node.gate.counts.items() if n} == {
+        'forecast_finite': 1, 'forecast_short': 1, 'forecast_negative': 1}
+    # A command for every step but the one with no state at all.
+    assert run.missed == 1 and figures['commands'] == STEPS - 1
+    levels = {int(v['step']): v['fallback_level'] for level, m, v in loop.probe.statuses()
+              if 'fallback_level' in v}
+    # The plant's final state (after the last step) comes without a forecast, so the node
+    # may act on it too after forecast_timeout; the finished plant ignores that command.
+    without = {int(v['step']) for level, m, v in loop.probe.statuses()
+               if 'fallback_level' in v and 'forecast' in m}
+    assert without - {STEPS} == {4, 8, 12, 16, 17, 18}
+    assert node.without_forecast == len(without)
+    # The first step without a forecast uses the candidate of the previous plan, the next
+    # ones (no candidate: the controller was reset) the safe input; then solved again.
+    for k in (4, 8, 12, 16):
+        assert levels[k] == 'candidate', (k, levels[k])
+    assert levels[17] == levels[18] == 'safe'
+    assert levels[19] == levels[25] == 'solved'
+    np.testing.assert_array_equal(run.inputs[17], loop.plant.grid_only)
+    assert node.level_counts[CANDIDATE] == 4
+    assert node.level_counts[SAFE] == 2 + (STEPS in without)
+    assert figures['violating'] == 0
+    report('bad_forecasts', inputs=node.gate.accepted + node.gate.rejected,
+           faults=len(FORECAST_FAULTS), survived=len(FORECAST_FAULTS), **figures)
