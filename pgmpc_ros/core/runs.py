@@ -22,16 +22,18 @@ Names: ``optimum`` (full-horizon program), ``pgmpc``, ``mpc`` (standard economic
 from typing import Callable, Dict, Optional, Sequence
 
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, full_horizon_optimum, simulate
-from pgmpc_ros.core.energy import grid_only_input, RulePolicy
+from pgmpc_ros.core.energy import EnergyParams, grid_only_input, RulePolicy
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
+from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.core.scenario import Scenario
 from pgmpc_ros.solvers.factory import make_solver
 
 CONTROLLERS = ('optimum', 'pgmpc', 'mpc', 'policy')
 
 
-def build_controller(name: str, scenario: Scenario, backend: str = 'production',
-                     policy=None, time_limit: Optional[float] = None):
+def make_controller(name: str, ocp: EconomicOCP, params: EnergyParams,
+                    terminal: TerminalIngredients, policy=None, backend: str = 'production',
+                    time_limit: Optional[float] = None):
     """
     Return the closed-loop controller ``name`` (``pgmpc``, ``mpc`` or ``policy``).
 
@@ -39,12 +41,16 @@ def build_controller(name: str, scenario: Scenario, backend: str = 'production',
     ----------
     name : str
         Controller name.
-    scenario : Scenario
-        Gives the problem and the terminal ingredients.
+    ocp : EconomicOCP
+        The energy problem.
+    params : EnergyParams
+        Its model numbers (the rule policy's and the safe grid-only input's).
+    terminal : TerminalIngredients
+        ``tau`` and ``rho`` of PG-MPC.
+    policy : callable, optional
+        The guiding policy; the rule policy of ``params`` by default.
     backend : str
         Solver backend (see :func:`pgmpc_ros.solvers.factory.make_solver`).
-    policy : callable, optional
-        The guiding policy; the rule policy of the scenario's model by default.
     time_limit : float or None
         Per-solve time budget in seconds.
 
@@ -54,17 +60,23 @@ def build_controller(name: str, scenario: Scenario, backend: str = 'production',
         The controller.
 
     """
-    ocp = scenario.ocp
-    policy = policy or RulePolicy(scenario.params)
+    policy = policy or RulePolicy(params)
     if name == 'pgmpc':
-        solver = make_solver(ocp, scenario.terminal, backend, time_limit)
-        return PolicyGuidedMPC(ocp, policy, solver, scenario.terminal,
-                               safe_input=lambda x, w: grid_only_input(scenario.params))
+        solver = make_solver(ocp, terminal, backend, time_limit)
+        return PolicyGuidedMPC(ocp, policy, solver, terminal,
+                               safe_input=lambda x, w: grid_only_input(params))
     if name == 'mpc':
         return StandardMPC(ocp, make_solver(ocp, None, backend, time_limit), policy)
     if name == 'policy':
         return PolicyController(policy)
     raise ValueError(f'unknown controller {name!r}; choose from {", ".join(CONTROLLERS)}')
+
+
+def build_controller(name: str, scenario: Scenario, backend: str = 'production',
+                     policy=None, time_limit: Optional[float] = None):
+    """Return :func:`make_controller` for the problem and terminal data of ``scenario``."""
+    return make_controller(name, scenario.ocp, scenario.params, scenario.terminal, policy,
+                           backend, time_limit)
 
 
 def run(name: str, scenario: Scenario, backend: str = 'production',

@@ -76,11 +76,12 @@ from typing import List, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input
+from pgmpc_ros.core.energy import energy_ocp, grid_only_input
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
-                                  PolicyGuidedMPC, SAFE, SOLVED, StandardMPC)
+                                  PolicyGuidedMPC, SAFE, SOLVED)
 from pgmpc_ros.core.policy import load_policy
-from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.core.problem import TerminalIngredients
+from pgmpc_ros.core.runs import make_controller
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport
 from pgmpc_ros.core.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.nodes import conversions as conv
@@ -90,7 +91,6 @@ from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL)
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
-from pgmpc_ros.solvers.factory import make_solver
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -148,21 +148,6 @@ def choice(values: dict, name: str, allowed) -> str:
     return values[name]
 
 
-def build_controller(name: str, ocp: EconomicOCP, params: EnergyParams, policy,
-                     terminal: TerminalIngredients, backend: str,
-                     time_limit: Optional[float]):
-    """
-    Build the controller exactly as :func:`pgmpc_ros.core.runs.build_controller` does.
-
-    The core function takes a whole scenario (with its price profile), which a node does
-    not have; this builds the same objects from the problem and the terminal ingredients.
-    """
-    if name == 'pgmpc':
-        return PolicyGuidedMPC(ocp, policy, make_solver(ocp, terminal, backend, time_limit),
-                               terminal, safe_input=lambda x, w: grid_only_input(params))
-    return StandardMPC(ocp, make_solver(ocp, None, backend, time_limit), policy)
-
-
 class PgmpcNode(Node):
     """The controller node (see the module docstring)."""
 
@@ -197,9 +182,9 @@ class PgmpcNode(Node):
                 raise NodeConfigError(str(exc)) from None
         time_limit = values['solver_time_limit'] or None
         try:
-            self.controller = build_controller(self.controller_name, self.ocp, self.params,
-                                               policy, self.terminal,
-                                               values['solver_backend'], time_limit)
+            self.controller = make_controller(self.controller_name, self.ocp, self.params,
+                                              self.terminal, policy,
+                                              values['solver_backend'], time_limit)
         except ValueError as exc:
             raise NodeConfigError(str(exc)) from None
         self.safe_input = grid_only_input(self.params)
