@@ -81,6 +81,7 @@ setup(
             'pgmpc_plot = pgmpc_ros.cli.plot:main',
             'pgmpc_sweep = pgmpc_ros.cli.sweep:main',
             'pgmpc_mismatch = pgmpc_ros.cli.mismatch:main',
+            'pgmpc_nonlinear = pgmpc_ros.cli.nonlinear:main',
         ],
     },
 )

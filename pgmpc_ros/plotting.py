@@ -27,6 +27,7 @@ from typing import Dict, Mapping, Optional, Sequence, Tuple, Union
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
+from matplotlib.ticker import MultipleLocator, StrMethodFormatter
 import numpy as np
 
 from pgmpc_ros import interface
@@ -169,25 +170,31 @@ def figure1(prices: Sequence[float], runs: Mapping[str, RunLike], path=None,
     axes = np.atleast_1d(axes)
     price_ax = axes[0]
     n_price = max(steps, 1)
-    price_ax.step(_days(n_price, steps_per_day), prices[:n_price], where='post',
+    # p(k) holds over [k, k + 1): repeat the last price so the line reaches the end.
+    price_ax.step(_days(n_price + 1, steps_per_day),
+                  np.append(prices[:n_price], prices[n_price - 1]), where='post',
                   color='black', linewidth=0.9, label='price p(k)')
     if p_bar is not None:
         price_ax.axhline(p_bar, color='tab:red', linestyle='--', linewidth=0.9,
                          label=f'policy threshold p\u0304 = {p_bar:g}')
     price_ax.set_ylabel('price p(k)')
-    price_ax.set_title('Energy price')
+    price_ax.set_title('Energy price p(k)', loc='left')
+    price_ax.margins(y=0.12)
     price_ax.grid(alpha=0.3)
 
     for ax, name in zip(axes[1:], names):
         traj = trajs[name]
         t = _days(traj.x1.size, steps_per_day)
         ax.plot(t, 100.0 * traj.x1 / x_max[0], color=_COLOURS[0], linewidth=1.0,
-                label=f'small battery 100\u00b7x1/{x_max[0]:g}')
+                label=f'small battery 100\u00b7x\u2081/{x_max[0]:g}')
         ax.plot(t, 100.0 * traj.x2 / x_max[1], color=_COLOURS[1], linewidth=1.4,
-                label=f'large battery 100\u00b7x2/{x_max[1]:g}')
+                label=f'large battery 100\u00b7x\u2082/{x_max[1]:g}')
         ax.set_ylim(-5.0, 105.0)
         ax.set_yticks([0, 25, 50, 75, 100])
         ax.set_ylabel('charge [%]')
+        if steps / steps_per_day <= 60:   # a minor tick (and grid line) per day
+            ax.xaxis.set_minor_locator(MultipleLocator(1.0))
+            ax.grid(which='minor', axis='x', alpha=0.12)
         ax.set_title(panel_title(name, traj.total_cost, optimum_cost), loc='left')
         ax.grid(alpha=0.3)
     handles, labels = price_ax.get_legend_handles_labels()
@@ -245,7 +252,7 @@ def sweep_heatmaps(taus: Sequence[float], rhos: Sequence[float], cost: np.ndarra
     for name, arr in (('cost', cost), ('pct', pct), ('d_zero', d_zero)):
         if arr.shape != shape:
             raise ValueError(f'{name} has shape {arr.shape}, expected {shape}')
-    width = max(10.0, 2.0 * (4.0 + 0.9 * len(rhos)))
+    width = max(9.0, 2.0 * (2.5 + 0.9 * len(rhos)))
     fig = Figure(figsize=(width, 1.8 + 0.55 * len(taus) + 1.0), dpi=dpi, layout='constrained')
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2)
@@ -254,7 +261,9 @@ def sweep_heatmaps(taus: Sequence[float], rhos: Sequence[float], cost: np.ndarra
     for ax, data, label, fmt, cmap in panels:
         masked = np.ma.masked_invalid(data)
         image = ax.imshow(masked, cmap=cmap + '_r', aspect='auto', origin='lower')
-        fig.colorbar(image, ax=ax, label=label, shrink=0.9)
+        bar = fig.colorbar(image, ax=ax, label=label, shrink=0.9)
+        bar.formatter = StrMethodFormatter('{x:' + fmt.replace('.1f', '.0f') + '}')
+        bar.update_ticks()
         for i in range(shape[0]):
             for j in range(shape[1]):
                 if d_zero[i, j]:
@@ -263,24 +272,24 @@ def sweep_heatmaps(taus: Sequence[float], rhos: Sequence[float], cost: np.ndarra
                                            linewidth=0.0))
                 text = _cell_text(data[i, j], fmt)
                 if text:
-                    ax.text(j, i, text, ha='center', va='center', fontsize='small',
+                    ax.text(j, i, text, ha='center', va='center', fontsize='medium',
                             color='black', bbox=_LABEL_BOX)
         if chosen is not None:
             ax.add_patch(Rectangle((chosen[1] - 0.5, chosen[0] - 0.5), 1.0, 1.0, fill=False,
                                    edgecolor='red', linewidth=2.5))
         ax.set_xticks(range(shape[1]), [f'{rho:g}' for rho in rhos])
         ax.set_yticks(range(shape[0]), [f'{tau:g}' for tau in taus])
-        ax.set_xlabel('terminal weight rho')
-        ax.set_ylabel('terminal radius tau')
+        ax.set_xlabel('terminal weight \u03c1')
+        ax.set_ylabel('terminal radius \u03c4')
         ax.set_title(label.capitalize() if label[0].isalpha() else label)
+    bound = '' if lipschitz is None else f' or \u03c1 \u2265 L = {lipschitz:.3g}'
     handles = [Patch(facecolor='grey', hatch='/', edgecolor='white',
-                     label='d = 0 (tau = 0' + (f' or rho >= L = {lipschitz:g})'
-                                               if lipschitz is not None else ')'))]
+                     label=f'd = 0 (\u03c4 = 0{bound})')]
     if chosen is not None:
         handles.append(Patch(facecolor='none', edgecolor='red', linewidth=2.0,
-                             label='pick: tau first, then rho'))
+                             label='pick: \u03c4 first (at fixed \u03c1), then \u03c1'))
     fig.legend(handles=handles, loc='outside lower center', ncol=len(handles),
-               fontsize='small')
+               fontsize='medium', frameon=False)
     if path is not None:
         fig.savefig(Path(path))
     return fig

@@ -17,6 +17,7 @@
 import json
 
 import numpy as np
+from pgmpc_ros.cli import compare
 from pgmpc_ros.cli.compare import main, PAPER_TOTALS
 from pgmpc_ros.core.price_profile import default_prices
 from pgmpc_ros.core.scenario import write_prices
@@ -117,3 +118,32 @@ def test_paper_column_only_on_the_paper_setting():
     assert 'paper cost' in table.splitlines()[0]
     assert f'{PAPER_TOTALS["policy"]:.0f}' in table.splitlines()[2]
     assert 'paper cost' not in format_table(results, paper=False)
+
+
+def test_shared_argument_helpers(capsys):
+    """The helpers of pgmpc_ros.cli.args every command uses, and every parser uses them."""
+    from pgmpc_ros.cli import args, demo, mismatch, plot, sweep
+    from pgmpc_ros.core.scenario import ScenarioError
+    assert args.parse_names(' policy,optimum ,policy', ('optimum', 'pgmpc', 'policy'),
+                            '--x') == ['optimum', 'policy']
+    assert args.parse_names('NONE', ('a',), '--x', allow_none=True) == []
+    assert args.parse_names('', ('a',), '--x', allow_empty=True) == []
+    for text, kwargs in (('', {}), ('a,b', {}), ('none', {'allow_empty': True})):
+        with pytest.raises(ScenarioError, match='--x takes a comma list of a, got'):
+            args.parse_names(text, ('a',), '--x', **kwargs)
+    np.testing.assert_array_equal(args.parse_x0('10, 20.5'), [10.0, 20.5])
+    np.testing.assert_array_equal(args.parse_x0(None), args.DEFAULT_X0)
+    for bad in ('1', '1,2,3', 'a,b', 'nan,1', '1,inf'):
+        with pytest.raises(ScenarioError, match='--x0'):
+            args.parse_x0(bad)
+    assert args.usage_error('pgmpc_x', ValueError('first\nsecond')) == 2
+    assert capsys.readouterr().err == 'pgmpc_x: error: first\n'
+    for module in (compare, demo, mismatch, plot, sweep):
+        parser = module.build_parser()
+        required = ['-o', 'x.png'] if module is plot else []
+        assert isinstance(parser, args.OneLineParser)
+        assert parser.description == module.__doc__.strip().splitlines()[0]
+        with pytest.raises(parser.error_type, match='unrecognized arguments: --bogus'):
+            parser.parse_args(required + ['--bogus'])
+        assert parser.parse_args(required + ['--quiet']).quiet
+    assert demo.build_parser().error_type is demo.DemoError

@@ -12,22 +12,27 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``pgmpc_demo``: a short run with ``--json``, ``--bag``, and one-line errors on bad flags."""
+"""``pgmpc_demo``: a short run with ``--json``, ``--bag`` (bags and Figure 1), bad flags."""
 
 import json
 import math
 
+from matplotlib.image import imread
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.cli import demo
+from pgmpc_ros.core.closed_loop import full_horizon_optimum
 from pgmpc_ros.core.runs import run
 from pgmpc_ros.core.scenario import default_scenario
 import pytest
+from test_plot import count_panels, PNG_MAGIC
 
 
 def test_demo_json_matches_core(ros_isolated, capsys):
     assert demo.main(['--steps', '48', '--json', '--baselines', 'pgmpc,policy']) == 0
-    out = capsys.readouterr().out.strip().splitlines()
+    captured = capsys.readouterr()
+    assert captured.err == ''  # stderr is not a terminal: no progress bar
+    out = captured.out.strip().splitlines()
     record = json.loads(out[-1])
     assert set(record) == {'pgmpc', 'policy'}
     for row in record.values():
@@ -77,3 +82,52 @@ def test_bad_flags_give_one_line_and_exit_2(ros_isolated, capsys, argv, text):
 def test_existing_bag_directory_is_refused(ros_isolated, capsys, tmp_path):
     assert demo.main(['--steps', '4', '--bag', str(tmp_path)]) == 2
     assert 'already exists' in capsys.readouterr().err
+
+
+def test_bag_dir_gets_a_bag_per_ros_controller_and_figure1(ros_isolated, capsys, tmp_path,
+                                                           monkeypatch):
+    figures = []
+    write_figure = demo.write_figure
+    monkeypatch.setattr(demo, 'write_figure',
+                        lambda *a, **k: figures.append(write_figure(*a, **k)) or figures[-1])
+    root = tmp_path / 'out'
+    # Empty batteries: every controller pays, so the panel titles carry real costs.
+    assert demo.main(['--steps', '48', '--x0', '0,0', '--bag', str(root),
+                      '--baselines', 'optimum,mpc', '--json']) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ''
+    assert sorted(p.name for p in root.iterdir()) == ['figure1.png', 'mpc', 'pgmpc', 'policy']
+    png = root / demo.FIGURE_NAME
+    assert png.read_bytes()[:8] == PNG_MAGIC
+    assert count_panels(imread(png)) == 5
+    (fig,) = figures
+    assert len(fig.axes) == 5
+    titles = [ax.get_title(loc='left') for ax in fig.axes[1:]]
+    assert [t.split(':')[0] for t in titles] == [
+        'Standard MPC', 'Rule-based policy', 'PG-MPC', 'Full-horizon optimum']
+    # Each controller panel is its ROS run's bag; the optimum is the core's.
+    scenario = default_scenario(steps=48).replace(x0=np.array([0.0, 0.0]))
+    optimum = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, 48).total_cost
+    for title, name in zip(titles, ('mpc', 'policy', 'pgmpc')):
+        recorded = bags.read_run(root / name)
+        assert recorded.label == name and recorded.state_steps.size == 49
+        assert math.isclose(recorded.total_cost, run(name, scenario).total_cost, rel_tol=1e-6)
+        assert f'total cost {recorded.total_cost:,.0f} (' in title
+    assert f'total cost {optimum:,.0f}' in titles[-1]
+    out = captured.out.strip().splitlines()
+    assert out[-2] == f'figure: {png}' and out[-6:-2] == titles
+    assert [line.split()[0] for line in out[2:7]] == ['pgmpc', 'mpc', 'policy', 'optimum',
+                                                      'mpc']
+    record = json.loads(out[-1])
+    assert list(record) == ['pgmpc', 'optimum', 'mpc'] and record['pgmpc']['source'] == 'ros'
+
+
+def test_no_figure_records_the_one_run(ros_isolated, capsys, tmp_path):
+    root = tmp_path / 'out'
+    assert demo.main(['--steps', '6', '--bag', str(root), '--no-figure', '--controller',
+                      'policy', '--baselines', 'none', '--quiet']) == 0
+    assert sorted(p.name for p in root.iterdir()) == ['policy']
+    assert bags.read_run(root / 'policy').command_steps.size == 6
+    out = capsys.readouterr().out.splitlines()
+    assert out[-1] == f'bags: {root / "policy"}'
+    assert not any(line.startswith('figure:') for line in out)

@@ -40,8 +40,22 @@ def results(scenario):
     return run_all(scenario)
 
 
-def assert_png(path, fig):
-    """Check magic bytes and that the pixel size is the figure's size times its dpi."""
+def count_panels(image) -> int:
+    """
+    Count the stacked panels of a Figure 1 image from its pixels.
+
+    The panels share their left spine's column, the column with the most black pixels;
+    down it, each panel is one black run (the gaps between are the panel titles).
+    """
+    dark = (np.asarray(image)[..., :3] < 0.35).all(axis=2)
+    column = dark[:, int(np.argmax(dark.sum(axis=0)))]
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], column.astype(int), [0]])))
+    lengths = edges[1::2] - edges[::2]
+    return int(np.count_nonzero(lengths >= 0.05 * column.size))
+
+
+def assert_png(path, fig, panels=None):
+    """Check magic bytes, that the pixel size is the figure's times its dpi, and the panels."""
     assert path.read_bytes()[:8] == PNG_MAGIC
     image = imread(path)
     width, height = fig.get_size_inches() * fig.dpi
@@ -50,13 +64,15 @@ def assert_png(path, fig):
     # Not a blank canvas: dark (lines, text) and white (background) pixels both occur.
     grey = image[..., :3].mean(axis=2)
     assert grey.min() < 0.2 and grey.max() > 0.95
+    if panels is not None:
+        assert count_panels(image) == panels
 
 
 def test_figure1_has_price_panel_and_four_titled_controller_panels(tmp_path, scenario,
                                                                    results):
     path = tmp_path / 'figure1.png'
     fig = figure1(scenario.prices, results, path)
-    assert_png(path, fig)
+    assert_png(path, fig, panels=5)
     assert len(fig.axes) == 5
     assert 'price' in fig.axes[0].get_ylabel()
     titles = [ax.get_title(loc='left') for ax in fig.axes[1:]]
@@ -76,6 +92,10 @@ def test_figure1_has_price_panel_and_four_titled_controller_panels(tmp_path, sce
     np.testing.assert_allclose(x1_line.get_ydata(), 100 * states[:, 0] / 2400)
     np.testing.assert_allclose(x2_line.get_ydata(), 100 * states[:, 1] / 33600)
     np.testing.assert_allclose(x1_line.get_xdata()[-1], STEPS / 48)
+    # p(k) holds over step k: the price line covers the whole episode, last step included.
+    price_line = fig.axes[0].get_lines()[0]
+    np.testing.assert_allclose(price_line.get_ydata()[:STEPS], scenario.prices[:STEPS])
+    np.testing.assert_allclose(price_line.get_xdata()[[0, -1]], [0.0, STEPS / 48])
     assert fig.axes[-1].get_xlabel() == 'time [days]'
     assert len(fig.legends) == 1
     assert len(fig.legends[0].get_texts()) == 4
@@ -86,6 +106,7 @@ def test_figure1_orders_panels_as_the_paper_and_accepts_tuples(tmp_path):
     runs = {'optimum': (x, 10 * x, 10.0), 'pgmpc': (x, 10 * x, 12.0),
             'policy': (x, 10 * x, 20.0)}
     fig = figure1(np.ones(10), runs, tmp_path / 'f.png', p_bar=None)
+    assert_png(tmp_path / 'f.png', fig, panels=4)
     assert len(fig.axes) == 4
     assert [ax.get_title(loc='left') for ax in fig.axes[1:]] == [
         'Rule-based policy: total cost 20 (+100.0% vs optimum)',
@@ -157,7 +178,7 @@ def test_figure_from_bags_reads_states_prices_costs_and_adds_the_optimum(tmp_pat
     path = tmp_path / 'fig.png'
     fig = figure1_from_bags([tmp_path / 'run_mpc', tmp_path / 'run_policy',
                              tmp_path / 'third'], path)
-    assert_png(path, fig)
+    assert_png(path, fig, panels=5)
     assert len(fig.axes) == 5
     titles = [ax.get_title(loc='left') for ax in fig.axes[1:]]
     for title, name in zip(titles, FIGURE1_ORDER):
@@ -193,6 +214,7 @@ def test_cli_from_core_writes_the_figure(tmp_path, capsys):
     stdout, err = capsys.readouterr()
     assert err == ''  # not a terminal: no progress bar
     assert out.read_bytes()[:8] == PNG_MAGIC
+    assert count_panels(imread(out)) == 5
     lines = stdout.splitlines()
     assert [line.split(':')[0] for line in lines[:4]] == [
         'Standard MPC', 'Rule-based policy', 'PG-MPC', 'Full-horizon optimum']
@@ -243,6 +265,6 @@ def test_heatmaps_mark_every_d_zero_cell_and_the_pick(tmp_path):
         texts = [t.get_text() for t in ax.texts]
         assert len(texts) == 5  # the NaN cell is left blank
     assert '650' in [t.get_text() for t in heat[0].texts]
-    assert 'rho >= L = 1' in fig.legends[0].get_texts()[0].get_text()
+    assert '\u03c1 \u2265 L = 1)' in fig.legends[0].get_texts()[0].get_text()
     with pytest.raises(ValueError, match='shape'):
         sweep_heatmaps(taus, rhos, cost[:2], pct, d_zero)

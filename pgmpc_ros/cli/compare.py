@@ -20,7 +20,9 @@ Example::
     pgmpc_compare                       # the default 24-day scenario, all four controllers
     pgmpc_compare --controllers pgmpc,mpc --tau 840 --rho 1.0 --json
 
-Bad input gives a one-line error on stderr and exit status 2.
+A progress bar over the closed-loop steps goes to stderr when it is a terminal (``--quiet``:
+none); stdout carries only the table and, with ``--json``, the JSON line last. Bad input
+gives a one-line error on stderr and exit status 2.
 """
 
 import argparse
@@ -28,32 +30,24 @@ import json
 import sys
 from typing import Dict, List, Optional
 
-import numpy as np
-
+from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
+                                add_x0_argument, make_parser, parse_names, parse_x0,
+                                prices_from_arg, usage_error)
+from pgmpc_ros.cli.progress import add_quiet_argument, core_runs
 from pgmpc_ros.core.closed_loop import ClosedLoopResult
-from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
-from pgmpc_ros.core.runs import CONTROLLERS, run
-from pgmpc_ros.core.scenario import (load_prices, make_terminal, PAPER_GAMMA, PAPER_HORIZON,
-                                     PAPER_RHO, PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)
-from pgmpc_ros.solvers.factory import BACKENDS
+from pgmpc_ros.core.runs import CONTROLLERS
+from pgmpc_ros.core.scenario import (make_terminal, PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO,
+                                     PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)
 
 #: The paper's totals (section IV), printed beside ours on the paper's settings.
 PAPER_TOTALS = {'optimum': 50527.0, 'pgmpc': 53245.0, 'policy': 70532.0, 'mpc': 78104.0}
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit status 2."""
-
-    def error(self, message):
-        raise ScenarioError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_compare``."""
-    parser = _Parser(prog='pgmpc_compare', description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--prices', metavar='CSV',
-                        help='price CSV with a header "price" (default: the embedded profile)')
-    parser.add_argument('--x0', metavar='X1,X2', help='initial battery energies')
+    parser = make_parser('pgmpc_compare', __doc__)
+    add_prices_argument(parser)
+    add_x0_argument(parser)
     parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
     parser.add_argument('--horizon', type=int, default=PAPER_HORIZON, help='horizon N')
     parser.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
@@ -61,42 +55,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--gamma', type=float, default=PAPER_GAMMA, help='discount in (0, 1]')
     parser.add_argument('--controllers', default=','.join(CONTROLLERS),
                         help='comma list of ' + ', '.join(CONTROLLERS))
-    parser.add_argument('--backend', default='production', choices=BACKENDS,
-                        help='solver backend for pgmpc and mpc (default: production)')
-    parser.add_argument('--json', action='store_true',
-                        help='end with one JSON line of the results')
+    add_backend_argument(parser, 'for pgmpc and mpc')
+    add_json_argument(parser)
+    add_quiet_argument(parser)
     return parser
-
-
-def parse_x0(text: Optional[str]) -> np.ndarray:
-    """Parse ``X1,X2`` (None gives the default initial state)."""
-    if text is None:
-        return np.array(DEFAULT_X0)
-    parts = text.split(',')
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise ScenarioError(f'--x0 must be two numbers X1,X2, got {text!r}') from None
-    if len(values) != 2 or not all(np.isfinite(values)):
-        raise ScenarioError(f'--x0 must be two finite numbers X1,X2, got {text!r}')
-    return np.array(values)
 
 
 def parse_controllers(text: str) -> List[str]:
     """Parse the comma list of controllers, keeping the paper's order."""
-    names = [n.strip() for n in text.split(',') if n.strip()]
-    unknown = [n for n in names if n not in CONTROLLERS]
-    if not names or unknown:
-        raise ScenarioError(
-            f'--controllers takes a comma list of {", ".join(CONTROLLERS)}, got {text!r}')
-    return [n for n in CONTROLLERS if n in names]
+    return parse_names(text, CONTROLLERS, '--controllers')
 
 
 def scenario_from_args(ns: argparse.Namespace) -> Scenario:
     """Build and validate the scenario the flags describe."""
-    prices = default_prices() if ns.prices is None else load_prices(ns.prices)
-    return Scenario(prices=prices, x0=parse_x0(ns.x0), steps=ns.steps, N=ns.horizon,
-                    gamma=ns.gamma, terminal=make_terminal(ns.tau, ns.rho))
+    return Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0), steps=ns.steps,
+                    N=ns.horizon, gamma=ns.gamma, terminal=make_terminal(ns.tau, ns.rho))
 
 
 def is_paper_setting(ns: argparse.Namespace) -> bool:
@@ -140,9 +113,8 @@ def main(args=None) -> int:
         scenario = scenario_from_args(ns)
         names = parse_controllers(ns.controllers)
     except ScenarioError as exc:
-        print(f'pgmpc_compare: error: {exc}', file=sys.stderr)
-        return 2
-    results = {name: run(name, scenario, backend=ns.backend) for name in names}
+        return usage_error('pgmpc_compare', exc)
+    results = core_runs(names, scenario, ns.backend, quiet=ns.quiet, desc='compare')
     print(format_table(results, is_paper_setting(ns)))
     if ns.json:
         print(json.dumps({name: summary(res) for name, res in results.items()}))

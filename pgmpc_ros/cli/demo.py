@@ -21,10 +21,18 @@ is deterministic and its total equals the core's ``run(controller, scenario)``. 
 prints the ROS closed-loop cost beside the core baselines; with ``--json`` the last stdout
 line has the shape of ``pgmpc_compare --json``.
 
+With ``--bag DIR`` (a new directory) the run is recorded to ``DIR/<controller>/``; the two
+other ROS controllers (of standard MPC, the rule policy and PG-MPC) then run through ROS as
+well, each recorded to ``DIR/<name>/``, and the paper's Figure 1 is drawn from the three
+bags plus the full-horizon optimum to ``DIR/figure1.png`` (as ``pgmpc_plot DIR -o ...``
+would).
+``--no-figure`` records the one run only. Progress bars (over the plant's steps, then the
+core baselines) go to stderr when it is a terminal; ``--quiet``: none.
+
 Example::
 
     pgmpc_demo                              # default 24-day scenario, PG-MPC
-    pgmpc_demo --steps 96 --bag out/run1 --json
+    pgmpc_demo --steps 96 --bag out/run1 --json   # out/run1/{pgmpc,mpc,policy,figure1.png}
     pgmpc_demo --controller mpc --baselines none
 
 DDS discovery is limited to this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``) unless
@@ -40,17 +48,17 @@ from pathlib import Path
 import sys
 import tempfile
 import time
-from typing import Dict, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
-from pgmpc_ros.cli.compare import parse_x0, summary
+from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
+                                add_x0_argument, make_parser, parse_names, parse_x0,
+                                prices_from_arg, usage_error)
+from pgmpc_ros.cli.compare import summary
+from pgmpc_ros.cli.progress import add_quiet_argument, core_runs, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import trajectory_violation
-from pgmpc_ros.core.price_profile import default_prices
-from pgmpc_ros.core.runs import run
-from pgmpc_ros.core.scenario import (load_prices, PAPER_STEPS, Scenario, ScenarioError,
-                                     write_prices)
-from pgmpc_ros.solvers.factory import BACKENDS
+from pgmpc_ros.core.scenario import PAPER_STEPS, Scenario, ScenarioError, write_prices
 
 #: Controllers the demo runs through ROS (``policy`` is policy_node in mode control).
 ROS_CONTROLLERS = ('pgmpc', 'mpc', 'policy')
@@ -58,17 +66,12 @@ ROS_CONTROLLERS = ('pgmpc', 'mpc', 'policy')
 DEFAULT_BASELINES = ('optimum', 'pgmpc', 'mpc', 'policy')
 #: Seconds of sim time per step.
 DT_S = 1800.0
+#: File name of Figure 1 in the ``--bag`` directory.
+FIGURE_NAME = 'figure1.png'
 
 
 class DemoError(ValueError):
     """Bad demo input; the message is one line meant for the user."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit status 2."""
-
-    def error(self, message):
-        raise DemoError(message)
 
 
 @contextlib.contextmanager
@@ -127,7 +130,8 @@ def _drain(executor, recorder, steps: int, timeout_s: float = 5.0) -> None:
 
 def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
              policy_source: str = 'inline', backend: str = 'production',
-             discovery: Optional[str] = None, command_timeout: float = 30.0) -> dict:
+             discovery: Optional[str] = None, command_timeout: float = 30.0,
+             progress: Optional[Callable[[int], None]] = None) -> dict:
     """
     Run ``scenario`` in closed loop through the ROS nodes and return the outcome.
 
@@ -148,6 +152,9 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
         ``LOCALHOST``).
     command_timeout : float
         The plant's lockstep timeout in wall seconds.
+    progress : callable, optional
+        Called with the step index once the plant has taken each step (e.g.
+        :func:`pgmpc_ros.cli.progress.step_hook`).
 
     Returns
     -------
@@ -213,8 +220,12 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
                 executor.add_node(node)
             setup_s = time.perf_counter() - started
             loop_start = time.perf_counter()
+            reported = 0
             while not plant.done and context.ok():
                 executor.spin_once(timeout_sec=0.5)
+                while progress is not None and reported < plant.k:
+                    progress(reported)
+                    reported += 1
             wall_s = time.perf_counter() - loop_start
             if recorder is not None:
                 _drain(executor, recorder, scenario.steps)
@@ -248,50 +259,113 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_demo``."""
-    parser = _Parser(prog='pgmpc_demo', description=__doc__.strip().splitlines()[0])
+    parser = make_parser('pgmpc_demo', __doc__, error_type=DemoError)
     parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
-    parser.add_argument('--prices', metavar='CSV',
-                        help='price CSV with a header "price" (default: the embedded profile)')
-    parser.add_argument('--x0', metavar='X1,X2', help='initial battery energies')
-    parser.add_argument('--bag', metavar='DIR', help='record every topic to this new bag')
+    add_prices_argument(parser)
+    add_x0_argument(parser)
+    parser.add_argument('--bag', metavar='DIR',
+                        help='new directory: one bag per ROS run (DIR/<controller>/) and '
+                             f'Figure 1 (DIR/{FIGURE_NAME})')
+    parser.add_argument('--no-figure', action='store_true',
+                        help='with --bag: record the --controller run only, no Figure 1 '
+                             '(skips the other two ROS runs)')
     parser.add_argument('--controller', default='pgmpc', choices=ROS_CONTROLLERS,
                         help='controller run through ROS (default: pgmpc)')
     parser.add_argument('--policy-source', default='inline', choices=('inline', 'topic'),
                         help="pgmpc_node's policy: inline or policy_node over topics")
-    parser.add_argument('--backend', default='production', choices=BACKENDS,
-                        help='solver backend (default: production)')
+    add_backend_argument(parser)
     parser.add_argument('--baselines', default=','.join(DEFAULT_BASELINES),
                         help="core runs to print beside, comma list or 'none' "
                              f"(default: {','.join(DEFAULT_BASELINES)})")
-    parser.add_argument('--json', action='store_true',
-                        help='end with one JSON line shaped like pgmpc_compare --json')
+    add_json_argument(parser, 'end with one JSON line shaped like pgmpc_compare --json')
+    add_quiet_argument(parser)
     return parser
 
 
 def parse_baselines(text: str) -> Sequence[str]:
-    """Parse the comma list of core baselines."""
-    if text.strip().lower() == 'none':
-        return ()
-    names = [n.strip() for n in text.split(',') if n.strip()]
-    unknown = [n for n in names if n not in DEFAULT_BASELINES]
-    if unknown:
-        raise DemoError(f'--baselines takes a comma list of {", ".join(DEFAULT_BASELINES)} '
-                        f"or 'none', got {text!r}")
-    return [n for n in DEFAULT_BASELINES if n in names]
+    """Parse the comma list of core baselines (``none``: no baseline)."""
+    try:
+        return parse_names(text, DEFAULT_BASELINES, '--baselines', allow_none=True,
+                           allow_empty=True)
+    except ScenarioError as exc:
+        raise DemoError(str(exc)) from None
 
 
 def scenario_from_args(ns: argparse.Namespace) -> Scenario:
     """Build and validate the scenario the flags describe."""
-    prices = default_prices() if ns.prices is None else load_prices(ns.prices)
-    return Scenario(prices=prices, x0=parse_x0(ns.x0), steps=ns.steps)
+    return Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0), steps=ns.steps)
 
 
-def format_table(ros: dict, core: Dict[str, dict]) -> str:
-    """Return the table: the ROS run first, then the core runs."""
+def ros_runs(scenario: Scenario, controllers: Sequence[str], bag_root=None,
+             policy_source: str = 'inline', backend: str = 'production',
+             quiet: bool = False) -> List[dict]:
+    """
+    Run each controller through ROS (:func:`run_demo`) under one bar over the plant's steps.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    controllers : sequence of str
+        Names of :data:`ROS_CONTROLLERS`, run in this order.
+    bag_root : str or pathlib.Path, optional
+        Record each run to ``bag_root/<controller>/`` (``bag_root`` is created).
+    policy_source : str
+        ``inline`` or ``topic``.
+    backend : str
+        Solver backend of pgmpc_node.
+    quiet : bool
+        No progress bar.
+
+    Returns
+    -------
+    list of dict
+        The outcome of each run (see :func:`run_demo`).
+
+    """
+    if bag_root is not None:
+        Path(bag_root).mkdir(parents=True)
+    results = []
+    with progress_bar(len(controllers) * scenario.steps, 'ROS', quiet=quiet) as bar:
+        for name in controllers:
+            bar.set_postfix_str(name)
+            bag_dir = None if bag_root is None else Path(bag_root) / name
+            results.append(run_demo(scenario, bag_dir=bag_dir, controller=name,
+                                    policy_source=policy_source, backend=backend,
+                                    progress=step_hook(bar)))
+    return results
+
+
+def write_figure(bag_root, optimum=None):
+    """
+    Draw Figure 1 from the bags in ``bag_root`` to ``bag_root/figure1.png``.
+
+    Parameters
+    ----------
+    bag_root : str or pathlib.Path
+        A directory holding one bag per controller (as :func:`ros_runs` writes them).
+    optimum : ClosedLoopResult, optional
+        The full-horizon optimum when already computed; else it is computed from the bags'
+        prices and initial state.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure (five panels for the three ROS runs).
+
+    """
+    from pgmpc_ros.plotting import figure1_from_bags
+    extra = None if optimum is None else {'optimum': optimum}
+    return figure1_from_bags([bag_root], Path(bag_root) / FIGURE_NAME, extra_runs=extra)
+
+
+def format_table(ros: dict, core: Dict[str, dict], more_ros: Sequence[dict] = ()) -> str:
+    """Return the table: the ROS run first, then ``more_ros`` (ROS), then the core runs."""
     header = (f'{"controller":<16} {"total cost":>14} {"max violation":>14} '
               f'{"solve p50 [ms]":>15} {"wall [s]":>9}')
     lines = [header, '-' * len(header)]
-    rows = [(f'{ros["controller"]} (ROS)', ros)] + [(f'{n} (core)', r) for n, r in core.items()]
+    rows = [(f'{r["controller"]} (ROS)', r) for r in [ros, *more_ros]]
+    rows += [(f'{n} (core)', r) for n, r in core.items()]
     for label, row in rows:
         p50 = row['solve_ms_p50']
         lines.append(f'{label:<16} {row["cost"]:14.6f} {row["max_violation"]:14.2e} '
@@ -309,18 +383,23 @@ def main(args=None) -> int:
         if ns.bag is not None and Path(ns.bag).exists():
             raise DemoError(f'bag directory already exists: {ns.bag}')
     except (DemoError, ScenarioError) as exc:
-        print(f'pgmpc_demo: error: {exc}', file=sys.stderr)
-        return 2
+        return usage_error('pgmpc_demo', exc)
+    figure = ns.bag is not None and not ns.no_figure
+    names = [ns.controller] + ([n for n in ROS_CONTROLLERS if n != ns.controller]
+                               if figure else [])
     try:
-        ros = run_demo(scenario, bag_dir=ns.bag, controller=ns.controller,
-                       policy_source=ns.policy_source, backend=ns.backend)
+        runs = ros_runs(scenario, names, bag_root=ns.bag, policy_source=ns.policy_source,
+                        backend=ns.backend, quiet=ns.quiet)
     except Exception as exc:  # noqa: B902 - a failed run is one line, never a traceback
-        print(f'pgmpc_demo: error: {exc}'.splitlines()[0], file=sys.stderr)
-        return 1
-    core = {name: summary(run(name, scenario, backend=ns.backend)) for name in baselines}
-    print(format_table(ros, core))
-    if ros['missed'] or ros['rejected']:
-        print(f'warning: {ros["missed"]} missed steps, {ros["rejected"]} rejected commands')
+        return usage_error('pgmpc_demo', exc, status=1)
+    ros, more_ros = runs[0], runs[1:]
+    core_results = core_runs(baselines, scenario, ns.backend, quiet=ns.quiet, desc='baselines')
+    core = {name: summary(res) for name, res in core_results.items()}
+    print(format_table(ros, core, more_ros))
+    for row in runs:
+        if row['missed'] or row['rejected']:
+            print(f'warning: {row["controller"]} (ROS): {row["missed"]} missed steps, '
+                  f'{row["rejected"]} rejected commands')
     record = {key: ros[key] for key in ('cost', 'max_violation', 'solve_ms_p50', 'wall_s')}
     record.update(source='ros', steps=ros['steps'], missed=ros['missed'],
                   rejected=ros['rejected'])
@@ -328,8 +407,16 @@ def main(args=None) -> int:
         ref = core[ros['controller']]['cost']
         record.update(core_cost=ref, rel_diff=abs(ros['cost'] - ref) / max(abs(ref), 1e-12))
         print(f'ROS vs core {ros["controller"]}: relative difference {record["rel_diff"]:.3e}')
-    if ros['bag_dir']:
-        print(f'bag: {ros["bag_dir"]}')
+    if ns.bag is not None:
+        print('bags: ' + ', '.join(row['bag_dir'] for row in runs))
+    if figure:
+        try:
+            fig = write_figure(ns.bag, core_results.get('optimum'))
+        except (OSError, RuntimeError, ValueError) as exc:
+            return usage_error('pgmpc_demo', f'figure: {exc}', status=1)
+        for ax in fig.axes[1:]:
+            print(ax.get_title(loc='left'))
+        print(f'figure: {Path(ns.bag) / FIGURE_NAME}')
     if ns.json:
         out = {ros['controller']: record}
         out.update({name: row for name, row in core.items() if name != ros['controller']})

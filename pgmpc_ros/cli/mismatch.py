@@ -20,7 +20,9 @@ Example::
     pgmpc_mismatch                      # 24 days, eta2 0.93 vs 0.95, demand +-10%, prices 10%
     pgmpc_mismatch --steps 96 --eta2-plant 0.90 --controllers pgmpc,mpc --json
 
-Bad input gives a one-line error on stderr and exit status 2.
+A progress bar over the closed-loop steps (two runs per controller: nominal and
+mismatched) goes to stderr when it is a terminal (``--quiet``: none). Bad input gives a
+one-line error on stderr and exit status 2.
 """
 
 import argparse
@@ -29,23 +31,18 @@ import math
 import sys
 from typing import List
 
+from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, make_parser,
+                                parse_names, usage_error)
+from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.core.mismatch import (config_dict, format_mismatch_table,
                                      MISMATCH_CONTROLLERS, mismatch_table, MismatchConfig)
 from pgmpc_ros.core.scenario import default_scenario, ScenarioError
-from pgmpc_ros.solvers.factory import BACKENDS
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit status 2."""
-
-    def error(self, message):
-        raise ScenarioError(message)
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_mismatch``."""
     defaults = MismatchConfig()
-    parser = _Parser(prog='pgmpc_mismatch', description=__doc__.strip().splitlines()[0])
+    parser = make_parser('pgmpc_mismatch', __doc__)
     parser.add_argument('--steps', type=int, default=None,
                         help='closed-loop steps (default: the 24-day scenario, 1152)')
     parser.add_argument('--eta2-plant', type=float, default=defaults.eta2_plant,
@@ -59,21 +56,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--seed', type=int, default=defaults.seed, help='noise seed')
     parser.add_argument('--controllers', default=','.join(MISMATCH_CONTROLLERS),
                         help='comma list of ' + ', '.join(MISMATCH_CONTROLLERS))
-    parser.add_argument('--backend', default='production', choices=BACKENDS,
-                        help='solver backend for pgmpc and mpc (default: production)')
-    parser.add_argument('--json', action='store_true',
-                        help='end with one JSON line of the results')
+    add_backend_argument(parser, 'for pgmpc and mpc')
+    add_json_argument(parser)
+    add_quiet_argument(parser)
     return parser
 
 
 def parse_controllers(text: str) -> List[str]:
     """Parse the comma list of controllers, keeping the default order."""
-    names = [n.strip() for n in text.split(',') if n.strip()]
-    unknown = [n for n in names if n not in MISMATCH_CONTROLLERS]
-    if not names or unknown:
-        raise ScenarioError(f'--controllers takes a comma list of '
-                            f'{", ".join(MISMATCH_CONTROLLERS)}, got {text!r}')
-    return [n for n in MISMATCH_CONTROLLERS if n in names]
+    return parse_names(text, MISMATCH_CONTROLLERS, '--controllers')
 
 
 def config_from_args(ns: argparse.Namespace) -> MismatchConfig:
@@ -103,9 +94,10 @@ def main(args=None) -> int:
             raise ScenarioError(f'--steps must be >= 1, got {ns.steps}')
         scenario = default_scenario(steps=ns.steps)
     except ScenarioError as exc:
-        print(f'pgmpc_mismatch: error: {exc}', file=sys.stderr)
-        return 2
-    rows = mismatch_table(scenario, config, names, backend=ns.backend)
+        return usage_error('pgmpc_mismatch', exc)
+    with progress_bar(2 * len(names) * scenario.steps, 'mismatch', quiet=ns.quiet) as bar:
+        rows = mismatch_table(scenario, config, names, backend=ns.backend,
+                              progress=step_hook(bar))
     print(f'plant: eta2 {config.eta2_plant:g} (model {scenario.params.eta2:g}), demand '
           f'+-{100 * config.demand_noise:g}%, price forecast noise {100 * config.price_noise:g}%'
           f', safety eta2 margin {config.eta2_margin:g}, seed {config.seed}, '

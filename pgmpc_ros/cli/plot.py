@@ -30,33 +30,22 @@ Bad input gives a one-line error on stderr and exit status 2.
 """
 
 import argparse
-import math
 from pathlib import Path
 import sys
-from typing import Optional
 
-import numpy as np
-
-from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
-from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
-from pgmpc_ros.core.runs import CONTROLLERS, run
-from pgmpc_ros.core.scenario import (load_prices, make_terminal, PAPER_HORIZON, PAPER_RHO,
-                                     PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)
-from pgmpc_ros.solvers.factory import BACKENDS
+from pgmpc_ros.cli.args import (add_backend_argument, add_prices_argument, add_x0_argument,
+                                make_parser, parse_x0, prices_from_arg, usage_error)
+from pgmpc_ros.cli.progress import add_quiet_argument, core_runs as run_core
+from pgmpc_ros.core.runs import CONTROLLERS
+from pgmpc_ros.core.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
+                                     PAPER_TAU, Scenario, ScenarioError)
 
 IMAGE_SUFFIXES = ('.png', '.pdf', '.svg')
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit status 2."""
-
-    def error(self, message):
-        raise ScenarioError(message)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_plot``."""
-    parser = _Parser(prog='pgmpc_plot', description=__doc__.strip().splitlines()[0])
+    parser = make_parser('pgmpc_plot', __doc__)
     parser.add_argument('bags', nargs='*', metavar='BAG',
                         help='rosbag2 directory of one run, or NAME=BAG')
     parser.add_argument('-o', '--output', required=True, metavar='IMAGE',
@@ -67,40 +56,20 @@ def build_parser() -> argparse.ArgumentParser:
     core.add_argument('--from-core', action='store_true',
                       help='run optimum, pgmpc, mpc and policy on the scenario below')
     core.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
-    core.add_argument('--prices', metavar='CSV',
-                      help='price CSV with a header "price" (default: the embedded profile)')
-    core.add_argument('--x0', metavar='X1,X2', help='initial battery energies')
+    add_prices_argument(core)
+    add_x0_argument(core)
     core.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
     core.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
-    core.add_argument('--backend', default='production', choices=BACKENDS,
-                      help='solver backend (default: production)')
+    add_backend_argument(core)
     add_quiet_argument(parser)
     return parser
 
 
-def parse_x0(text: Optional[str]) -> np.ndarray:
-    """Parse ``X1,X2`` (None gives the default initial state)."""
-    if text is None:
-        return np.array(DEFAULT_X0)
-    try:
-        values = [float(part) for part in text.split(',')]
-    except ValueError:
-        raise ScenarioError(f'--x0 must be two numbers X1,X2, got {text!r}') from None
-    if len(values) != 2 or not all(math.isfinite(v) for v in values):
-        raise ScenarioError(f'--x0 must be two finite numbers X1,X2, got {text!r}')
-    return np.array(values)
-
-
-def core_runs(scenario: Scenario, backend: str = 'production', quiet: bool = False) -> dict:
-    """Run the four core controllers on ``scenario`` with one progress bar over all steps."""
-    closed_loop = [name for name in CONTROLLERS if name != 'optimum']
-    results = {}
-    with progress_bar(len(closed_loop) * scenario.steps, 'figure 1', quiet=quiet) as bar:
-        for name in CONTROLLERS:
-            bar.set_postfix_str(name)
-            results[name] = run(name, scenario, backend,
-                                progress=None if name == 'optimum' else step_hook(bar))
-    return results
+def core_runs(scenario: Scenario, backend: str = 'production', quiet: bool = False,
+              optimum: bool = True) -> dict:
+    """Run the core controllers (the optimum too unless ``optimum`` is False) under one bar."""
+    names = [name for name in CONTROLLERS if optimum or name != 'optimum']
+    return run_core(names, scenario, backend, quiet=quiet, desc='figure 1')
 
 
 def _check(ns: argparse.Namespace) -> None:
@@ -123,25 +92,21 @@ def main(args=None) -> int:
         ns = build_parser().parse_args(args)
         _check(ns)
         if ns.from_core:
-            prices = default_prices() if ns.prices is None else load_prices(ns.prices)
-            scenario = Scenario(prices=prices, x0=parse_x0(ns.x0), steps=ns.steps,
-                                N=PAPER_HORIZON, terminal=make_terminal(ns.tau, ns.rho))
+            scenario = Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0),
+                                steps=ns.steps, N=PAPER_HORIZON,
+                                terminal=make_terminal(ns.tau, ns.rho))
     except ScenarioError as exc:
-        print(f'pgmpc_plot: error: {exc}', file=sys.stderr)
-        return 2
+        return usage_error('pgmpc_plot', exc)
     try:
         if ns.from_core:
-            results = core_runs(scenario, ns.backend, ns.quiet)
-            if ns.no_optimum:
-                results.pop('optimum')
+            results = core_runs(scenario, ns.backend, ns.quiet, optimum=not ns.no_optimum)
             fig = plotting.figure1(scenario.prices, results, ns.output,
                                    p_bar=scenario.params.p_bar)
         else:
             fig = plotting.figure1_from_bags(ns.bags, ns.output,
                                              add_optimum=not ns.no_optimum)
     except (BagError, OSError, RuntimeError, ValueError) as exc:
-        print(f'pgmpc_plot: error: {exc}', file=sys.stderr)
-        return 2
+        return usage_error('pgmpc_plot', exc)
     for ax in fig.axes[1:]:
         print(ax.get_title(loc='left'))
     print(f'wrote {ns.output}')

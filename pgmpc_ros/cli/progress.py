@@ -28,7 +28,7 @@ not given, so logs, pipes and CI stay clean. Typical use::
 import argparse
 import os
 import sys
-from typing import Callable, Iterable, Optional, TextIO
+from typing import Callable, Dict, Iterable, Optional, Sequence, TextIO
 
 from tqdm import tqdm
 
@@ -118,6 +118,42 @@ def step_hook(bar: tqdm) -> Callable[[int], None]:
     def hook(_k: int) -> None:
         bar.update(1)
     return hook
+
+
+def core_runs(names: Sequence[str], scenario, backend: str = 'production',
+              quiet: bool = False, desc: str = 'runs') -> Dict[str, object]:
+    """
+    Run the named core controllers on ``scenario`` under one bar over all closed-loop steps.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Controllers of :data:`pgmpc_ros.core.runs.CONTROLLERS`; ``optimum`` (one open-loop
+        solve) adds no steps to the bar.
+    scenario : pgmpc_ros.core.scenario.Scenario
+        The scenario.
+    backend : str
+        Solver backend.
+    quiet : bool
+        The command's ``--quiet`` flag.
+    desc : str
+        Label in front of the bar.
+
+    Returns
+    -------
+    dict
+        Name -> ``ClosedLoopResult``, in the order of ``names``.
+
+    """
+    from pgmpc_ros.core.runs import run
+    closed_loop = [name for name in names if name != 'optimum']
+    results = {}
+    with progress_bar(len(closed_loop) * scenario.steps, desc, quiet=quiet) as bar:
+        for name in names:
+            bar.set_postfix_str(name)
+            results[name] = run(name, scenario, backend,
+                                progress=None if name == 'optimum' else step_hook(bar))
+    return results
 
 
 def track(iterable: Iterable, total: Optional[int] = None, desc: str = '',

@@ -44,13 +44,13 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from pgmpc_ros.cli.args import (add_backend_argument, add_prices_argument, add_x0_argument,
+                                make_parser, parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
-from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.core.runs import run
-from pgmpc_ros.core.scenario import (load_prices, make_terminal, PAPER_HORIZON, PAPER_RHO,
-                                     PAPER_STEPS, Scenario, ScenarioError)
-from pgmpc_ros.solvers.factory import BACKENDS
+from pgmpc_ros.core.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
+                                     Scenario, ScenarioError)
 
 DEFAULT_TAUS = '0,420,840,1680,3360'
 DEFAULT_RHOS = '0.5,1,1.5,2,3,4'
@@ -60,13 +60,6 @@ TIE_RTOL = 1e-6
 #: CSV columns, in order.
 COLUMNS = ('stage', 'tau', 'rho', 'cost', 'pct_above_optimum', 'max_violation', 'd_zero',
            'd', 'fallback_steps', 'wall_s')
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line and exit status 2."""
-
-    def error(self, message):
-        raise ScenarioError(message)
 
 
 @dataclass(frozen=True)
@@ -113,19 +106,6 @@ def parse_values(text: str, flag: str, positive: bool) -> List[float]:
             bound = '> 0' if positive else '>= 0'
             raise ScenarioError(f'{flag}: every value must be finite and {bound}, got {value:g}')
     return sorted(set(values))
-
-
-def parse_x0(text: Optional[str]) -> np.ndarray:
-    """Parse ``X1,X2`` (None gives the default initial state)."""
-    if text is None:
-        return np.array(DEFAULT_X0)
-    try:
-        values = [float(part) for part in text.split(',')]
-    except ValueError:
-        raise ScenarioError(f'--x0 must be two numbers X1,X2, got {text!r}') from None
-    if len(values) != 2 or not all(math.isfinite(v) for v in values):
-        raise ScenarioError(f'--x0 must be two finite numbers X1,X2, got {text!r}')
-    return np.array(values)
 
 
 def d_is_zero(tau: float, rho: float, lipschitz: Optional[float]) -> bool:
@@ -326,7 +306,7 @@ def grids(cells: Sequence[Cell], taus: Sequence[float], rhos: Sequence[float],
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_sweep``."""
-    parser = _Parser(prog='pgmpc_sweep', description=__doc__.strip().splitlines()[0])
+    parser = make_parser('pgmpc_sweep', __doc__)
     parser.add_argument('--taus', default=DEFAULT_TAUS,
                         help=f'comma list of terminal radii tau >= 0 (default {DEFAULT_TAUS})')
     parser.add_argument('--rhos', default=DEFAULT_RHOS,
@@ -338,9 +318,8 @@ def build_parser() -> argparse.ArgumentParser:
                              'nearest grid rho)')
     parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
     parser.add_argument('--horizon', type=int, default=PAPER_HORIZON, help='horizon N')
-    parser.add_argument('--prices', metavar='CSV',
-                        help='price CSV with a header "price" (default: the embedded profile)')
-    parser.add_argument('--x0', metavar='X1,X2', help='initial battery energies')
+    add_prices_argument(parser)
+    add_x0_argument(parser)
     parser.add_argument('--lipschitz', default='auto', metavar='L|auto|none',
                         help='an upper bound on the Lipschitz constant L of J_pi: cells with '
                              'rho >= L are marked d = 0 (tau = 0 always is); auto (default): '
@@ -348,8 +327,7 @@ def build_parser() -> argparse.ArgumentParser:
                              'none: mark tau = 0 only')
     parser.add_argument('--workers', type=int, default=os.cpu_count() or 1,
                         help='worker processes (default: all CPUs)')
-    parser.add_argument('--backend', default='production', choices=BACKENDS,
-                        help='solver backend (default: production)')
+    add_backend_argument(parser)
     parser.add_argument('--out-dir', default='.', help='where sweep.csv and sweep.png go')
     add_quiet_argument(parser)
     return parser
@@ -362,8 +340,8 @@ def _validate(ns: argparse.Namespace) -> Tuple[List[float], List[float], Scenari
         raise ScenarioError(f'--workers must be >= 1, got {ns.workers}')
     if not (math.isfinite(ns.rho0) and ns.rho0 > 0.0):
         raise ScenarioError(f'--rho0 must be finite and > 0, got {ns.rho0:g}')
-    prices = default_prices() if ns.prices is None else load_prices(ns.prices)
-    scenario = Scenario(prices=prices, x0=parse_x0(ns.x0), steps=ns.steps, N=ns.horizon)
+    scenario = Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0), steps=ns.steps,
+                        N=ns.horizon)
     ns.lipschitz = parse_lipschitz(ns.lipschitz, scenario)
     out = Path(ns.out_dir)
     if out.exists() and not out.is_dir():
@@ -411,8 +389,7 @@ def main(args=None) -> int:
         out = Path(ns.out_dir)
         out.mkdir(parents=True, exist_ok=True)
     except (ScenarioError, OSError) as exc:
-        print(f'pgmpc_sweep: error: {exc}', file=sys.stderr)
-        return 2
+        return usage_error('pgmpc_sweep', exc)
     if ns.mode == 'sequential':
         rhos = sorted(set(rhos) | {ns.rho0})
     workers = min(ns.workers, len(taus) * len(rhos))
@@ -423,8 +400,7 @@ def main(args=None) -> int:
         print('pgmpc_sweep: interrupted', file=sys.stderr)
         return 130
     except (RuntimeError, ValueError) as exc:
-        print(f'pgmpc_sweep: error: {exc}', file=sys.stderr)
-        return 1
+        return usage_error('pgmpc_sweep', exc, status=1)
     from pgmpc_ros.plotting import sweep_heatmaps
     csv_path, png_path = out / 'sweep.csv', out / 'sweep.png'
     write_csv(csv_path, cells, optimum, ns.lipschitz)

@@ -44,7 +44,7 @@ pessimistic models, the model with ``eta2 - eta2_margin`` and ``min(1, eta2 + ma
 """
 
 from dataclasses import asdict, dataclass, replace
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -280,8 +280,9 @@ def pessimistic_models(params: EnergyParams, margin: float, N: int) -> tuple:
 
 
 def run_on_plant(name: str, scenario: Scenario, config: MismatchConfig,
-                 backend: str = 'production') -> MismatchRun:
-    """Run controller ``name`` on the plant ``config`` describes."""
+                 backend: str = 'production',
+                 progress: Optional[Callable[[int], None]] = None) -> MismatchRun:
+    """Run controller ``name`` on the plant ``config`` describes (``progress(k)`` each step)."""
     ocp, params = scenario.ocp, scenario.params
     inner = build_controller(name, scenario, backend)
     guarded = GuardedController(inner, ocp, grid_only_input(params),
@@ -290,7 +291,8 @@ def run_on_plant(name: str, scenario: Scenario, config: MismatchConfig,
     plant = MismatchPlant(params, config.eta2_plant,
                           demand_profile(params, scenario.steps, config.demand_noise,
                                          config.seed))
-    result = simulate(ocp, controller, scenario.x0, scenario.w, scenario.steps, plant=plant)
+    result = simulate(ocp, controller, scenario.x0, scenario.w, scenario.steps, plant=plant,
+                      progress=progress)
     levels, counts = np.unique(result.levels, return_counts=True)
     return MismatchRun(controller=name, cost=plant.total_cost, violations=plant.violations,
                        worst_violation=plant.worst_violation,
@@ -302,7 +304,8 @@ def run_on_plant(name: str, scenario: Scenario, config: MismatchConfig,
 
 def mismatch_table(scenario: Scenario, config: MismatchConfig,
                    controllers: Sequence[str] = MISMATCH_CONTROLLERS,
-                   backend: str = 'production') -> List[dict]:
+                   backend: str = 'production',
+                   progress: Optional[Callable[[int], None]] = None) -> List[dict]:
     """
     Return one row per controller: nominal and mismatched cost and the violations.
 
@@ -316,6 +319,9 @@ def mismatch_table(scenario: Scenario, config: MismatchConfig,
         Names for :func:`pgmpc_ros.core.runs.build_controller`.
     backend : str
         Solver backend.
+    progress : callable, optional
+        Called with the step index after every closed-loop step of every run (two runs,
+        nominal and mismatched, of ``scenario.steps`` steps per controller).
 
     Returns
     -------
@@ -326,8 +332,9 @@ def mismatch_table(scenario: Scenario, config: MismatchConfig,
     """
     rows = []
     for name in controllers:
-        nominal = run_on_plant(name, scenario, nominal_config(config, scenario.params), backend)
-        mismatched = run_on_plant(name, scenario, config, backend)
+        nominal = run_on_plant(name, scenario, nominal_config(config, scenario.params), backend,
+                               progress)
+        mismatched = run_on_plant(name, scenario, config, backend, progress)
         change = (100.0 * (mismatched.cost / nominal.cost - 1.0)
                   if abs(nominal.cost) > 1e-6 * max(1.0, abs(mismatched.cost))
                   else float('nan'))
