@@ -34,7 +34,8 @@ from typing import Dict
 
 import numpy as np
 
-from pgmpc_ros.cli.args import make_parser, parse_x0, prices_from_arg, usage_error
+from pgmpc_ros.cli.args import (add_json_argument, add_prices_argument, add_x0_argument,
+                                make_parser, parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, simulate
 from pgmpc_ros.core.energy import grid_only_input
@@ -51,15 +52,13 @@ NAMES = ('pgmpc', 'mpc', 'policy')
 def build_parser():
     """Return the command-line parser of ``pgmpc_nonlinear``."""
     parser = make_parser(PROG, __doc__)
-    parser.add_argument('--prices', metavar='CSV',
-                        help='price CSV with a header "price" (default: the embedded profile)')
-    parser.add_argument('--x0', metavar='X1,X2', help='initial battery energies')
+    add_prices_argument(parser)
+    add_x0_argument(parser)
     parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
     parser.add_argument('--horizon', type=int, default=PAPER_HORIZON, help='horizon N')
     parser.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
     parser.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
-    parser.add_argument('--json', action='store_true',
-                        help='end with one JSON line of the results')
+    add_json_argument(parser)
     add_quiet_argument(parser)
     return parser
 

@@ -28,12 +28,11 @@ The product ``x2 u3`` makes ``f`` bilinear, so the problem has no
 backend solves it; the cvxpy backend refuses it with a ``ValueError``.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pgmpc_ros.core.energy import (EnergyParams, INPUT_NAMES, N_U, N_W, N_X,
-                                   STATE_NAMES)
+from pgmpc_ros.core.energy import energy_ocp, EnergyParams
 from pgmpc_ros.core.problem import EconomicOCP, stack
 
 
@@ -100,16 +99,8 @@ def soc_battery_ocp(params: SocBatteryParams = SocBatteryParams(), N: int = 48,
         return stack(x[0] + eta1 * u[1] - u[3] / eta1,
                      x[1] + eta2c(params, x[1]) * u[2] - u[4] / eta2)
 
-    def l(x, u, w):  # noqa: E743 (the paper names the stage cost l)
-        return w[0] * (u[0] + u[1] + u[2])
-
-    return EconomicOCP(
-        n_x=N_X, n_u=N_U, n_w=N_W, f=f, l=l,
-        x_lb=np.zeros(N_X), x_ub=p.x_max,
-        u_lb=np.zeros(N_U), u_ub=np.full(N_U, p.u_max),
-        E=np.array([[1.0, 0.0, 0.0, 1.0, 1.0]]), e=np.array([p.e_ref]),
-        gamma=gamma, N=N, terminal_idx=(0, 1), linear=None,
-        state_names=STATE_NAMES, input_names=INPUT_NAMES)
+    # Everything else (cost, constraints, names) is the energy example's.
+    return replace(energy_ocp(p, N, gamma), f=f, linear=None)
 
 
 @dataclass(frozen=True)
