@@ -47,6 +47,7 @@ pgmpc_node:
     gamma: 1.0
     tau: 1680.0               # runtime: >= 0
     rho: 1.5                  # runtime: > 0
+    terminal_slack_penalty: 0.0  # 0 = hard |x(N) - x_f| <= tau (paper); > 0 = soft
     control_period: 1800.0
     trigger: pair             # pair | timer
     max_state_age: 3600.0     # ROS-time seconds a state stamp may lag (or lead) now

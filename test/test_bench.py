@@ -69,6 +69,9 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
     rows = res['horizons']['rows']
     assert [r['N'] for r in rows] == list(bench.QUICK['horizons'])
     assert all(positive(r['p50_ms']) and positive(r['cpu_p50_ms']) for r in rows)
+    # the production solver's Clarabel iterations are counted (and cost a positive time)
+    assert all(positive(r['iters_p50']) and positive(r['iter_us_p50']) for r in rows)
+    assert math.isfinite(res['horizons']['iteration_exponent'])
     assert math.isfinite(res['horizons']['exponent'])
     assert math.isfinite(res['horizons']['cpu_exponent'])
     full = res['full_horizon']
@@ -84,8 +87,28 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
         assert row['rss_mb_per_site'] is None or row['rss_mb_per_site'] >= 0.0
     ros = res['ros']
     assert 'skipped' in ros or (positive(ros['ratio']) and ros['missed'] == 0)
-    for key in ('c_over_a_p50', 'c_over_a_cpu_p50', 'horizon_cpu_exponent'):
+    for key in ('c_over_a_p50', 'c_over_a_cpu_p50', 'horizon_cpu_exponent', 'ros_over_core',
+                'ros_over_core_at_most_1_25'):
         assert key in res['targets']
+
+
+def test_quick_run_ros_loop_variants(quick_run):
+    from pgmpc_ros.nodes.spinning import events_executor_available
+    text = quick_run[1].strip().splitlines()
+    res = json.loads(text[-1])
+    ros = res['ros']
+    if 'skipped' in ros:
+        pytest.skip(f'ROS loop skipped: {ros["skipped"]}')
+    # the ROS closed loop is the core loop, bit for bit, with and without the recorder
+    assert ros['bit_equal'] and ros['rejected'] == 0
+    assert len(ros['core_wall_s']) == ros['reps'] == bench.QUICK['reps']
+    for variant, label in bench.ROS_VARIANTS.items():
+        assert len(ros[f'{variant}_wall_s']) == ros['reps']
+        assert positive(ros[f'{variant}_ratio'])
+        assert label in '\n'.join(text[:-1])
+    assert ros['ratio'] == ros['ros_ratio']
+    assert ros['ros_executor'] == ('events' if events_executor_available() else 'single')
+    assert ros['recorder_executor'] == ros['single_executor'] == 'single'
 
 
 def test_percentiles_and_fit():
@@ -108,7 +131,7 @@ def test_tiled_scenario_is_the_default_where_it_fits():
 
 
 @pytest.mark.parametrize('argv', [['--steps', '0'], ['--horizons', 'a,b'], ['--sites', '0'],
-                                  ['--sample', '0'], ['--bogus']])
+                                  ['--sample', '0'], ['--reps', '0'], ['--bogus']])
 def test_bad_input_is_one_line_and_status_2(argv, capsys):
     assert bench.main(argv) == 2
     err = capsys.readouterr().err.strip()

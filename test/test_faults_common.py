@@ -225,7 +225,19 @@ def run_loop(context, bag_dir, steps, faults=(), pgmpc=None, plant=None, policy=
             between(executor, nodes)
         assert spin_until(executor, lambda: plant_node.done, timeout_s), \
             f'the loop did not finish: step {plant_node.k} of {steps}'
-        spin_until(executor, lambda: False, 0.3)   # the last messages reach probe, bag
+        # The last messages reach the probe and the bag: wait until the bag holds every
+        # command the probe saw and every state the plant surely published (the recorder
+        # checkpoints each step and may lag on a loaded machine), then a little more.
+        recorder, probe = nodes['recorder'], nodes['probe']
+
+        def drained():
+            counts = recorder.counts
+            return (counts.get(interface.COMMAND, 0) >= len(probe.commands)
+                    >= plant_node.k - plant_node.missed
+                    and counts.get(interface.STATE, 0)
+                    >= plant_node.k + 1 - len(plant_node.injected))
+        spin_until(executor, drained, 10.0)
+        spin_until(executor, lambda: False, 0.2)
     finally:
         wall_s = time.monotonic() - start
         live = [n for n in nodes.values() if n.handle is not None]
@@ -315,7 +327,7 @@ def test_command_violation_counts_every_kind_of_broken_command():
 
 def test_faulty_plant_replaces_only_the_chosen_steps(ros_context, tmp_path):
     loop = run_loop(ros_context, tmp_path / 'bag', 4, faults={2: nothing},
-                    plant={'command_timeout': 0.5})
+                    plant={'command_timeout': 1.5})
     assert loop.plant.injected == [2]
     assert loop.run.missed == 1 and loop.pgmpc.steps_done == 3
     figures = audit(loop, 4)

@@ -23,7 +23,12 @@ Example::
 All paths solve the same problems: the ones PG-MPC meets in closed loop on the default
 scenario with the production solver. (a) is timed as ``pgmpc_compare`` times
 ``solve_ms_p50``: the wall time of the production solver's update and solve call.
-Bad input gives a one-line error on stderr and exit status 2.
+
+The ROS lockstep loop is ``pgmpc_demo``'s (plant, policy and pgmpc nodes in one process,
+EventsExecutor, discovery OFF), timed against the core loop repetition by repetition, also
+with the bag recorder (``pgmpc_demo --bag``) and on SingleThreadedExecutor for reference
+(:func:`ros_lockstep`). A progress bar over the parts goes to stderr when it is a terminal
+(``--quiet``: none). Bad input gives a one-line error on stderr and exit status 2.
 """
 
 import argparse
@@ -37,6 +42,7 @@ import warnings
 
 import numpy as np
 
+from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum, simulate
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.core.runs import build_controller
@@ -57,9 +63,10 @@ DEFAULT_HORIZONS = (24, 48, 96, 192, 384)
 DEFAULT_SITES = (10, 100)
 FULL_STEPS = 11520
 QUICK = {'steps': 48, 'horizons': (24, 48, 96), 'sites': (2, 4), 'sample': 4,
-         'scale_steps': 6, 'full_steps': 480, 'ref_steps': 240, 'periods': 2, 'ros_steps': 24}
+         'scale_steps': 6, 'full_steps': 480, 'ref_steps': 240, 'periods': 2, 'ros_steps': 24,
+         'reps': 1}
 FULL = {'sample': 60, 'scale_steps': 48, 'full_steps': FULL_STEPS, 'ref_steps': 1152,
-        'periods': 5, 'ros_steps': None}
+        'periods': 5, 'ros_steps': None, 'reps': 5}
 
 
 class BenchError(ValueError):
@@ -96,8 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help='problems sampled for the slow paths (b), (d), (e) (default 60)')
     parser.add_argument('--quick', action='store_true', help='a smoke run in under 30 s')
     parser.add_argument('--no-ros', action='store_true', help='skip the ROS lockstep loop')
+    parser.add_argument('--reps', type=int, default=None,
+                        help='repetitions of the ROS and core loops (default 5; --quick 1)')
     parser.add_argument('--json', action='store_true',
                         help='print the results as one JSON object on the last line')
+    add_quiet_argument(parser)
     return parser
 
 
@@ -287,7 +297,8 @@ def _rel(a: float, b: float, scale: float) -> float:
     return abs(a - b) / max(abs(b), scale)
 
 
-def latency(steps: int, sample: int, notes: List[str]) -> dict:
+def latency(steps: int, sample: int, notes: List[str],
+            tick: Callable[[str], None] = lambda text: None) -> dict:
     """Time paths (a) to (f) on the problems of one PG-MPC closed loop, N = 48."""
     scenario = tiled_scenario(steps, 48)
     ocp, terminal = scenario.ocp, scenario.terminal
@@ -299,6 +310,7 @@ def latency(steps: int, sample: int, notes: List[str]) -> dict:
     scale = scenario.params.e_ref * float(np.mean(scenario.prices)) * ocp.N
     out = {'a': dict(percentiles(loop.solve_s), cpu_p50_ms=_p50_ms(recorder.cpu_s))}
     agree = {}
+    tick('(a) production closed loop')
     # (c) and (f): the DPP reference on every problem of the loop.
     ref = make_solver(ocp, terminal, 'cvxpy')
     c_s, c_cpu, f_s, diffs = [], [], [], []
@@ -312,6 +324,7 @@ def latency(steps: int, sample: int, notes: List[str]) -> dict:
     out['c'] = dict(percentiles(c_s), cpu_p50_ms=_p50_ms(c_cpu))
     out['f'] = percentiles(f_s)
     agree['c'] = max(diffs)
+    tick('(c), (f) cvxpy DPP')
     # (b): rebuilt every step, on a sample.
     b_s, diffs = [], []
     for x, w, x_f, _, plan in _sample(calls, sample):
@@ -320,6 +333,7 @@ def latency(steps: int, sample: int, notes: List[str]) -> dict:
         diffs.append(_rel(plan.objective, value, scale))
     out['b'] = percentiles(b_s)
     agree['b'] = max(diffs)
+    tick('(b) cvxpy rebuilt')
     # (d): CasADi + IPOPT, warm-started from the candidate zeta as in the closed loop.
     try:
         casadi_solver = make_solver(ocp, terminal, 'casadi')
@@ -335,6 +349,7 @@ def latency(steps: int, sample: int, notes: List[str]) -> dict:
                 diffs.append(_rel(plan.objective, other.objective, scale))
         out['d'] = percentiles(d_s)
         agree['d'] = max(diffs) if diffs else float('nan')
+    tick('(d) CasADi + IPOPT')
     # (e): do-mpc, an optional extra, warm-started from its own last solution.
     try:
         peer = DoMpcPeer(ocp, terminal)
@@ -350,6 +365,7 @@ def latency(steps: int, sample: int, notes: List[str]) -> dict:
                 diffs.append(_rel(plan.objective, objective, scale))
         out['e'] = percentiles(e_s)
         agree['e'] = max(diffs) if diffs else float('nan')
+    tick('(e) do-mpc')
     for key in ('d', 'e'):
         if 'skipped' in out[key]:
             notes.append(f'({key}) skipped: {out[key]["skipped"]}')
@@ -366,23 +382,81 @@ def ratios(paths: dict) -> Dict[str, float]:
             if key != 'a' and 'p50_ms' in row}
 
 
-def horizon_scaling(horizons: Sequence[int], steps: int) -> dict:
-    """Return the production p50 per N over a short PG-MPC loop, and the fitted exponent."""
+class IterationCounter:
+    """
+    Count the interior-point iterations of a production solver's Clarabel calls.
+
+    It stands in for the ``clarabel.DefaultSolver`` a
+    :class:`~pgmpc_ros.solvers.clarabel_solver.ClarabelSolver` keeps (``_solver``) and
+    records each ``solve``'s iterations and wall time; :meth:`attach` returns None for any
+    other solver.
+    """
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.iterations: List[int] = []
+        self.solve_s: List[float] = []
+
+    @classmethod
+    def attach(cls, solver) -> Optional['IterationCounter']:
+        """Wrap ``solver._solver`` (a Clarabel solver) and return the counter, else None."""
+        inner = getattr(solver, '_solver', None)
+        if inner is None or not hasattr(inner, 'solve') or not hasattr(inner, 'update'):
+            return None
+        counter = cls(inner)
+        solver._solver = counter
+        return counter
+
+    def solve(self):
+        """Solve with the Clarabel solver and record its iterations and time."""
+        start = time.perf_counter()
+        solution = self.inner.solve()
+        self.solve_s.append(time.perf_counter() - start)
+        self.iterations.append(int(getattr(solution, 'iterations', 0)))
+        return solution
+
+    def __getattr__(self, name):
+        """Return the Clarabel solver's attribute (``update``, ...)."""
+        if name == 'inner':
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+
+def horizon_scaling(horizons: Sequence[int], steps: int,
+                    tick: Callable[[str], None] = lambda text: None) -> dict:
+    """
+    Return the production p50 per N over a short PG-MPC loop, and the fitted exponents.
+
+    Besides the solve call (wall and thread CPU time) each row has the median number of
+    Clarabel iterations and the median time per iteration, so that a growth faster than
+    ``N`` can be told apart: more iterations, or dearer ones.
+    """
     rows = []
     for N in horizons:
         scenario = tiled_scenario(steps, N)
         controller = build_controller('pgmpc', scenario)
         recorder = RecordingSolver(controller.solver)
         controller.solver = recorder
+        counter = IterationCounter.attach(recorder.inner)
         loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
-        rows.append({'N': int(N), **percentiles(loop.solve_s),
-                     'cpu_p50_ms': _p50_ms(recorder.cpu_s)})
+        row = {'N': int(N), **percentiles(loop.solve_s),
+               'cpu_p50_ms': _p50_ms(recorder.cpu_s), 'iters_p50': None, 'iter_us_p50': None}
+        if counter is not None and counter.iterations and min(counter.iterations) > 0:
+            per_iter = np.asarray(counter.solve_s) / np.asarray(counter.iterations)
+            row.update(iters_p50=float(np.median(counter.iterations)),
+                       iter_us_p50=float(np.median(per_iter) * 1e6))
+        rows.append(row)
+        tick(f'horizon N = {N}')
     Ns = [r['N'] for r in rows]
+    per_iter = [r['iter_us_p50'] for r in rows]
     return {'rows': rows, 'exponent': _fit_exponent(Ns, [r['p50_ms'] for r in rows]),
-            'cpu_exponent': _fit_exponent(Ns, [r['cpu_p50_ms'] for r in rows])}
+            'cpu_exponent': _fit_exponent(Ns, [r['cpu_p50_ms'] for r in rows]),
+            'iteration_exponent': (None if None in per_iter
+                                   else _fit_exponent(Ns, per_iter))}
 
 
-def full_horizon(steps: int, ref_steps: int) -> dict:
+def full_horizon(steps: int, ref_steps: int,
+                 tick: Callable[[str], None] = lambda text: None) -> dict:
     """
     Time the full-horizon optimum over ``steps`` steps (default profile tiled).
 
@@ -403,6 +477,7 @@ def full_horizon(steps: int, ref_steps: int) -> dict:
         out[f'{label}_cost'] = result.total_cost
         if label == 'production':
             out['cost'], out['max_violation'] = result.total_cost, result.max_violation
+        tick(f'full horizon {label}')
     return out
 
 
@@ -444,64 +519,185 @@ def fleet(sites: int, periods: int) -> dict:
             'python_kb_per_site': py_bytes / sites / 1024.0}
 
 
-def ros_lockstep(steps: int, core_wall_s: Optional[float], notes: List[str]) -> dict:
-    """
-    Time the ROS lockstep loop against the core loop (hook on ``pgmpc_ros.cli.demo``).
+#: The ROS runs timed against the core loop, each repetition (see :func:`ros_lockstep`).
+ROS_VARIANTS = {
+    'ros': 'plant + policy + pgmpc nodes (pgmpc_demo)',
+    'recorder': 'the same + bag recorder (pgmpc_demo --bag)',
+    'single': 'the same, no recorder, SingleThreadedExecutor',
+}
 
-    It needs ``run_demo(scenario, controller=..., backend=..., discovery=...)`` returning a
-    dict with ``wall_s`` (the loop, without node set-up).
+
+def _median_ratio(num: Sequence[float], den: Sequence[float]) -> float:
+    return float(np.median(np.asarray(num, float) / np.asarray(den, float)))
+
+
+def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
+                 single: bool = True, tick: Callable[[str], None] = lambda text: None) -> dict:
+    """
+    Time the ROS lockstep loop of ``pgmpc_demo`` against the core loop, in one process.
+
+    The ROS loop is :func:`pgmpc_ros.cli.demo.run_demo`'s: plant, policy (mode guide) and
+    pgmpc nodes in one Context with DDS discovery OFF, spun by
+    :func:`pgmpc_ros.nodes.spinning.make_executor` (the EventsExecutor), timed from the
+    first to the last step (node set-up excluded). The core loop is
+    ``closed_loop.simulate`` of the same PG-MPC controller. Each repetition runs the core
+    loop, then the ROS loop, and also (``recorder``) the ROS loop with the bag recorder
+    (which needs ``MessageInfo``, so SingleThreadedExecutor) and (``single``) the ROS loop
+    without recorder on SingleThreadedExecutor; a short run of each comes first so that no
+    loop pays first-call costs. The ratios are medians over the repetitions of
+    ``ROS wall / core wall`` of the same repetition (timings drift on a shared machine).
+
+    Parameters
+    ----------
+    steps : int
+        Closed-loop steps (default scenario, N = 48).
+    reps : int
+        Repetitions.
+    notes : list of str
+        Gets a line for anything skipped or failed.
+    recorder : bool
+        Also time the loop with the bag recorder.
+    single : bool
+        Also time the loop on SingleThreadedExecutor.
+    tick : callable
+        Called after each repetition.
+
+    Returns
+    -------
+    dict
+        ``core_wall_s`` and, per variant of :data:`ROS_VARIANTS` timed, ``<v>_wall_s``
+        (lists over the repetitions), ``<v>_ratio`` (median) and ``<v>_executor``;
+        ``ratio`` is ``ros_ratio``; ``bit_equal`` (the ROS states and inputs equal the
+        core's exactly), ``missed`` and ``rejected`` (summed over the ROS runs).
+
     """
     try:
         from pgmpc_ros.cli import demo
+        from pgmpc_ros.nodes import spinning
         run_demo: Callable = demo.run_demo
     except (ImportError, AttributeError) as exc:
         notes.append(f'ROS lockstep skipped: {exc}'.splitlines()[0])
         return {'skipped': str(exc).splitlines()[0]}
+    import tempfile
     scenario = tiled_scenario(steps, 48)
-    if core_wall_s is None:
-        core = simulate(scenario.ocp, build_controller('pgmpc', scenario), scenario.x0,
-                        scenario.w, scenario.steps)
-        core_wall_s = core.wall_s
+    variants = ['ros'] + (['recorder'] if recorder else []) + (['single'] if single else [])
+    events = 'events' if spinning.events_executor_available() else 'single'
+    executors = {'ros': events, 'recorder': 'single', 'single': 'single'}
+
+    def core_loop(sc):
+        return simulate(sc.ocp, build_controller('pgmpc', sc), sc.x0, sc.w, sc.steps)
+
+    def ros_loop(sc, variant, tmp, rep):
+        kind = os.environ.get(spinning.EXECUTOR_ENV)
+        os.environ[spinning.EXECUTOR_ENV] = 'single' if variant == 'single' else 'auto'
+        try:
+            bag = os.path.join(tmp, f'{variant}{rep}') if variant == 'recorder' else None
+            return run_demo(sc, bag_dir=bag, controller='pgmpc', backend='production',
+                            discovery='OFF')
+        finally:
+            if kind is None:
+                os.environ.pop(spinning.EXECUTOR_ENV, None)
+            else:
+                os.environ[spinning.EXECUTOR_ENV] = kind
+
+    out = {'steps': steps, 'reps': reps, 'core_wall_s': [], 'missed': 0, 'rejected': 0,
+           'bit_equal': True}
+    out.update({f'{v}_wall_s': [] for v in variants})
     try:
-        ros = run_demo(scenario, controller='pgmpc', backend='production', discovery='OFF')
+        with tempfile.TemporaryDirectory(prefix='pgmpc_bench_') as tmp:
+            warm = tiled_scenario(min(steps, 24), 48)
+            core_loop(warm)
+            for variant in variants:
+                ros_loop(warm, variant, tmp, 'warm')
+            for rep in range(reps):
+                core = core_loop(scenario)
+                out['core_wall_s'].append(core.wall_s)
+                for variant in variants:
+                    ros = ros_loop(scenario, variant, tmp, rep)
+                    out[f'{variant}_wall_s'].append(float(ros['wall_s']))
+                    out['missed'] += int(ros.get('missed') or 0)
+                    out['rejected'] += int(ros.get('rejected') or 0)
+                    out['bit_equal'] = bool(
+                        out['bit_equal'] and np.array_equal(ros['states'], core.states)
+                        and np.array_equal(ros['inputs'], core.inputs))
+                tick(f'ROS rep {rep + 1}/{reps}')
     except Exception as exc:  # noqa: B902 - a failed ROS run is a note, not a crash
         notes.append(f'ROS lockstep failed: {exc}'.splitlines()[0])
         return {'skipped': f'failed: {exc}'.splitlines()[0]}
-    return {'steps': steps, 'ros_wall_s': float(ros['wall_s']), 'core_wall_s': core_wall_s,
-            'ratio': float(ros['wall_s']) / core_wall_s,
-            'missed': ros.get('missed'), 'rejected': ros.get('rejected')}
+    for variant in variants:
+        out[f'{variant}_ratio'] = _median_ratio(out[f'{variant}_wall_s'], out['core_wall_s'])
+        out[f'{variant}_executor'] = executors[variant]
+    out['ratio'] = out['ros_ratio']
+    if not out['bit_equal']:
+        notes.append('ROS closed loop differs from the core loop')
+    return out
+
+
+def bench_units(horizons: Sequence[int], sites: Sequence[int], with_ros: bool,
+                reps: int) -> int:
+    """Return how many times :func:`run_bench` calls ``progress`` (a bar's total)."""
+    return 5 + len(horizons) + 3 + len(sites) + (reps if with_ros else 0)
 
 
 def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample: int,
-              quick: bool, with_ros: bool = True,
+              quick: bool, with_ros: bool = True, reps: Optional[int] = None,
               progress: Callable[[str], None] = lambda text: None) -> dict:
-    """Run every part of the benchmark and return the results as one dict."""
+    """
+    Run every part of the benchmark and return the results as one dict.
+
+    Parameters
+    ----------
+    steps : int
+        Closed-loop steps of the latency part and of the ROS loop (quick: 24 for the ROS).
+    horizons : sequence of int
+        Horizons of the scaling fit.
+    sites : sequence of int
+        Fleet sizes.
+    sample : int
+        Problems sampled for the slow paths (b), (d), (e).
+    quick : bool
+        The smoke configuration (:data:`QUICK`).
+    with_ros : bool
+        Time the ROS lockstep loop.
+    reps : int, optional
+        Repetitions of the ROS and core loops (default: quick 1, else 5).
+    progress : callable
+        Called with a label after each unit of work (:func:`bench_units` of them).
+
+    Returns
+    -------
+    dict
+        ``latency``, ``ratios``, ``horizons``, ``full_horizon``, ``fleet``, ``ros``,
+        ``targets``, ``notes``, ``quick``.
+
+    """
     cfg = QUICK if quick else FULL
+    reps = cfg['reps'] if reps is None else reps
     notes: List[str] = []
-    progress('latency (a)-(f)')
-    lat = latency(steps, sample, notes)
-    progress('horizon scaling')
-    scaling = horizon_scaling(horizons, cfg['scale_steps'])
-    progress('full-horizon optimum')
-    full = full_horizon(cfg['full_steps'], cfg['ref_steps'])
-    progress('fleet')
-    fleets = [fleet(m, cfg['periods']) for m in sites]
+    lat = latency(steps, sample, notes, tick=progress)
+    scaling = horizon_scaling(horizons, cfg['scale_steps'], tick=progress)
+    full = full_horizon(cfg['full_steps'], cfg['ref_steps'], tick=progress)
+    fleets = []
+    for m in sites:
+        fleets.append(fleet(m, cfg['periods']))
+        progress(f'fleet M = {m}')
     ros = {'skipped': '--no-ros'}
     if with_ros:
-        progress('ROS lockstep loop')
-        ros_steps = cfg['ros_steps'] or steps
-        ros = ros_lockstep(ros_steps, lat['core_loop_wall_s'] if ros_steps == steps else None,
-                           notes)
+        ros = ros_lockstep(cfg['ros_steps'] or steps, reps, notes, tick=progress)
     r = ratios(lat['paths'])
     paths = lat['paths']
     cpu_ratio = paths['c']['cpu_p50_ms'] / paths['a']['cpu_p50_ms']
+    ros_ratio = ros.get('ratio')
     targets = {
         'c_over_a_p50': r.get('c'), 'c_over_a_p50_at_least_3': bool(r.get('c', 0.0) >= 3.0),
         'c_over_a_cpu_p50': cpu_ratio,
         'horizon_exponent': scaling['exponent'],
         'horizon_cpu_exponent': scaling['cpu_exponent'],
         'horizon_cpu_exponent_at_most_1': bool(scaling['cpu_exponent'] <= 1.0),
-        'ros_over_core': ros.get('ratio'),
+        'horizon_iteration_exponent': scaling['iteration_exponent'],
+        'ros_over_core': ros_ratio,
+        'ros_over_core_at_most_1_25': None if ros_ratio is None else bool(ros_ratio <= 1.25),
+        'full_horizon_s': full['production_s'],
     }
     return {'latency': lat, 'ratios': r, 'horizons': scaling, 'full_horizon': full,
             'fleet': fleets, 'ros': ros, 'targets': targets, 'notes': notes,
@@ -511,6 +707,30 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
 def _fmt(value, spec='.2f') -> str:
     return '-' if value is None or (isinstance(value, float) and np.isnan(value)) \
         else format(value, spec)
+
+
+def format_ros(ros: dict) -> List[str]:
+    """Return the lines of the ROS lockstep table (:func:`ros_lockstep`'s result)."""
+    if 'skipped' in ros:
+        return [f'ROS lockstep loop: skipped ({ros["skipped"]})']
+    lines = [f'ROS lockstep loop against the core loop, {ros["steps"]} steps, '
+             f'{ros["reps"]} repetition(s); x core = median of ROS / core per repetition',
+             f'{"loop":<48} {"executor":<8} {"wall [s], each repetition":<27} {"x core":>6}']
+    lines.append('-' * len(lines[-1]))
+
+    def row(label, executor, walls, ratio):
+        text = ' '.join(f'{w:.2f}' for w in walls)
+        lines.append(f'{label:<48} {executor:<8} {text:<27} {ratio:6.2f}')
+
+    row('core (closed_loop.simulate, PG-MPC)', '-', ros['core_wall_s'], 1.0)
+    for variant, label in ROS_VARIANTS.items():
+        if f'{variant}_wall_s' in ros:
+            row(label, ros[f'{variant}_executor'], ros[f'{variant}_wall_s'],
+                ros[f'{variant}_ratio'])
+    lines.append("ROS states and inputs equal the core loop's bit for bit: "
+                 f'{ros["bit_equal"]}; missed steps {ros["missed"]}, '
+                 f'rejected commands {ros["rejected"]}')
+    return lines
 
 
 def format_report(res: dict) -> str:
@@ -534,12 +754,15 @@ def format_report(res: dict) -> str:
                      f'{row["max_ms"]:9.2f} {row["n"]:5d} {ratio:7.2f} {_fmt(diff, ".1e"):>9} '
                      f'{_fmt(row.get("cpu_p50_ms")):>8}')
     lines += ['', 'per-step cost against N (production, PG-MPC closed loop)',
-              f'{"N":>5} {"p50 [ms]":>9} {"p95 [ms]":>9} {"cpu p50 [ms]":>13}']
+              f'{"N":>5} {"p50 [ms]":>9} {"p95 [ms]":>9} {"cpu p50 [ms]":>13} '
+              f'{"iterations":>10} {"per iteration [us]":>19}']
     for row in res['horizons']['rows']:
         lines.append(f'{row["N"]:5d} {row["p50_ms"]:9.2f} {row["p95_ms"]:9.2f} '
-                     f'{row["cpu_p50_ms"]:13.2f}')
+                     f'{row["cpu_p50_ms"]:13.2f} {_fmt(row.get("iters_p50"), ".1f"):>10} '
+                     f'{_fmt(row.get("iter_us_p50"), ".1f"):>19}')
     lines.append(f'fitted exponent p50 ~ N^k: k = {_fmt(res["horizons"]["exponent"])} (wall), '
-                 f'{_fmt(res["horizons"]["cpu_exponent"])} (thread CPU time)')
+                 f'{_fmt(res["horizons"]["cpu_exponent"])} (thread CPU time), '
+                 f'{_fmt(res["horizons"].get("iteration_exponent"))} (per iteration)')
     full = res['full_horizon']
     lines += ['', f'full-horizon optimum, {full["steps"]} steps (profile tiled): '
               f'{full["production_s"]:.2f} s (production), cost {full["cost"]:.1f}',
@@ -553,21 +776,16 @@ def format_report(res: dict) -> str:
     for row in res['fleet']:
         lines.append(f'{row["sites"]:5d} {row["period_ms_p50"]:12.1f} {row["per_site_ms"]:14.2f} '
                      f'{_fmt(row["rss_mb_per_site"]):>14} {row["python_kb_per_site"]:18.1f}')
-    ros = res['ros']
-    lines.append('')
-    if 'skipped' in ros:
-        lines.append(f'ROS lockstep loop: skipped ({ros["skipped"]})')
-    else:
-        lines.append(f'ROS lockstep loop, {ros["steps"]} steps: {ros["ros_wall_s"]:.2f} s '
-                     f'against the core loop {ros["core_wall_s"]:.2f} s '
-                     f'(x {ros["ratio"]:.2f})')
+    lines += [''] + format_ros(res['ros'])
     t = res['targets']
     lines += ['', f'targets: (c)/(a) p50 = {_fmt(t["c_over_a_p50"])} wall, '
               f'{_fmt(t["c_over_a_cpu_p50"])} CPU (>= 3: {t["c_over_a_p50_at_least_3"]}); '
               f'exponent = {_fmt(t["horizon_exponent"])} wall, '
               f'{_fmt(t["horizon_cpu_exponent"])} CPU '
               f'(<= 1: {t["horizon_cpu_exponent_at_most_1"]}); '
-              f'ROS/core = {_fmt(t["ros_over_core"])}']
+              f'ROS/core = {_fmt(t["ros_over_core"])} '
+              f'(<= 1.25: {t["ros_over_core_at_most_1_25"]}); '
+              f'full horizon {full["steps"]} steps {full["production_s"]:.2f} s']
     lines += [f'note: {note}' for note in res['notes']]
     return '\n'.join(lines)
 
@@ -587,11 +805,20 @@ def main(args=None) -> int:
         sample = ns.sample if ns.sample is not None else cfg['sample']
         if sample < 1:
             raise BenchError(f'--sample must be >= 1, got {sample}')
+        reps = ns.reps if ns.reps is not None else cfg['reps']
+        if reps < 1:
+            raise BenchError(f'--reps must be >= 1, got {reps}')
     except BenchError as exc:
         print(f'pgmpc_bench: error: {exc}', file=sys.stderr)
         return 2
-    res = run_bench(steps, horizons, sites, sample, ns.quick, with_ros=not ns.no_ros,
-                    progress=lambda text: print(f'[bench] {text} ...', file=sys.stderr))
+    total = bench_units(horizons, sites, not ns.no_ros, reps)
+    with progress_bar(total, 'bench', quiet=ns.quiet, unit='part') as bar:
+        def progress(text: str) -> None:
+            bar.set_postfix_str(text)
+            bar.update(1)
+
+        res = run_bench(steps, horizons, sites, sample, ns.quick, with_ros=not ns.no_ros,
+                        reps=reps, progress=progress)
     print(format_report(res))
     if ns.json:
         print(json.dumps(res, default=float))

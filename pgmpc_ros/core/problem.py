@@ -173,20 +173,37 @@ class TerminalIngredients:
         Radius of ``X_f(x_f) = {x : |x - x_f| <= tau}``, ``tau >= 0``.
     rho : float
         Weight of ``V_f(x, x_f) = rho |x - x_f|``, ``rho > 0``.
+    slack_penalty : float
+        ``0`` (default): the hard terminal constraint ``|x(N) - x_f| <= tau`` of the paper.
+        ``> 0``: the soft constraint ``|x(N) - x_f| <= tau + s`` with a slack ``s >= 0``
+        and ``slack_penalty * s`` added to the cost (not discounted). The horizon problem
+        is then feasible whenever the input and state constraints are; with a penalty
+        above the multiplier of the hard constraint the solutions coincide when the hard
+        problem is feasible. The paper's guarantees assume the hard constraint.
 
     """
 
     tau: float
     rho: float
+    slack_penalty: float = 0.0
 
     def __post_init__(self):
         tau, rho = float(self.tau), float(self.rho)
+        penalty = float(self.slack_penalty)
         if not np.isfinite(tau) or tau < 0.0:
             raise ValueError(f'tau must be finite and >= 0, got {self.tau}')
         if not np.isfinite(rho) or rho <= 0.0:
             raise ValueError(f'rho must be finite and > 0, got {self.rho}')
+        if not np.isfinite(penalty) or penalty < 0.0:
+            raise ValueError(f'slack_penalty must be finite and >= 0, got {self.slack_penalty}')
         object.__setattr__(self, 'tau', tau)
         object.__setattr__(self, 'rho', rho)
+        object.__setattr__(self, 'slack_penalty', penalty)
+
+    @property
+    def soft(self) -> bool:
+        """Return True for a soft terminal constraint, i.e. ``slack_penalty > 0``."""
+        return self.slack_penalty > 0.0
 
 
 def input_violation(ocp: EconomicOCP, u: np.ndarray) -> float:

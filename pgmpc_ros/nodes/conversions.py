@@ -19,10 +19,24 @@ Values travel as float64 and come back bit for bit, which the closed loop relies
 ROS loop gives exactly the core's numbers. A stamp is handled as the pair
 ``(sec, nanosec)``; matching a command to a step compares these pairs exactly.
 
+The builders run every step of the closed loop, so they fill the float64 sequences with an
+``array('d')`` made from the numpy buffer (the type rosidl keeps them in, a copy of the
+bytes, no per-element Python floats) and build each message with one constructor call.
+
+The nodes publish the closed loop's messages already serialized: each ``*_cdr`` function
+returns the CDR bytes (little endian, XCDR1, as every ROS 2 middleware exchanges them) of
+the message its ``*_msg`` twin builds, for ``Publisher.publish(bytes)``. A subscriber
+receives the identical message, while the publisher skips building Python message objects
+and rclpy's field-by-field conversion (for ``/diagnostics``, 40 ``KeyValue`` objects a
+step). ``rclpy.serialization.deserialize_message`` of the bytes equals the ``*_msg``
+message (``test/test_conversions.py``).
+
 A policy query carries an id in ``header.frame_id`` that its answer copies, so an answer
 can be matched to the query that asked (several queries may share a step's stamp).
 """
 
+from array import array
+import struct
 from typing import Dict, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
@@ -31,10 +45,15 @@ import numpy as np
 from pgmpc_ros import interface
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
 
 
 Stamp = Tuple[int, int]
+
+
+def doubles(values) -> array:
+    """Return ``values`` flattened as an ``array('d')`` of float64, bit for bit."""
+    return array('d', np.asarray(values, dtype=np.float64).tobytes())
 
 
 def stamp_msg(stamp: Stamp) -> Time:
@@ -66,12 +85,8 @@ def clock_msg(stamp: Stamp) -> Clock:
 def vector_msg(values: Sequence[float], stamp: Stamp, names: Sequence[str] = (),
                frame_id: str = '') -> JointState:
     """Return a ``JointState`` carrying ``values`` in ``position`` (state, forecast, command)."""
-    msg = JointState()
-    msg.header.stamp = stamp_msg(stamp)
-    msg.header.frame_id = frame_id
-    msg.name = list(names)
-    msg.position = [float(v) for v in np.asarray(values, dtype=float).reshape(-1)]
-    return msg
+    return JointState(header=Header(stamp=stamp_msg(stamp), frame_id=frame_id),
+                      name=list(names), position=doubles(values))
 
 
 def state_msg(x: np.ndarray, stamp: Stamp) -> JointState:
@@ -132,13 +147,15 @@ def plan_msg(plan_x: np.ndarray, plan_u: np.ndarray) -> Float64MultiArray:
     """
     plan_x = np.asarray(plan_x, dtype=float)
     plan_u = np.asarray(plan_u, dtype=float)
-    u_rows = np.vstack([plan_u, np.full((1, plan_u.shape[1]), np.nan)])
-    table = np.hstack([plan_x, u_rows])
-    rows, cols = table.shape
-    msg = Float64MultiArray()
+    rows, n_x = plan_x.shape
+    cols = n_x + plan_u.shape[1]
+    table = np.empty((rows, cols))
+    table[:, :n_x] = plan_x
+    table[:-1, n_x:] = plan_u
+    table[-1, n_x:] = np.nan
+    msg = Float64MultiArray(data=doubles(table))
     msg.layout.dim = [MultiArrayDimension(label='rows', size=rows, stride=rows * cols),
                       MultiArrayDimension(label='cols', size=cols, stride=cols)]
-    msg.data = [float(v) for v in table.reshape(-1)]
     return msg
 
 
@@ -179,13 +196,10 @@ def diagnostics_msg(stamp: Stamp, name: str, level: bytes, message: str,
         The message.
 
     """
-    status = DiagnosticStatus(level=level, name=name, message=message,
-                              hardware_id=hardware_id)
-    status.values = [KeyValue(key=str(k), value=_text(v)) for k, v in values.items()]
-    msg = DiagnosticArray()
-    msg.header.stamp = stamp_msg(stamp)
-    msg.status = [status]
-    return msg
+    status = DiagnosticStatus(
+        level=level, name=name, message=message, hardware_id=hardware_id,
+        values=[KeyValue(key=str(k), value=_text(v)) for k, v in values.items()])
+    return DiagnosticArray(header=Header(stamp=stamp_msg(stamp)), status=[status])
 
 
 def diagnostic_values(msg: DiagnosticArray, index: int = 0) -> Dict[str, str]:
@@ -194,6 +208,181 @@ def diagnostic_values(msg: DiagnosticArray, index: int = 0) -> Dict[str, str]:
 
 
 def _text(value: Optional[object]) -> str:
+    if value.__class__ is str:
+        return value
     if isinstance(value, float):
         return repr(value)
     return '' if value is None else str(value)
+
+
+# Serialized messages (CDR). Offsets below are counted from the end of the 4-byte
+# encapsulation header, as CDR aligns: a uint32 or a string's length on 4 bytes, a double
+# on 8 (not before an empty sequence). A string is its uint32 length with the NUL, its
+# UTF-8 bytes and the NUL.
+
+#: Encapsulation header: plain CDR, little endian.
+_CDR_LE = b'\x00\x01\x00\x00'
+_U32 = struct.Struct('<I')
+_STAMP = struct.Struct('<iI')
+_F64 = struct.Struct('<d')
+_ZEROS = tuple(b'\0' * n for n in range(8))
+#: ``header.frame_id = ''`` (length 1, the NUL, 3 padding bytes).
+_EMPTY_FRAME = b'\x01\x00\x00\x00\x00\x00\x00\x00'
+#: Most layouts (frame id and names; plan shapes) cached; the cache stops growing here.
+_CACHE_SIZE = 64
+_vector_layouts: Dict[tuple, bytes] = {}
+_plan_layouts: Dict[tuple, bytes] = {}
+_key_chunks: Dict[str, bytes] = {}
+#: ``(key, type, value) -> key and value strings`` of diagnostics values that repeat from
+#: step to step (str, int, bool, None; a float is written afresh: -0.0 equals 0.0).
+_pair_chunks: Dict[tuple, bytes] = {}
+_PAIR_CACHE_SIZE = 4096
+
+
+def _cdr_string(text: str) -> bytes:
+    """Return a string that starts 4-aligned, padded so that what follows is 4-aligned too."""
+    data = text.encode('utf-8')
+    size = len(data) + 1
+    return _U32.pack(size) + data + _ZEROS[1 + (-size % 4)]
+
+
+def _vector_layout(names: Sequence[str], frame_id: str) -> bytes:
+    """Return the bytes of ``frame_id`` and ``name`` (from offset 8; a multiple of 4 long)."""
+    key = (frame_id, tuple(names))
+    layout = _vector_layouts.get(key)
+    if layout is None:
+        parts = [_cdr_string(frame_id), _U32.pack(len(names))]
+        parts += [_cdr_string(str(name)) for name in names]
+        layout = b''.join(parts)
+        if len(_vector_layouts) < _CACHE_SIZE:
+            _vector_layouts[key] = layout
+    return layout
+
+
+def vector_cdr(values: Sequence[float], stamp: Stamp, names: Sequence[str] = (),
+               frame_id: str = '') -> bytes:
+    """Return the serialized :func:`vector_msg` (``sensor_msgs/JointState``)."""
+    data = np.asarray(values, dtype='<f8').tobytes()
+    layout = _EMPTY_FRAME + _U32.pack(0) if not names and not frame_id \
+        else _vector_layout(names, frame_id)
+    count = len(data) // 8
+    # position's length at offset 8 + len(layout), its doubles 8-aligned after it
+    pad = _ZEROS[4] if count and (12 + len(layout)) % 8 else b''
+    return b''.join((_CDR_LE, _STAMP.pack(int(stamp[0]), int(stamp[1])), layout,
+                     _U32.pack(count), pad, data, _ZEROS[4], _ZEROS[4]))
+
+
+def state_cdr(x: np.ndarray, stamp: Stamp) -> bytes:
+    """Return the serialized :func:`state_msg`."""
+    return vector_cdr(x, stamp, interface.STATE_NAMES)
+
+
+def forecast_cdr(prices: np.ndarray, stamp: Stamp) -> bytes:
+    """Return the serialized :func:`forecast_msg`."""
+    return vector_cdr(prices, stamp)
+
+
+def command_cdr(u: np.ndarray, stamp: Stamp) -> bytes:
+    """Return the serialized :func:`command_msg`."""
+    return vector_cdr(u, stamp, interface.INPUT_NAMES)
+
+
+def clock_cdr(stamp: Stamp) -> bytes:
+    """Return the serialized :func:`clock_msg`."""
+    return _CDR_LE + _STAMP.pack(int(stamp[0]), int(stamp[1]))
+
+
+def cost_cdr(value: float) -> bytes:
+    """Return the serialized :func:`cost_msg`."""
+    return _CDR_LE + _F64.pack(float(value))
+
+
+def _plan_layout(rows: int, cols: int) -> bytes:
+    """Return ``layout`` and the length of ``data`` of a plan (offset 0 to 56)."""
+    key = (rows, cols)
+    layout = _plan_layouts.get(key)
+    if layout is None:
+        layout = b''.join((
+            _U32.pack(2),
+            _cdr_string('rows'), _U32.pack(rows), _U32.pack(rows * cols),
+            _cdr_string('cols'), _U32.pack(cols), _U32.pack(cols),
+            _U32.pack(0), _U32.pack(rows * cols), _ZEROS[4]))
+        if len(_plan_layouts) < _CACHE_SIZE:
+            _plan_layouts[key] = layout
+    return layout
+
+
+def plan_cdr(plan_x: np.ndarray, plan_u: np.ndarray) -> bytes:
+    """Return the serialized :func:`plan_msg`."""
+    plan_x = np.asarray(plan_x, dtype=float)
+    plan_u = np.asarray(plan_u, dtype=float)
+    rows, n_x = plan_x.shape
+    cols = n_x + plan_u.shape[1]
+    table = np.empty((rows, cols), dtype='<f8')
+    table[:, :n_x] = plan_x
+    table[:-1, n_x:] = plan_u
+    table[-1, n_x:] = np.nan
+    layout = _plan_layout(rows, cols)
+    if rows * cols == 0:
+        layout = layout[:-4]         # no padding before an empty sequence
+    return _CDR_LE + layout + table.tobytes()
+
+
+def _key_chunk(key: str) -> bytes:
+    """Return a ``KeyValue.key`` string and the padding after it (the key is 4-aligned)."""
+    chunk = _key_chunks.get(key)
+    if chunk is None:
+        chunk = _cdr_string(key)
+        if len(_key_chunks) < 4 * _CACHE_SIZE:
+            _key_chunks[key] = chunk
+    return chunk
+
+
+def diagnostics_cdr(stamp: Stamp, name: str, level: bytes, message: str,
+                    values: Dict[str, object], hardware_id: str = '') -> bytes:
+    """
+    Return the serialized :func:`diagnostics_msg` (same parameters).
+
+    Parameters
+    ----------
+    stamp : tuple of int
+        ``(sec, nanosec)`` of the step.
+    name : str
+        Status name.
+    level : bytes
+        ``DiagnosticStatus.OK``, ``WARN`` or ``ERROR``.
+    message : str
+        One-line summary.
+    values : dict
+        Key/value pairs; floats are written with ``repr`` precision.
+    hardware_id : str
+        Optional hardware id.
+
+    Returns
+    -------
+    bytes
+        The CDR bytes of the ``DiagnosticArray``.
+
+    """
+    level = bytes([level]) if isinstance(level, int) else bytes(level)
+    # header (stamp, frame_id '') to offset 16, one status: its level at 20, padded to 24
+    parts = [_CDR_LE, _STAMP.pack(int(stamp[0]), int(stamp[1])), _EMPTY_FRAME, _U32.pack(1),
+             level, _ZEROS[3], _cdr_string(name), _cdr_string(message),
+             _cdr_string(hardware_id), _U32.pack(len(values))]
+    # this loop runs for each of the ~40 values of every step: most of them (counters,
+    # names) are as they were the step before, and their bytes come from a cache
+    pairs, append = _pair_chunks, parts.append
+    for key, value in values.items():
+        cls = value.__class__
+        if cls is str or cls is int or cls is bool or value is None:
+            chunk = pairs.get((key, cls, value))
+            if chunk is None:
+                chunk = _key_chunk(str(key)) + _cdr_string(_text(value))
+                if len(pairs) >= _PAIR_CACHE_SIZE:
+                    pairs.clear()
+                pairs[(key, cls, value)] = chunk
+            append(chunk)
+        else:
+            append(_key_chunk(str(key)))
+            append(_cdr_string(_text(value)))
+    return b''.join(parts)

@@ -37,7 +37,10 @@ runs in a ``MultiThreadedExecutor`` and receives the answers in a callback group
 own (see :mod:`pgmpc_ros.nodes.topic_policy`). Both give the identical closed loop.
 
 ``tau`` and ``rho`` may be changed at runtime (validated, then applied with
-``PolicyGuidedMPC.set_terminal``); everything else is read-only.
+``PolicyGuidedMPC.set_terminal``); everything else is read-only. A positive
+``terminal_slack_penalty`` makes the terminal constraint soft (see
+:class:`~pgmpc_ros.core.problem.TerminalIngredients`; the paper's guarantees assume the hard
+constraint, the default 0).
 
 Reliability (issue 4):
 
@@ -67,6 +70,7 @@ Reliability (issue 4):
   then falls back to the candidate, or to the safe input.
 """
 
+from dataclasses import replace
 import math
 import sys
 import threading
@@ -128,6 +132,9 @@ SPECS = model_specs(POLICY_MODEL) + [
               0.0, 1e9, read_only=False),
     ParamSpec('rho', PAPER_RHO, 'weight of the terminal cost V_f, > 0 (runtime)',
               0.0, 1e9, read_only=False),
+    ParamSpec('terminal_slack_penalty', 0.0,
+              '0 = hard terminal constraint |x(N) - x_f| <= tau (the paper); > 0 = soft: '
+              '<= tau + s, s >= 0, cost += penalty * s', 0.0, 1e12),
     ParamSpec('control_period', 1800.0, 'step length in seconds of ROS time', 1e-3, 1e7),
     ParamSpec('trigger', 'pair',
               "'pair' (act on each matched state+forecast) or 'timer' (at control_period)"),
@@ -161,7 +168,8 @@ class PgmpcNode(Node):
             self.dt_s = float(values['control_period'])
             self.params = energy_params(values, self.dt_s)
             self.ocp = energy_ocp(self.params, values['horizon'], values['gamma'])
-            self.terminal = TerminalIngredients(values['tau'], values['rho'])
+            self.terminal = TerminalIngredients(values['tau'], values['rho'],
+                                                values['terminal_slack_penalty'])
         except ValueError as exc:
             raise NodeConfigError(str(exc)) from None
 
@@ -229,6 +237,7 @@ class PgmpcNode(Node):
         self.get_logger().info(
             f'{self.controller_name}: N={self.ocp.N} gamma={self.ocp.gamma:g} '
             f'tau={self.terminal.tau:g} rho={self.terminal.rho:g} '
+            f'terminal_slack_penalty={self.terminal.slack_penalty:g} '
             f'policy={self.policy_source} backend={values["solver_backend"]} '
             f'trigger={self.trigger} time_limit={self.solver_time_limit:g} s '
             f'max_state_age={self.max_age_steps} steps')
@@ -394,15 +403,17 @@ class PgmpcNode(Node):
         self.level_counts[decision.level] += 1
         if decision.status:
             self.solve_s.append(decision.solve_s)
-        self._command_pub.publish(conv.command_msg(u, stamp))
+        # Published serialized (conversions' *_cdr): the same messages, built cheaper.
+        self._command_pub.publish(conv.command_cdr(u, stamp))
         if decision.plan_x is not None:
-            self._plan_pub.publish(conv.plan_msg(decision.plan_x, decision.plan_u))
+            self._plan_pub.publish(conv.plan_cdr(decision.plan_x, decision.plan_u))
         if decision.x_f is not None:
-            self._x_f_pub.publish(conv.state_msg(decision.x_f, stamp))
+            self._x_f_pub.publish(conv.state_cdr(decision.x_f, stamp))
         self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
 
     def _diagnostics(self, stamp, decision: Decision, report: SafetyReport,
-                     note: str = '') -> DiagnosticArray:
+                     note: str = '') -> bytes:
+        """Return the serialized status of a decided step (see :meth:`_status_msg`)."""
         fallback = FALLBACK_NAMES[decision.level]
         if decision.level == SAFE or report.action in ('fallback', 'unsafe'):
             level = DiagnosticStatus.ERROR
@@ -426,8 +437,14 @@ class PgmpcNode(Node):
             message += f'; {note}'
         return self._status_msg(stamp, level, message, values)
 
-    def _status_msg(self, stamp, level, message: str, values: dict) -> DiagnosticArray:
-        """Return the status with ``values`` and every counter of the node."""
+    def _status_msg(self, stamp, level, message: str, values: dict) -> bytes:
+        """
+        Return the status with ``values`` and every counter of the node.
+
+        It is the serialized ``DiagnosticArray`` (``conversions.diagnostics_cdr``, for
+        ``Publisher.publish``): building its ~40 ``KeyValue`` objects and converting them
+        was a tenth of the ROS loop's time.
+        """
         values = dict(values)
         values.update({
             'tau': self.terminal.tau,
@@ -448,7 +465,7 @@ class PgmpcNode(Node):
         values.update({f'count_{name}': n for name, n in zip(FALLBACK_NAMES, self.level_counts)})
         values.update({f'safety_{name}': self.safety_counts[name] for name in ACTIONS})
         values.update({f'rejected_{kind}': self.gate.counts[kind] for kind in KINDS})
-        return conv.diagnostics_msg(stamp, DIAGNOSTIC_NAME, level, message, values)
+        return conv.diagnostics_cdr(stamp, DIAGNOSTIC_NAME, level, message, values)
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
         """Accept a change of tau/rho only if the pair forms valid terminal ingredients."""
@@ -458,7 +475,7 @@ class PgmpcNode(Node):
         tau = new.get('tau', self.terminal.tau)
         rho = new.get('rho', self.terminal.rho)
         try:
-            TerminalIngredients(tau, rho)
+            replace(self.terminal, tau=tau, rho=rho)
         except (TypeError, ValueError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
@@ -468,8 +485,8 @@ class PgmpcNode(Node):
         new = {p.name: p.value for p in parameters}
         if 'tau' not in new and 'rho' not in new:
             return
-        terminal = TerminalIngredients(new.get('tau', self.terminal.tau),
-                                       new.get('rho', self.terminal.rho))
+        terminal = replace(self.terminal, tau=new.get('tau', self.terminal.tau),
+                           rho=new.get('rho', self.terminal.rho))
         with self._lock:
             self.terminal = terminal
             if isinstance(self.controller, PolicyGuidedMPC):

@@ -152,6 +152,8 @@ class PlantSimNode(Node):
         self._states: List[np.ndarray] = [x0]
         self._inputs: List[np.ndarray] = []
         self._costs: List[float] = []
+        # The same stage costs in an array, summed each step as the core sums its array.
+        self._cost_array = np.zeros(self.steps)
         self.rejected = dict.fromkeys(REASONS, 0)
         self.missed = 0
         self.stale = 0
@@ -179,7 +181,7 @@ class PlantSimNode(Node):
     @property
     def total_cost(self) -> float:
         """Return the sum of the stage costs so far (summed as the core sums them)."""
-        return float(np.sum(np.array(self._costs))) if self._costs else 0.0
+        return float(self._cost_array[:len(self._costs)].sum()) if self._costs else 0.0
 
     def result(self) -> PlantRun:
         """Return the run so far."""
@@ -198,13 +200,13 @@ class PlantSimNode(Node):
         return conv.stamp_of_step(k, self.dt_s)
 
     def _publish_step(self) -> None:
-        """Publish ``/clock``, the state and the forecast of the current step."""
+        """Publish ``/clock``, the state and the forecast of the current step (serialized)."""
         stamp = self._stamp(self.k)
-        self._clock_pub.publish(conv.clock_msg(stamp))
-        self._state_pub.publish(conv.state_msg(self._states[-1], stamp))
+        self._clock_pub.publish(conv.clock_cdr(stamp))
+        self._state_pub.publish(conv.state_cdr(self._states[-1], stamp))
         if not self.done:
             window = self.prices[self.k:self.k + self.horizon]
-            self._forecast_pub.publish(conv.forecast_msg(window, stamp))
+            self._forecast_pub.publish(conv.forecast_cdr(window, stamp))
         self._step_started = time.monotonic()
 
     def _on_command(self, msg: JointState) -> None:
@@ -255,10 +257,12 @@ class PlantSimNode(Node):
         x, w_k = self._states[-1], self.prices[self.k:self.k + 1]
         u = np.array(u, dtype=float)
         self._inputs.append(u)
-        self._costs.append(float(self.ocp.l(x, u, w_k)))
+        cost = float(self.ocp.l(x, u, w_k))
+        self._cost_array[len(self._costs)] = cost
+        self._costs.append(cost)
         self._states.append(np.asarray(self.ocp.f(x, u, w_k), dtype=float))
         self.k += 1
-        self._cost_pub.publish(conv.cost_msg(self.total_cost))
+        self._cost_pub.publish(conv.cost_cdr(self.total_cost))
         if self.k >= self.steps:
             self.done = True
             self._publish_step()

@@ -12,18 +12,187 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""Helpers to spin a set of nodes in one process and to stop them cleanly."""
+"""
+Helpers to spin a set of nodes in one process and to stop them cleanly.
 
+:func:`make_executor` picks the executor. Single-threaded it is a :class:`LockstepExecutor`:
+rclpy's ``EventsExecutor`` (``rclpy.experimental``), which hands each ready message, timer
+or guard condition to its callback from C++ in the order the events came, instead of
+rebuilding and scanning a wait set of every entity in Python for each callback as
+``SingleThreadedExecutor`` does (the largest part of the ROS loop's overhead). It
+runs the same callbacks with the same messages one at a time, so the lockstep closed loop
+is unchanged. The ``EventsExecutor`` of rclpy 7 cannot call a subscription callback that
+takes a ``MessageInfo`` (the bag recorder's): when such a node is added, the executor moves
+every node to a ``SingleThreadedExecutor``. The environment variable ``PGMPC_EXECUTOR``
+(``auto``, the default, ``events`` or ``single``) overrides the choice.
+"""
+
+import contextlib
+import inspect
+import os
+import sys
 import time
-from typing import Callable, Sequence
+from typing import Callable, Optional, Sequence
+
+#: Environment variable naming the single-threaded executor (see :data:`EXECUTOR_KINDS`).
+EXECUTOR_ENV = 'PGMPC_EXECUTOR'
+#: ``auto``: events unless a node needs message info; ``events``; ``single``.
+EXECUTOR_KINDS = ('auto', 'events', 'single')
 
 
-def make_executor(context, threaded: bool, num_threads: int = 3):
-    """Return a single- or multi-threaded executor of ``context``."""
-    from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+def make_executor(context, threaded: bool, num_threads: int = 3, kind: Optional[str] = None):
+    """
+    Return a multi-threaded executor of ``context``, or a :class:`LockstepExecutor`.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context
+        The context the executor spins.
+    threaded : bool
+        ``MultiThreadedExecutor`` (e.g. a node asking the policy over topics) if True.
+    num_threads : int
+        Threads of the multi-threaded executor.
+    kind : str, optional
+        Single-threaded executor: one of :data:`EXECUTOR_KINDS`; default
+        ``$PGMPC_EXECUTOR`` or ``auto``.
+
+    Returns
+    -------
+    rclpy.executors.Executor or LockstepExecutor
+        The executor; add the nodes to it.
+
+    """
     if threaded:
+        from rclpy.executors import MultiThreadedExecutor
         return MultiThreadedExecutor(num_threads=num_threads, context=context)
-    return SingleThreadedExecutor(context=context)
+    return LockstepExecutor(context, kind)
+
+
+def events_executor_available() -> bool:
+    """Return whether this rclpy has ``rclpy.experimental.EventsExecutor``."""
+    try:
+        from rclpy.experimental import EventsExecutor  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _events_executor(context):
+    """Return an ``EventsExecutor`` of ``context``, None where this rclpy cannot make one."""
+    if not events_executor_available():
+        return None
+    from rclpy.experimental import EventsExecutor
+    # It calls faulthandler.enable(), which needs a real file: under a captured stderr
+    # (pytest's capsys, a StringIO) give it the process's own.
+    stream = sys.stderr
+    try:
+        stream.fileno()
+    except (AttributeError, OSError, ValueError):
+        stream = sys.__stderr__
+    try:
+        with contextlib.redirect_stderr(stream):
+            return EventsExecutor(context=context)
+    except (AttributeError, OSError, RuntimeError, ValueError):
+        return None
+
+
+def needs_message_info(node) -> bool:
+    """Return whether a subscription of ``node`` has a callback taking ``MessageInfo``."""
+    from rclpy.subscription import Subscription
+    with_info = Subscription.CallbackType.WithMessageInfo
+    for sub in node.subscriptions:
+        callback_type = getattr(sub, '_callback_type', None)
+        if callback_type is None:
+            try:
+                params = inspect.signature(sub.callback).parameters
+            except (TypeError, ValueError):
+                continue
+            if len(params) >= 2:
+                return True
+        elif callback_type is with_info:
+            return True
+    return False
+
+
+#: Methods of the inner executor a :class:`LockstepExecutor` binds as its own.
+_DELEGATED = ('spin', 'spin_once', 'spin_until_future_complete',
+              'spin_once_until_future_complete', 'remove_node', 'get_nodes', 'create_task',
+              'wake', 'shutdown')
+
+
+class LockstepExecutor:
+    """
+    A single-threaded executor: ``EventsExecutor`` while every node allows it.
+
+    It behaves as the rclpy executor it wraps (every other attribute is the inner
+    executor's); :attr:`kind` tells which one runs the callbacks.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context
+        The context the executor spins.
+    kind : str, optional
+        One of :data:`EXECUTOR_KINDS`; default ``$PGMPC_EXECUTOR`` or ``auto``.
+
+    """
+
+    def __init__(self, context, kind: Optional[str] = None):
+        kind = (kind or os.environ.get(EXECUTOR_ENV, '') or 'auto').strip().lower()
+        if kind not in EXECUTOR_KINDS:
+            raise ValueError(f'{EXECUTOR_ENV} must be one of {", ".join(EXECUTOR_KINDS)}, '
+                             f'got {kind!r}')
+        self._context = context
+        self._auto = kind == 'auto'
+        self._inner = None
+        if kind != 'single':
+            self._inner = _events_executor(context)
+        if self._inner is not None:
+            self.kind = 'events'
+            self._bind()
+        else:
+            self._use_single()
+
+    def _bind(self) -> None:
+        # The inner executor's methods as attributes: a spin_once per callback must not
+        # pay for a __getattr__ fallback.
+        for name in _DELEGATED:
+            if hasattr(self._inner, name):
+                setattr(self, name, getattr(self._inner, name))
+
+    def _use_single(self) -> None:
+        """Move to a ``SingleThreadedExecutor``, taking along the nodes already added."""
+        from rclpy.executors import SingleThreadedExecutor
+        old = self._inner
+        self._inner = SingleThreadedExecutor(context=self._context)
+        self.kind = 'single'
+        self._bind()
+        if old is not None:
+            nodes = list(old.get_nodes())
+            for node in nodes:
+                old.remove_node(node)
+            old.shutdown()
+            for node in nodes:
+                self._inner.add_node(node)
+
+    @property
+    def context(self):
+        """Return the context the executor spins."""
+        return self._context
+
+    def add_node(self, node) -> bool:
+        """Add ``node``; in ``auto``, a node needing message info moves all to single."""
+        if self.kind == 'events' and needs_message_info(node):
+            if not self._auto:
+                raise ValueError(f'node {node.get_name()!r} has a subscription callback '
+                                 'taking MessageInfo, which the EventsExecutor cannot call')
+            self._use_single()
+        return self._inner.add_node(node)
+
+    def __getattr__(self, name):
+        """Return the inner executor's attribute (``spin_once``, ``shutdown``, ...)."""
+        if name.startswith('__') or name == '_inner':
+            raise AttributeError(name)
+        return getattr(self._inner, name)
 
 
 def spin_until(executor, done: Callable[[], bool], timeout_s: float,

@@ -49,6 +49,10 @@ class Plan:
         ``V_N^0(x, x_f)`` (NaN when not ok).
     solve_s : float
         Wall time of the solve call, in seconds, as the caller sees it.
+    terminal_slack : float
+        The slack ``s`` of a soft terminal constraint ``|x(N) - x_f| <= tau + s``
+        (:attr:`~pgmpc_ros.core.problem.TerminalIngredients.slack_penalty` > 0); 0 for the
+        hard constraint and without terminal ingredients (NaN when not ok).
 
     """
 
@@ -58,12 +62,14 @@ class Plan:
     x: np.ndarray
     objective: float
     solve_s: float
+    terminal_slack: float = 0.0
 
 
 def failed_plan(status: str, N: int, n_x: int, n_u: int, solve_s: float) -> Plan:
     """Return a :class:`Plan` that records a failed solve."""
     return Plan(ok=False, status=status, u=np.full((N, n_u), np.nan),
-                x=np.full((N + 1, n_x), np.nan), objective=float('nan'), solve_s=solve_s)
+                x=np.full((N + 1, n_x), np.nan), objective=float('nan'), solve_s=solve_s,
+                terminal_slack=float('nan'))
 
 
 class HorizonSolver(Protocol):
@@ -94,4 +100,10 @@ class HorizonSolver(Protocol):
         """
 
     def set_terminal(self, terminal: TerminalIngredients) -> None:
-        """Change ``tau`` and ``rho`` without rebuilding the problem."""
+        """
+        Change ``tau``, ``rho`` and ``slack_penalty`` from the next solve on.
+
+        ``tau`` and ``rho`` are data updates. A hard constraint has no slack variable, so a
+        change between a hard (penalty 0) and a soft (penalty > 0) terminal constraint
+        rebuilds the problem; a change of a positive penalty is a data update.
+        """

@@ -31,6 +31,15 @@ differentiable at ``x(N) = x_f``):
   lies in ``[V_f - rho eps, V_f]`` everywhere. With the default ``eps = 1e-3`` (state
   units) the objective is at most ``gamma^N rho eps`` below the paper's ``V_N``; the
   reported objective is the paper's ``V_N`` evaluated at the solution.
+
+A soft terminal constraint (``slack_penalty > 0``, see
+:class:`~pgmpc_ros.core.problem.TerminalIngredients`) with ``tau > 0`` has a slack variable
+``s >= 0``: the region is imposed as ``sum((x(N) - x_f)^2) <= (tau + s)^2`` (the same set
+as ``|x(N) - x_f| <= tau + s``) and ``slack_penalty * s`` is added to the cost. With
+``tau = 0`` that form is degenerate at ``x(N) = x_f``; there the optimal slack is
+``s = |x(N) - x_f|``, so the problem is solved as the one without a region whose terminal
+weight is ``gamma^N rho + slack_penalty`` (smoothed as above), and the reported slack is
+``|x(N) - x_f|``. Each kind of region (:func:`region_kind`) has one ``Opti`` build.
 """
 
 import time
@@ -74,6 +83,21 @@ _IPOPT_DEFAULTS = {
 def _tile(column: np.ndarray, n: int) -> casadi.DM:
     """Return ``n`` copies of a vector side by side, as a CasADi matrix."""
     return casadi.repmat(casadi.DM(np.asarray(column, dtype=float)), 1, n)
+
+
+def region_kind(terminal: Optional[TerminalIngredients]) -> str:
+    """
+    Return the kind of terminal region, each with its own ``Opti`` build.
+
+    ``'soft'`` (``slack_penalty > 0``, ``tau > 0``), ``'soft_point'`` (``slack_penalty > 0``,
+    ``tau = 0``), ``'point'`` (hard, ``tau = 0``), else ``'ball'`` (also without terminal
+    ingredients, where no region is built).
+    """
+    if terminal is not None and terminal.soft:
+        return 'soft' if terminal.tau > 0.0 else 'soft_point'
+    if terminal is not None and terminal.tau == 0.0:
+        return 'point'
+    return 'ball'
 
 
 def ipopt_status(return_status: str) -> str:
@@ -125,17 +149,17 @@ class CasadiSolver:
                 raise ValueError(f'time_limit must be finite and > 0, got {time_limit}')
             self._ipopt['max_wall_time'] = float(time_limit)
         self._ipopt.update(ipopt_options or {})
-        # One Opti per kind of terminal region: a ball (tau > 0) or a point (tau = 0).
-        self._problems: Dict[bool, dict] = {}
+        # One Opti per kind of terminal region (see region_kind).
+        self._problems: Dict[str, dict] = {}
         self._last_u: Optional[np.ndarray] = None
-        self._problem = self._build(terminal is not None and terminal.tau == 0.0)
+        self._problem = self._build(region_kind(terminal))
         if terminal is not None:
             self.set_terminal(terminal)
 
-    def _build(self, point_region: bool) -> dict:
+    def _build(self, kind: str) -> dict:
         """Build (once per kind of terminal region) the parametric ``Opti`` problem."""
-        if point_region in self._problems:
-            return self._problems[point_region]
+        if kind in self._problems:
+            return self._problems[kind]
         ocp = self.ocp
         N, n_x, n_u, n_w = ocp.N, ocp.n_x, ocp.n_u, ocp.n_w
         opti = casadi.Opti()
@@ -160,27 +184,40 @@ class CasadiSolver:
             rho = opti.parameter()
             diff = X[idx, N] - x_f
             sq = casadi.sumsqr(diff)
-            if point_region:
+            weight = ocp.gamma ** N * rho
+            if kind == 'soft_point':      # s = |x(N) - x_f| at the optimum
+                penalty = opti.parameter()
+                weight = weight + penalty
+                problem.update(penalty=penalty)
+            elif kind == 'soft':
+                slack, penalty = opti.variable(), opti.parameter()
+                opti.subject_to(slack >= 0)
+                opti.subject_to(sq <= (tau + slack) ** 2)
+                cost = cost + penalty * slack
+                problem.update(slack=slack, penalty=penalty)
+            elif kind == 'point':
                 opti.subject_to(diff == 0)
             else:
                 opti.subject_to(sq <= tau ** 2)
-            cost = cost + ocp.gamma ** N * rho * (casadi.sqrt(sq + self.eps ** 2) - self.eps)
+            cost = cost + weight * (casadi.sqrt(sq + self.eps ** 2) - self.eps)
             problem.update(x_f=x_f, tau=tau, rho=rho)
         opti.minimize(cost)
         opti.solver('ipopt', {'expand': True, 'print_time': False, 'error_on_fail': False},
                     self._ipopt)
-        self._problems[point_region] = problem
+        self._problems[kind] = problem
         return problem
 
     def set_terminal(self, terminal: TerminalIngredients) -> None:
-        """Change ``tau`` and ``rho`` (parameter values; a point region has its own build)."""
+        """Change ``tau``, ``rho``, ``slack_penalty`` (values; each region kind has a build)."""
         if self.terminal is None:
             raise ValueError('this solver was built without terminal ingredients')
         self.terminal = terminal
-        self._problem = self._build(terminal.tau == 0.0)
+        self._problem = self._build(region_kind(terminal))
         opti = self._problem['opti']
         opti.set_value(self._problem['tau'], terminal.tau)
         opti.set_value(self._problem['rho'], terminal.rho)
+        if 'penalty' in self._problem:
+            opti.set_value(self._problem['penalty'], terminal.slack_penalty)
 
     def _initial_guess(self, x: np.ndarray, w: np.ndarray,
                        warm_u: Optional[np.ndarray]):
@@ -219,6 +256,11 @@ class CasadiSolver:
         u_guess, x_guess = self._initial_guess(x, w, warm_u)
         opti.set_initial(p['U'], u_guess.T)
         opti.set_initial(p['X'], x_guess.T)
+        if 'slack' in p:
+            # Start on the boundary of the soft region along the guess (not at s = 0).
+            idx = list(ocp.terminal_idx)
+            gap = np.linalg.norm(x_guess[ocp.N, idx] - np.asarray(x_f, dtype=float)[idx])
+            opti.set_initial(p['slack'], max(0.0, float(gap) - self.terminal.tau))
         start = time.perf_counter()
         try:
             # solve_limited returns on iteration and time limits, raises on other failures;
@@ -234,23 +276,35 @@ class CasadiSolver:
             return failed_plan(status, ocp.N, ocp.n_x, ocp.n_u, elapsed)
         u = np.array(solution.value(p['U']), dtype=float).reshape(ocp.n_u, ocp.N).T
         xs = np.array(solution.value(p['X']), dtype=float).reshape(ocp.n_x, ocp.N + 1).T
-        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(xs))):
+        slack = self._slack(solution, xs, x_f)
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(xs)) and np.isfinite(slack)):
             return failed_plan('nan_solution', ocp.N, ocp.n_x, ocp.n_u, elapsed)
-        violation = self.violation(x, w, x_f, u, xs)
+        violation = self.violation(x, w, x_f, u, xs, slack)
         if violation > self.feasibility_tol:
             return failed_plan(f'{status}_but_violated_{violation:.1e}', ocp.N, ocp.n_x,
                                ocp.n_u, elapsed)
         self._last_u = u
-        return Plan(ok=True, status=status, u=u, x=xs, objective=self.V_N(xs, u, w, x_f),
-                    solve_s=elapsed)
+        return Plan(ok=True, status=status, u=u, x=xs,
+                    objective=self.V_N(xs, u, w, x_f, slack), solve_s=elapsed,
+                    terminal_slack=slack)
+
+    def _slack(self, solution, xs: np.ndarray, x_f: Optional[np.ndarray]) -> float:
+        """Return the terminal slack of a solution (0 for a hard terminal constraint)."""
+        p = self._problem
+        if 'slack' in p:
+            return max(0.0, float(solution.value(p['slack'])))
+        if 'penalty' in p:            # soft_point: s = |x(N) - x_f|
+            idx = list(self.ocp.terminal_idx)
+            return float(np.linalg.norm(xs[self.ocp.N, idx] - np.asarray(x_f, float)[idx]))
+        return 0.0
 
     def violation(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray],
-                  u: np.ndarray, xs: np.ndarray) -> float:
+                  u: np.ndarray, xs: np.ndarray, slack: float = 0.0) -> float:
         """
         Return how far a solved plan is from the constraints of the horizon problem.
 
         The worst of: initial-state and dynamics residuals, input and state bounds,
-        ``E u = e`` and, with terminal ingredients, ``|x(N) - x_f| - tau``.
+        ``E u = e`` and, with terminal ingredients, ``|x(N) - x_f| - tau - slack``.
         """
         ocp = self.ocp
         worst = float(np.max(np.abs(xs[0] - x)))
@@ -261,16 +315,16 @@ class CasadiSolver:
         if self.terminal is not None:
             idx = list(ocp.terminal_idx)
             dist = float(np.linalg.norm(xs[ocp.N, idx] - np.asarray(x_f, dtype=float)[idx]))
-            worst = max(worst, dist - self.terminal.tau)
+            worst = max(worst, dist - self.terminal.tau - slack)
         return worst
 
     def V_N(self, xs: np.ndarray, u: np.ndarray, w: np.ndarray,
-            x_f: Optional[np.ndarray]) -> float:
+            x_f: Optional[np.ndarray], slack: float = 0.0) -> float:
         """
         Return the paper's ``V_N = sum_k gamma^k l(x(k), u(k)) + gamma^N rho |x(N) - x_f|``.
 
         The exact (non-smoothed) objective at a plan; without terminal ingredients the
-        terminal term is absent.
+        terminal term is absent. A soft terminal constraint adds ``slack_penalty * slack``.
         """
         ocp = self.ocp
         value = sum(ocp.gamma ** k * float(ocp.l(xs[k], u[k], w[k])) for k in range(ocp.N))
@@ -278,4 +332,5 @@ class CasadiSolver:
             idx = list(ocp.terminal_idx)
             dist = float(np.linalg.norm(xs[ocp.N, idx] - np.asarray(x_f, dtype=float)[idx]))
             value += ocp.gamma ** ocp.N * self.terminal.rho * dist
+            value += self.terminal.slack_penalty * slack
         return float(value)

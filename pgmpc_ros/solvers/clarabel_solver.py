@@ -30,7 +30,14 @@ factorisation pattern. The formulation is leaner than the reference:
   (:func:`variable_scaling`);
 * ``t >= |x(N) - x_f|`` and ``|x(N) - x_f| <= tau`` are one second-order cone each;
   ``tau`` enters ``b`` only and ``rho`` enters ``q`` only, so ``set_terminal`` is a data
-  update as well.
+  update as well;
+* a soft terminal constraint (``slack_penalty > 0``) adds one column, the slack ``s``
+  with ``slack_penalty`` in ``q``, and replaces the second cone by the two rows
+  ``t <= tau + s`` and ``s >= 0``: with ``t >= |x(N) - x_f|`` that is
+  ``|x(N) - x_f| <= tau + s`` (``t`` is the distance at the optimum since ``rho > 0``),
+  without two cones active on the same vector. A hard constraint has no slack column, so
+  its problem is exactly the one without the option; a change between hard and soft in
+  ``set_terminal`` rebuilds the solver.
 """
 
 from dataclasses import dataclass
@@ -62,6 +69,12 @@ _OK = ('optimal', 'optimal_inaccurate')
 #: the KKT solves roughly doubles the cost per interior-point iteration on these banded
 #: problems and does not change the solution beyond the solver tolerance.
 PRODUCTION_SETTINGS = {'iterative_refinement_enable': False}
+#: Tighter stopping rules with a soft terminal constraint: a used slack can make the penalty
+#: term dominate the objective by orders of magnitude, and Clarabel's relative stopping
+#: rules then leave state residuals above the core's feasibility tolerance (measured: up to
+#: 4e-5 with penalties 1e2..1e4 and slacks of thousands); these keep them below 1e-6 for
+#: about 10% more time per solve. Explicit ``settings`` win.
+SOFT_SETTINGS = {'tol_feas': 1e-10, 'tol_gap_abs': 1e-10, 'tol_gap_rel': 1e-10}
 _PIVOT_TOL = 1e-9
 
 
@@ -218,7 +231,9 @@ class ClarabelSolver:
         self.ocp = ocp
         self.terminal = terminal
         self.elim = eliminate_inputs(ocp)
-        self._build(settings or {}, time_limit)
+        self._extra = dict(settings or {})
+        self._time_limit = time_limit
+        self._build(self._extra, time_limit)
 
     # -- construction -------------------------------------------------------------------
 
@@ -230,7 +245,11 @@ class ClarabelSolver:
         BT = B @ elim.T
         self._n_v = n_v
         self._x_off = N * n_v
-        n_z = N * (n_v + n_x) + (1 if self.terminal is not None else 0)
+        self._soft = self.terminal is not None and self.terminal.soft
+        n_extra = (1 if self.terminal is not None else 0) + (1 if self._soft else 0)
+        n_z = N * (n_v + n_x) + n_extra
+        self._t_col = N * (n_v + n_x)
+        self._s_col = self._t_col + 1 if self._soft else None
         eye_N = sparse.identity(N, format='csr')
         shift = sparse.eye(N, N, k=-1, format='csr')
         blocks, b_parts, cones = [], [], []
@@ -262,24 +281,36 @@ class ClarabelSolver:
         rows = sum(blk.shape[0] for blk in blocks)
         A_c = sparse.vstack(blocks, format='csr')
         d_v, d_x, d_t = variable_scaling(ocp, elim)
-        self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N)]
-                                 + ([np.array([d_t])] if self.terminal is not None else []))
+        self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N), np.full(n_extra, d_t)])
         if self.terminal is not None:
-            A_c = sparse.hstack([A_c, sparse.csr_matrix((rows, 1))], format='csr')
+            A_c = sparse.hstack([A_c, sparse.csr_matrix((rows, n_extra))], format='csr')
         if self.terminal is not None:
             idx = list(ocp.terminal_idx)
             n_t = len(idx)
             cols = [self._x_off + (N - 1) * n_x + i for i in idx]
             sel_N = sparse.csr_matrix((np.full(n_t, -1.0), (np.arange(n_t), cols)),
                                       shape=(n_t, n_z))
-            t_row = sparse.csr_matrix(([-1.0], ([0], [n_z - 1])), shape=(1, n_z))
-            # (t, x(N) - x_f) in SOC  and  (tau, x(N) - x_f) in SOC.
-            A_c = sparse.vstack([A_c, t_row, sel_N, sparse.csr_matrix((1, n_z)), sel_N],
-                                format='csr')
+            t_row = sparse.csr_matrix(([-1.0], ([0], [self._t_col])), shape=(1, n_z))
+            # (t, x(N) - x_f) in SOC, then the region:
             self._row_soc = rows
-            b_parts += [np.zeros(1 + n_t), np.zeros(1 + n_t)]
-            cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.SecondOrderConeT(1 + n_t)]
             self._n_t = n_t
+            self._tau_row = rows + 1 + n_t
+            if self._soft:
+                # tau + s - t >= 0 and s >= 0. With t >= |x(N) - x_f| this is the region
+                # |x(N) - x_f| <= tau + s (t = |x(N) - x_f| at the optimum, rho > 0); a
+                # second cone on the same vector would be degenerate once the slack is used.
+                s_col = self._s_col
+                region = [sparse.csr_matrix(([1.0, -1.0], ([0, 0], [self._t_col, s_col])),
+                                            shape=(1, n_z)),
+                          sparse.csr_matrix(([-1.0], ([0], [s_col])), shape=(1, n_z))]
+                cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.NonnegativeConeT(2)]
+                b_parts += [np.zeros(1 + n_t), np.zeros(2)]
+            else:
+                # (tau, x(N) - x_f) in SOC.
+                region = [sparse.csr_matrix((1, n_z)), sel_N]
+                cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.SecondOrderConeT(1 + n_t)]
+                b_parts += [np.zeros(1 + n_t), np.zeros(1 + n_t)]
+            A_c = sparse.vstack([A_c, t_row, sel_N] + region, format='csr')
         self._b = np.concatenate(b_parts)
         self._q = np.zeros(n_z)
         self._Ax0 = A
@@ -290,14 +321,17 @@ class ClarabelSolver:
         self._G_uc = ocp.linear.G @ elim.u_c
         self._b_rows = list(range(n_x))
         if self.terminal is not None:
-            self._b_rows += list(range(self._row_soc + 1, self._row_soc + 2 * self._n_t + 2))
+            # x_f in the first cone, tau, and x_f in the second cone (hard only).
+            last = self._tau_row + (0 if self._soft else self._n_t)
+            self._b_rows += list(range(self._row_soc + 1, last + 1))
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False          # data updates need the original rows
         settings.input_sparse_dropzeros = False   # keep the pattern fixed
         if time_limit is not None:
             settings.time_limit = float(time_limit)
-        for key, value in {**PRODUCTION_SETTINGS, **extra}.items():
+        soft_settings = SOFT_SETTINGS if self._soft else {}
+        for key, value in {**PRODUCTION_SETTINGS, **soft_settings, **extra}.items():
             setattr(settings, key, value)
         P = sparse.csc_matrix((n_z, n_z))
         A_c = A_c @ sparse.diags(self._D)
@@ -312,12 +346,22 @@ class ClarabelSolver:
     # -- HorizonSolver ------------------------------------------------------------------
 
     def set_terminal(self, terminal: TerminalIngredients) -> None:
-        """Change ``tau`` (in ``b``) and ``rho`` (in ``q``): a data update, no rebuild."""
+        """
+        Change ``tau`` (in ``b``), ``rho`` and ``slack_penalty`` (in ``q``).
+
+        A data update, no rebuild; except that a change between a hard (penalty 0) and a
+        soft terminal constraint rebuilds the solver (the slack column comes or goes).
+        """
         if self.terminal is None:
             raise ValueError('this solver was built without terminal ingredients')
         self.terminal = terminal
-        self._b[self._row_soc + 1 + self._n_t] = terminal.tau
-        self._q[-1] = self.ocp.gamma ** self.ocp.N * terminal.rho
+        if terminal.soft != self._soft:
+            self._build(self._extra, self._time_limit)   # calls set_terminal again
+            return
+        self._b[self._tau_row] = terminal.tau
+        self._q[self._t_col] = self.ocp.gamma ** self.ocp.N * terminal.rho
+        if self._soft:
+            self._q[self._s_col] = terminal.slack_penalty
 
     def solve(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray] = None,
               warm_u: Optional[np.ndarray] = None) -> Plan:
@@ -343,7 +387,8 @@ class ClarabelSolver:
             centre = np.asarray(x_f, dtype=float)[list(ocp.terminal_idx)]
             start_t = self._row_soc + 1
             b[start_t:start_t + self._n_t] = -centre
-            b[start_t + self._n_t + 1:start_t + 2 * self._n_t + 1] = -centre
+            if not self._soft:
+                b[self._tau_row + 1:self._tau_row + 1 + self._n_t] = -centre
         start = time.perf_counter()
         self._solver.update(q=q * self._D, b=(self._b_rows, b[self._b_rows].tolist()))
         solution = self._solver.solve()
@@ -360,4 +405,6 @@ class ClarabelSolver:
         objective = float(solution.obj_val) + float(self._disc @ (w @ self._G_uc))
         if not np.isfinite(objective):
             return failed_plan(status, N, n_x, ocp.n_u, elapsed)
-        return Plan(ok=True, status=status, u=u, x=xs, objective=objective, solve_s=elapsed)
+        slack = max(0.0, float(z[self._s_col])) if self._soft else 0.0
+        return Plan(ok=True, status=status, u=u, x=xs, objective=objective, solve_s=elapsed,
+                    terminal_slack=slack)

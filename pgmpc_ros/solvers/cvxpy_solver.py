@@ -16,8 +16,14 @@
 Convex horizon solver: a cvxpy problem built once (DPP), solved with Clarabel.
 
 This is the readable reference formulation. Only parameter values change per step: the
-initial state, the discounted cost weights ``gamma^k G^T w(k)``, ``x_f``, ``tau`` and
-``rho``. It needs :attr:`EconomicOCP.linear`.
+initial state, the discounted cost weights ``gamma^k G^T w(k)``, ``x_f``, ``tau``, ``rho``
+and, for a soft terminal constraint (``slack_penalty > 0``), the penalty. It needs
+:attr:`EconomicOCP.linear`.
+
+The soft terminal constraint is ``|x(N) - x_f| <= tau + s`` with ``s >= 0`` and
+``slack_penalty * s`` in the cost; the slack variable exists only in a problem built for a
+soft constraint, so :meth:`CvxpySolver.set_terminal` rebuilds the problem when the
+constraint changes between hard and soft (and only then).
 """
 
 import time
@@ -65,12 +71,21 @@ class CvxpySolver:
         self._options = dict(solver_options or {})
         if time_limit is not None:
             self._options['time_limit'] = float(time_limit)
+        self._build(terminal is not None and terminal.soft)
+        if terminal is not None:
+            self.set_terminal(terminal)
+
+    def _build(self, soft: bool) -> None:
+        """Build the DPP problem, with a terminal slack variable if ``soft``."""
+        ocp, terminal = self.ocp, self.terminal
         N, n_x, n_u = ocp.N, ocp.n_x, ocp.n_u
         A, B = ocp.linear.A, ocp.linear.B
+        self._soft = bool(soft)
         self._x0 = cp.Parameter(n_x, name='x0')
         self._q = cp.Parameter((N, n_u), name='q')
         self._u = cp.Variable((N, n_u), name='u')
         self._x = cp.Variable((N + 1, n_x), name='x')
+        self._s = None
         cons = [self._x[0] == self._x0,
                 self._x[1:] == self._x[:-1] @ A.T + self._u @ B.T,
                 self._u >= ocp.u_lb[None, :], self._u <= ocp.u_ub[None, :],
@@ -87,19 +102,34 @@ class CvxpySolver:
             self._t = cp.Variable(nonneg=True, name='t')
             dist = cp.norm(self._x[N, idx] - self._x_f, 2)
             objective = objective + ocp.gamma ** N * self._rho * self._t
-            cons += [dist <= self._t, dist <= self._tau]
-            self.set_terminal(terminal)
+            cons.append(dist <= self._t)
+            if self._soft:
+                self._s = cp.Variable(nonneg=True, name='s')
+                self._penalty = cp.Parameter(nonneg=True, name='slack_penalty')
+                objective = objective + self._penalty * self._s
+                cons.append(dist <= self._tau + self._s)
+            else:
+                cons.append(dist <= self._tau)
         self._problem = cp.Problem(cp.Minimize(objective), cons)
         if not self._problem.is_dpp():
             raise RuntimeError('horizon problem is not DPP')  # pragma: no cover
 
     def set_terminal(self, terminal: TerminalIngredients) -> None:
-        """Change ``tau`` and ``rho`` (parameter values only)."""
+        """
+        Change ``tau``, ``rho`` and ``slack_penalty`` (parameter values).
+
+        A change between a hard (penalty 0) and a soft terminal constraint rebuilds the
+        problem (the slack variable exists only in a soft one).
+        """
         if self.terminal is None:
             raise ValueError('this solver was built without terminal ingredients')
         self.terminal = terminal
+        if terminal.soft != self._soft:
+            self._build(terminal.soft)
         self._tau.value = terminal.tau
         self._rho.value = terminal.rho
+        if self._soft:
+            self._penalty.value = terminal.slack_penalty
 
     def solve(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray] = None,
               warm_u: Optional[np.ndarray] = None) -> Plan:
@@ -122,5 +152,7 @@ class CvxpySolver:
         if (status not in _OK or u is None or xs is None
                 or not (np.all(np.isfinite(u)) and np.all(np.isfinite(xs)))):
             return failed_plan(status, ocp.N, ocp.n_x, ocp.n_u, elapsed)
+        slack = 0.0 if self._s is None else max(0.0, float(self._s.value))
         return Plan(ok=True, status=status, u=np.array(u), x=np.array(xs),
-                    objective=float(self._problem.value), solve_s=elapsed)
+                    objective=float(self._problem.value), solve_s=elapsed,
+                    terminal_slack=slack)

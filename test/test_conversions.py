@@ -1,0 +1,112 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The serialized messages the nodes publish are the messages the ``*_msg`` builders make."""
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+from pgmpc_ros import bags, interface
+from pgmpc_ros.nodes import conversions as conv
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, Float64MultiArray
+
+STAMPS = [(0, 0), (1800, 0), (2_000_000_000, 999_999_999), (7, 5)]
+
+
+def same_as_rclpy(data: bytes, msg, msgtype: str):
+    """Check ``data`` deserializes (rclpy, rosbags) to ``msg`` and is as long as rclpy's."""
+    back = deserialize_message(data, type(msg))
+    assert back == msg
+    # rclpy's own bytes may end in padding of its size estimate; ours in at most 3 bytes
+    assert len(data) <= len(serialize_message(msg)) + 3
+    bags.typestore().deserialize_cdr(data, msgtype)       # strict about the length
+    return back
+
+
+@pytest.mark.parametrize('stamp', STAMPS)
+@pytest.mark.parametrize('n', [0, 1, 2, 3, 5, 49])
+@pytest.mark.parametrize('names,frame_id', [
+    ((), ''), (('x1', 'x2'), ''), (('u1', 'u2', 'u3'), 'abc'), (('a',), 'qq'),
+    (('long name é',), 'query-17')])
+def test_vector_cdr_is_vector_msg(stamp, n, names, frame_id):
+    values = np.random.default_rng(n).normal(size=n) * 1e3
+    msg = conv.vector_msg(values, stamp, names, frame_id)
+    back = same_as_rclpy(conv.vector_cdr(values, stamp, names, frame_id), msg,
+                         'sensor_msgs/msg/JointState')
+    np.testing.assert_array_equal(conv.vector_of(back), values)   # bit for bit
+
+
+def test_named_builders():
+    x, u, p = np.array([1200.5, 6720.25]), np.array([1.0, -2.5, 3.0]), np.linspace(0, 1, 49)
+    stamp = (1800, 0)
+    for data, msg in ((conv.state_cdr(x, stamp), conv.state_msg(x, stamp)),
+                      (conv.command_cdr(u, stamp), conv.command_msg(u, stamp)),
+                      (conv.forecast_cdr(p, stamp), conv.forecast_msg(p, stamp))):
+        same_as_rclpy(data, msg, 'sensor_msgs/msg/JointState')
+    same_as_rclpy(conv.clock_cdr(stamp), conv.clock_msg(stamp), 'rosgraph_msgs/msg/Clock')
+    same_as_rclpy(conv.cost_cdr(1234.5678), conv.cost_msg(1234.5678), 'std_msgs/msg/Float64')
+    assert isinstance(deserialize_message(conv.clock_cdr(stamp), Clock), Clock)
+    assert deserialize_message(conv.cost_cdr(-0.1), Float64).data == -0.1
+
+
+@pytest.mark.parametrize('rows,n_x,n_u', [(49, 2, 3), (2, 2, 5), (1, 2, 3), (7, 1, 1)])
+def test_plan_cdr_is_plan_msg(rows, n_x, n_u):
+    rng = np.random.default_rng(rows)
+    plan_x, plan_u = rng.normal(size=(rows, n_x)), rng.normal(size=(rows - 1, n_u))
+    msg = conv.plan_msg(plan_x, plan_u)
+    data = conv.plan_cdr(plan_x, plan_u)
+    back = deserialize_message(data, Float64MultiArray)
+    assert back.layout == msg.layout
+    np.testing.assert_array_equal(conv.plan_of(back), conv.plan_of(msg))   # NaN row too
+    bags.typestore().deserialize_cdr(data, 'std_msgs/msg/Float64MultiArray')
+
+
+@pytest.mark.parametrize('stamp', STAMPS)
+@pytest.mark.parametrize('level', [DiagnosticStatus.OK, DiagnosticStatus.WARN,
+                                   DiagnosticStatus.ERROR])
+def test_diagnostics_cdr_is_diagnostics_msg(stamp, level):
+    values = {'step': 12, 'controller': 'pgmpc', 'solve_status': '', 'solve_ms': 1.25,
+              'terminal_distance': float('nan'), 'x': None, 'ü': 'é' * 5, 'abc': 'abcd',
+              'count_solved': 10 ** 12, 'ab': -0.0}
+    for k in range(len(values) + 1):
+        part = dict(list(values.items())[:k])
+        msg = conv.diagnostics_msg(stamp, 'pgmpc_node: controller', level, 'message é',
+                                   part, hardware_id='hw' * k)
+        data = conv.diagnostics_cdr(stamp, 'pgmpc_node: controller', level, 'message é',
+                                    part, hardware_id='hw' * k)
+        back = same_as_rclpy(data, msg, 'diagnostic_msgs/msg/DiagnosticArray')
+        assert conv.diagnostic_values(back) == {str(key): conv._text(v) for key, v in
+                                                part.items()}
+    assert isinstance(back, DiagnosticArray)
+
+
+def test_stamped_cdr_has_its_stamp_where_the_recorder_reads_it():
+    stamp = (3600, 250)
+    for data in (conv.state_cdr(np.zeros(2), stamp), conv.command_cdr(np.zeros(3), stamp),
+                 conv.diagnostics_cdr(stamp, 'n', DiagnosticStatus.OK, '', {'a': 1})):
+        assert bags.stamp_ns_of_cdr(data) == 3600 * 10 ** 9 + 250
+    assert deserialize_message(conv.state_cdr(np.zeros(2), stamp), JointState).name == \
+        interface.STATE_NAMES
+
+
+def test_diagnostics_cdr_cache_keeps_types_apart():
+    # values equal in Python but written differently must not share cached bytes
+    for value in (1, True, 1.0, 0, False, 0.0, -0.0, None, '', '1', 'True', 2 ** 40, 1, True):
+        msg = conv.diagnostics_msg((1, 0), 'n', DiagnosticStatus.OK, 'm', {'v': value, 3: value})
+        data = conv.diagnostics_cdr((1, 0), 'n', DiagnosticStatus.OK, 'm', {'v': value, 3: value})
+        back = same_as_rclpy(data, msg, 'diagnostic_msgs/msg/DiagnosticArray')
+        assert conv.diagnostic_values(back) == {'v': conv._text(value), '3': conv._text(value)}

@@ -1,0 +1,96 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""make_executor: EventsExecutor single-threaded, SingleThreadedExecutor where it must."""
+
+from pgmpc_ros.nodes import spinning
+from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+import pytest
+from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Float64
+
+EVENTS = 'events' if spinning.events_executor_available() else 'single'
+
+
+def ping_pong(context, executor, nodes, with_info=False):
+    """Add a publisher and a subscriber to ``executor``; return what it received."""
+    a, b = Node('a', context=context), Node('b', context=context)
+    nodes += [a, b]
+    got = []
+    if with_info:
+        b.create_subscription(Float64, '/x', lambda msg, info: got.append(msg.data), 10)
+    else:
+        b.create_subscription(Float64, '/x', lambda msg: got.append(msg.data), 10)
+    pub = a.create_publisher(Float64, '/x', 10)
+    for node in (a, b):
+        executor.add_node(node)
+    for k in range(3):
+        pub.publish(Float64(data=float(k)))
+    assert spin_until(executor, lambda: len(got) == 3, timeout_s=5.0, period_s=0.05)
+    return got
+
+
+def test_single_threaded_is_the_events_executor(ros_context, monkeypatch):
+    monkeypatch.delenv(spinning.EXECUTOR_ENV, raising=False)
+    executor, nodes = make_executor(ros_context, threaded=False), []
+    try:
+        assert executor.kind == EVENTS and executor.context is ros_context
+        assert ping_pong(ros_context, executor, nodes) == [0.0, 1.0, 2.0]
+        assert executor.kind == EVENTS
+    finally:
+        stop_executor(executor, nodes)
+        for node in nodes:
+            node.destroy_node()
+
+
+def test_a_node_needing_message_info_moves_all_to_single(ros_context, monkeypatch):
+    monkeypatch.delenv(spinning.EXECUTOR_ENV, raising=False)
+    executor, nodes = make_executor(ros_context, threaded=False), []
+    try:
+        first = Node('first', context=ros_context)
+        nodes.append(first)
+        executor.add_node(first)
+        assert ping_pong(ros_context, executor, nodes, with_info=True) == [0.0, 1.0, 2.0]
+        assert executor.kind == 'single'
+        assert isinstance(executor._inner, SingleThreadedExecutor)
+        assert set(executor.get_nodes()) == set(nodes)     # the first node came along
+    finally:
+        stop_executor(executor, nodes)
+        for node in nodes:
+            node.destroy_node()
+
+
+def test_environment_and_argument_choose(ros_context, monkeypatch):
+    monkeypatch.setenv(spinning.EXECUTOR_ENV, 'single')
+    executor = make_executor(ros_context, threaded=False)
+    assert executor.kind == 'single'
+    executor.shutdown()
+    monkeypatch.setenv(spinning.EXECUTOR_ENV, 'bogus')
+    with pytest.raises(ValueError, match=spinning.EXECUTOR_ENV):
+        make_executor(ros_context, threaded=False)
+    threaded = make_executor(ros_context, threaded=True)
+    assert isinstance(threaded, MultiThreadedExecutor)
+    threaded.shutdown()
+    if EVENTS == 'events':
+        executor, nodes = make_executor(ros_context, threaded=False, kind='events'), []
+        node = Node('info', context=ros_context)
+        nodes.append(node)
+        node.create_subscription(Float64, '/y', lambda msg, info: None, 10)
+        try:
+            with pytest.raises(ValueError, match='MessageInfo'):
+                executor.add_node(node)
+        finally:
+            stop_executor(executor, [])
+            node.destroy_node()
