@@ -291,7 +291,8 @@ def audit(loop, steps):
     for k, u in zip(cmd.steps, cmd.values):
         w_k = plant.prices[k:k + 1]
         violating += command_violation(ocp, run.states[k], u, w_k) > 0.0
-        np.testing.assert_array_equal(run.inputs[k], u)   # the plant applied it
+        if k < steps:   # a command on the final state (the run is over) is not applied
+            np.testing.assert_array_equal(run.inputs[k], u)   # the plant applied it
     # Every true state the plant published is in the bag (a replaced one was not sent).
     state = data[interface.STATE]
     n_x = ocp.n_x   # the bag pads shorter rows with NaN when a garbage state was longer

@@ -100,7 +100,8 @@ def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_con
     assert {k: n for k, n in node.gate.counts.items() if n} == {
         'forecast_finite': 1, 'forecast_short': 1, 'forecast_negative': 1}
     # A command for every step but the one with no state at all.
-    assert run.missed == 1 and figures['commands'] == STEPS - 1
+    commanded = {c.header.stamp.sec // 1800 for c in loop.probe.commands} - {STEPS}
+    assert run.missed == 1 and len(commanded) == STEPS - 1
     levels = {int(v['step']): v['fallback_level'] for level, m, v in loop.probe.statuses()
               if 'fallback_level' in v}
     # The plant's final state (after the last step) comes without a forecast, so the node
@@ -108,7 +109,10 @@ def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_con
     without = {int(v['step']) for level, m, v in loop.probe.statuses()
                if 'fallback_level' in v and 'forecast' in m}
     assert without - {STEPS} == {4, 8, 12, 16, 17, 18}
-    assert node.without_forecast == len(without)
+    # Whether the node acted on that final state (and the probe saw it) is a race with the
+    # end of the run; the node's own record says whether it did.
+    acted_on_final = node._last_step == STEPS
+    assert node.without_forecast == 6 + acted_on_final
     # The first step without a forecast uses the candidate of the previous plan, the next
     # ones (no candidate: the controller was reset) the safe input; then solved again.
     for k in (4, 8, 12, 16):
@@ -116,8 +120,9 @@ def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_con
     assert levels[17] == levels[18] == 'safe'
     assert levels[19] == levels[25] == 'solved'
     np.testing.assert_array_equal(run.inputs[17], loop.plant.grid_only)
-    assert node.level_counts[CANDIDATE] == 4
-    assert node.level_counts[SAFE] == 2 + (STEPS in without)
+    within = [level for k, level in levels.items() if k < STEPS]
+    assert within.count('candidate') == 4 and within.count('safe') == 2
+    assert node.level_counts[CANDIDATE] + node.level_counts[SAFE] == 6 + acted_on_final
     assert figures['violating'] == 0
     report('bad_forecasts', inputs=node.gate.accepted + node.gate.rejected,
            faults=len(FORECAST_FAULTS), survived=len(FORECAST_FAULTS), **figures)
