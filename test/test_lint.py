@@ -15,7 +15,10 @@
 """The ament linters as tests: flake8, pep257, xmllint, and the copyright header."""
 
 from pathlib import Path
+import re
 import shutil
+import subprocess
+import sys
 
 import pytest
 
@@ -25,9 +28,13 @@ PY_PATHS = [str(ROOT / 'pgmpc_ros'), str(ROOT / 'test'), str(ROOT / 'setup.py')]
 
 @pytest.mark.linter
 def test_flake8():
-    from ament_flake8.main import main_with_errors
-    rc, errors = main_with_errors(argv=PY_PATHS)
-    assert rc == 0, f'flake8 found {len(errors)} errors:\n' + '\n'.join(errors)
+    # In a fresh process: flake8 forks worker processes, and a fork of this process, whose
+    # earlier tests left DDS and executor threads behind, can deadlock.
+    code = 'import sys; from ament_flake8.main import main; sys.exit(main(argv=sys.argv[1:]))'
+    done = subprocess.run([sys.executable, '-c', code, *PY_PATHS], capture_output=True,
+                          text=True, timeout=600)
+    errors = [line for line in done.stdout.splitlines() if re.match(r'^/.*:\d+:\d+: ', line)]
+    assert done.returncode == 0, f'flake8 found {len(errors)} errors:\n' + '\n'.join(errors)
 
 
 @pytest.mark.linter

@@ -185,7 +185,10 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
                             price_csv=str(price_csv), steps=int(scenario.steps), dt=DT_S,
                             horizon=int(scenario.N) + 1, lockstep=True,
                             command_timeout=float(command_timeout))
-        policy_values = dict(model_overrides(scenario, True), use_sim_time=True,
+        # In mode guide the policy node only answers queries (stamps copied from them): it
+        # needs no clock, so it does not subscribe to /clock every step.
+        policy_values = dict(model_overrides(scenario, True),
+                             use_sim_time=controller == 'policy',
                              mode='control' if controller == 'policy' else 'guide')
         pgmpc_values = dict(model_overrides(scenario, True), use_sim_time=True,
                             controller=controller if controller != 'policy' else 'pgmpc',

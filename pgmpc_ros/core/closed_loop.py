@@ -25,7 +25,8 @@ from typing import Callable, Optional
 import numpy as np
 
 from pgmpc_ros.core.pgmpc import Decision
-from pgmpc_ros.core.problem import EconomicOCP, input_violation, snap_input, state_violation
+from pgmpc_ros.core.problem import (EconomicOCP, inputs_violation, snap_input,
+                                    states_violation)
 
 ProgressHook = Optional[Callable[[int], None]]
 
@@ -79,8 +80,7 @@ class ClosedLoopResult:
 
 def trajectory_violation(ocp: EconomicOCP, states: np.ndarray, inputs: np.ndarray) -> float:
     """Return the largest input or state constraint violation along a trajectory."""
-    worst = max((input_violation(ocp, u) for u in inputs), default=0.0)
-    return max(worst, max((state_violation(ocp, x) for x in states), default=0.0))
+    return max(inputs_violation(ocp, inputs), states_violation(ocp, states))
 
 
 def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps: int,

@@ -33,8 +33,8 @@ from typing import Callable, Optional, Tuple
 import numpy as np
 
 from pgmpc_ros.core.policy import phi_pi, Policy
-from pgmpc_ros.core.problem import (EconomicOCP, input_violation, snap_input,
-                                    state_violation, TerminalIngredients)
+from pgmpc_ros.core.problem import (EconomicOCP, input_violation, inputs_violation, snap_input,
+                                    state_violation, states_violation, TerminalIngredients)
 from pgmpc_ros.core.safety import repair_input
 from pgmpc_ros.core.terminal import terminal_distance
 from pgmpc_ros.solvers.base import HorizonSolver, Plan
@@ -148,8 +148,7 @@ def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray
     with a centre, the terminal distance beyond ``tau``.
     """
     states = predict(ocp, x, u, w)
-    worst = max(max(input_violation(ocp, u_j) for u_j in u),
-                max(state_violation(ocp, s) for s in states[1:]))
+    worst = max(inputs_violation(ocp, u), states_violation(ocp, states[1:]))
     if x_f is not None:
         worst = max(worst, terminal_distance(ocp, states[-1], x_f) - tau)
     return worst

@@ -225,6 +225,39 @@ def state_violation(ocp: EconomicOCP, x: np.ndarray) -> float:
     return max(0.0, float(np.max(ocp.x_lb - x)), float(np.max(x - ocp.x_ub)))
 
 
+def inputs_violation(ocp: EconomicOCP, inputs: np.ndarray) -> float:
+    """
+    Return the largest :func:`input_violation` over the rows of ``inputs`` (0 if none).
+
+    One vectorised pass, for a plan or a trajectory of shape ``(n, n_u)``; inf when a row
+    is not finite or the shape is wrong.
+    """
+    U = np.asarray(inputs, dtype=float)
+    if U.size == 0:
+        return 0.0
+    if U.ndim != 2 or U.shape[1] != ocp.n_u or not np.all(np.isfinite(U)):
+        return float('inf')
+    worst = max(0.0, float(np.max(ocp.u_lb - U)), float(np.max(U - ocp.u_ub)))
+    if ocp.E.shape[0]:
+        worst = max(worst, float(np.max(np.abs(U @ ocp.E.T - ocp.e))))
+    return worst
+
+
+def states_violation(ocp: EconomicOCP, states: np.ndarray) -> float:
+    """
+    Return the largest :func:`state_violation` over the rows of ``states`` (0 if none).
+
+    One vectorised pass, shape ``(n, n_x)``; inf when a row is not finite or the shape is
+    wrong.
+    """
+    X = np.asarray(states, dtype=float)
+    if X.size == 0:
+        return 0.0
+    if X.ndim != 2 or X.shape[1] != ocp.n_x or not np.all(np.isfinite(X)):
+        return float('inf')
+    return max(0.0, float(np.max(ocp.x_lb - X)), float(np.max(X - ocp.x_ub)))
+
+
 def snap_input(ocp: EconomicOCP, u: Sequence[float]) -> np.ndarray:
     """
     Remove solver round-off from an input: clip to the bounds, then restore ``E u = e``.
