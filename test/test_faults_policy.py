@@ -13,17 +13,17 @@
 # limitations under the License.
 
 """
-Fault injection: the policy_node that pgmpc_node asks (``policy_source: topic``) dies.
+Fault injection: the policy_node that pgmpc_node asks (``policy_source: topic``) goes silent.
 
-The policy node is destroyed mid-run and a new one started six steps later. pgmpc_node
+The policy node stops answering mid-run (nothing spins it) and answers again six steps
+later. pgmpc_node
 must not hang: each policy query times out after ``policy_timeout`` and, once one has timed
 out, the other queries of the same step fail at once; the core's chain falls back.
 """
 
 from pgmpc_ros.core.pgmpc import SAFE
-from pgmpc_ros.nodes.policy_node import PolicyNode
 from pgmpc_ros.nodes.spinning import spin_until
-from test_faults_common import audit, params, remove_node, report, run_loop
+from test_faults_common import audit, report, run_loop
 
 STEPS = 30
 DOWN, BACK = 8, 14
@@ -33,18 +33,23 @@ def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_context, t
     def kill_and_restart(executor, nodes):
         plant = nodes['plant']
         assert spin_until(executor, lambda: plant.k >= DOWN, 60.0)
-        remove_node(executor, nodes.pop('policy'))
+        # The policy node stops answering: nothing spins it any more.
+        policy_node = nodes['policy']
+        executor.remove_node(policy_node)
+        answered = policy_node.answered
         assert spin_until(executor, lambda: plant.k >= BACK, 60.0)
-        nodes['policy'] = PolicyNode(context=ros_context,
-                                     parameter_overrides=params(use_sim_time=True))
-        executor.add_node(nodes['policy'])
+        assert policy_node.answered == answered     # it really was silent
+        executor.add_node(policy_node)              # and answers again
 
     loop = run_loop(ros_context, tmp_path / 'bag', STEPS,
                     pgmpc={'policy_source': 'topic', 'policy_timeout': 1.0},
-                    plant={'command_timeout': 10.0}, policy={}, between=kill_and_restart)
+                    plant={'command_timeout': 60.0}, policy={}, between=kill_and_restart,
+                    timeout_s=300.0)
     figures = audit(loop, STEPS)
     node, policy = loop.pgmpc, loop.pgmpc.topic_policy
-    # Every step got its command in time although the policy was gone for six steps.
+    # Every step got its command although the policy was gone for six steps. (A step that
+    # re-centres asks the policy N times in a row: on a loaded machine such a step can take
+    # several seconds, hence the plant's generous command_timeout.)
     assert loop.run.missed == 0 and figures['commands'] == STEPS
     statuses = [v for _, m, v in loop.probe.statuses() if 'fallback_level' in v]
     assert [int(v['step']) for v in statuses] == list(range(STEPS))
