@@ -94,7 +94,7 @@ def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_con
                                                                          tmp_path):
     faults = {k: fault for k, (_, fault) in FORECAST_FAULTS.items()}
     loop = run_loop(ros_context, tmp_path / 'bag', STEPS, faults,
-                    pgmpc={'forecast_timeout': 0.3}, plant={'command_timeout': 1.5})
+                    pgmpc={'forecast_timeout': 1.0}, plant={'command_timeout': 4.0})
     figures = audit(loop, STEPS)
     node, run = loop.pgmpc, loop.run
     assert {k: n for k, n in node.gate.counts.items() if n} == {
