@@ -21,43 +21,18 @@ bag_recorder_node run as four processes with ``--params-file config/pgmpc.yaml``
 plant's total equals the core closed loop's on the same scenario within 1e-6 relative.
 """
 
-from pathlib import Path
 import re
-import signal
 import subprocess
-import sys
 import time
 
+from node_processes import finish, node_process
 import numpy as np
 from pgmpc_ros import bags, interface
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-CONFIG = REPO / 'config' / 'pgmpc.yaml'
 STEPS = 48
 
 pytestmark = pytest.mark.slow
-
-
-def _node(module, env, *params):
-    args = [sys.executable, '-m', f'pgmpc_ros.nodes.{module}', '--ros-args',
-            '--params-file', str(CONFIG)]
-    for name, value in params:
-        args += ['-p', f'{name}:={value}']
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
-
-
-def _stop(proc, timeout=20.0):
-    """SIGINT a process, wait for it; return (exit status, output)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate(timeout=10)
-    return proc.returncode, out
 
 
 def test_three_processes_complete_48_steps(ros_domain, tmp_path):
@@ -72,28 +47,29 @@ def test_three_processes_complete_48_steps(ros_domain, tmp_path):
     terminal = [('tau', repr(float(scenario.terminal.tau))),
                 ('rho', repr(float(scenario.terminal.rho)))]
     procs = {
-        'bag_recorder_node': _node('bag_recorder_node', ros_domain, ('bag_dir', bag),
-                                   ('label', 'pgmpc')),
-        'policy_node': _node('policy_node', ros_domain, ('mode', 'guide'),
-                             ('use_sim_time', 'true')),
-        'pgmpc_node': _node('pgmpc_node', ros_domain, ('policy_source', 'topic'),
-                            ('use_sim_time', 'true'), ('horizon', scenario.N), *terminal),
+        'bag_recorder_node': node_process('bag_recorder_node', ros_domain,
+                                          ('bag_dir', bag), ('label', 'pgmpc')),
+        'policy_node': node_process('policy_node', ros_domain, ('mode', 'guide'),
+                                    ('use_sim_time', 'true')),
+        'pgmpc_node': node_process('pgmpc_node', ros_domain, ('policy_source', 'topic'),
+                                   ('use_sim_time', 'true'), ('horizon', scenario.N),
+                                   *terminal),
     }
     time.sleep(2.0)  # let the others start; the plant waits for the controller anyway
-    plant = _node('plant_sim_node', ros_domain, ('steps', STEPS), ('x0', x0),
-                  ('price_csv', prices),
-                  ('horizon', scenario.N + 1), ('command_timeout', 30.0))
+    plant = node_process('plant_sim_node', ros_domain, ('steps', STEPS), ('x0', x0),
+                         ('price_csv', prices),
+                         ('horizon', scenario.N + 1), ('command_timeout', 30.0))
     try:
         out, _ = plant.communicate(timeout=240)
     except subprocess.TimeoutExpired:
         plant.kill()
         out, _ = plant.communicate(timeout=10)
-        logs = {name: _stop(p)[1] for name, p in procs.items()}
+        logs = {name: finish(p)[1] for name, p in procs.items()}
         pytest.fail(f'the loop did not finish in 240 s; plant:\n{out}\n'
                     + '\n'.join(f'--- {n}:\n{text}' for n, text in logs.items()))
     finally:
         time.sleep(0.5)  # the recorder takes the last messages
-        results = {name: _stop(p) for name, p in procs.items()}
+        results = {name: finish(p) for name, p in procs.items()}
     assert plant.returncode == 0, f'plant_sim_node exited {plant.returncode}:\n{out}'
     last = [line for line in out.splitlines() if line.strip()][-1]
     match = re.search(r'total_cost=([-+0-9.eE]+|nan|inf)', last)

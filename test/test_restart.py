@@ -25,13 +25,11 @@ Restart: pgmpc_node dies mid-episode and a fresh one takes over (issue 4, item 4
   pgmpc_node process is SIGKILLed mid-run and started again; the plant finishes, status 0.
 """
 
-from pathlib import Path
 import re
 import signal
-import subprocess
-import sys
 import time
 
+from node_processes import finish, node_process
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.core.energy import grid_only_input, RulePolicy
@@ -114,32 +112,9 @@ def test_pgmpc_node_restarted_mid_episode_reinitialises_and_completes(ros_contex
 
 # OS processes ----------------------------------------------------------------------------
 
-REPO = Path(__file__).resolve().parents[1]
-CONFIG = REPO / 'config' / 'pgmpc.yaml'
 PROC_STEPS = 40
 KILL_AT = 8             # SIGKILL once the plant published the state of this step
 PROC_TIMEOUT = 2.0      # the plant's command_timeout in the process test
-
-
-def _node(module, env, *params):
-    args = [sys.executable, '-m', f'pgmpc_ros.nodes.{module}', '--ros-args',
-            '--params-file', str(CONFIG)]
-    for name, value in params:
-        args += ['-p', f'{name}:={value}']
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
-
-
-def _finish(proc, sig=signal.SIGINT, timeout=20.0):
-    """Stop a process with ``sig`` if it still runs; return (exit status, output)."""
-    if proc.poll() is None:
-        proc.send_signal(sig)
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, _ = proc.communicate(timeout=10)
-    return proc.returncode, out
 
 
 @pytest.mark.slow
@@ -179,8 +154,8 @@ def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
 
     # The plant first: it publishes step 0 and waits for a controller. Once the probe holds
     # that state it is matched with the plant and receives every later state.
-    plant = _node('plant_sim_node', ros_domain, ('steps', PROC_STEPS),
-                  ('command_timeout', PROC_TIMEOUT))
+    plant = node_process('plant_sim_node', ros_domain, ('steps', PROC_STEPS),
+                         ('command_timeout', PROC_TIMEOUT))
     controllers = []
     start = time.monotonic()
     outputs, problem = {}, None
@@ -188,25 +163,25 @@ def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
         if not spin_until(executor, lambda: 0 in steps(interface.STATE), 60.0, 0.01):
             problem = 'the probe did not receive the state of step 0'
         else:
-            controllers.append(_node('pgmpc_node', ros_domain, ('use_sim_time', 'true')))
+            controllers.append(node_process('pgmpc_node', ros_domain, ('use_sim_time', 'true')))
         if problem is None and not spin_until(
                 executor, lambda: KILL_AT in steps(interface.STATE), 60.0, 0.001):
             problem = f'the plant did not reach step {KILL_AT}'
         elif problem is None:
             controllers[0].send_signal(signal.SIGKILL)
             killed_at = max(steps(interface.STATE))
-            outputs['killed pgmpc_node'] = _finish(controllers[0])
+            outputs['killed pgmpc_node'] = finish(controllers[0])
             # Restart once the plant has timed out at least once without a controller.
             spin_until(executor, lambda: killed_at + 2 in steps(interface.STATE), 30.0)
-            controllers.append(_node('pgmpc_node', ros_domain, ('use_sim_time', 'true')))
+            controllers.append(node_process('pgmpc_node', ros_domain, ('use_sim_time', 'true')))
             if not spin_until(executor, lambda: PROC_STEPS in steps(interface.STATE), 90.0):
                 problem = 'the plant did not reach its last step'
             spin_until(executor, lambda: plant.poll() is not None, 20.0)
             spin_until(executor, lambda: False, 0.3)
     finally:
-        outputs['plant_sim_node'] = _finish(plant)
+        outputs['plant_sim_node'] = finish(plant)
         if controllers:
-            outputs['pgmpc_node'] = _finish(controllers[-1])
+            outputs['pgmpc_node'] = finish(controllers[-1])
         stop_executor(executor, [probe])
         probe.destroy_node()
         rclpy.try_shutdown(context=context)

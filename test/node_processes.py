@@ -1,0 +1,45 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""Start the package's nodes as OS processes and stop them (for the multi-process tests)."""
+
+from pathlib import Path
+import signal
+import subprocess
+import sys
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / 'config' / 'pgmpc.yaml'
+
+
+def node_process(module, env, *params):
+    """Start ``pgmpc_ros.nodes.<module>`` with the YAML and ``-p name:=value`` overrides."""
+    args = [sys.executable, '-m', f'pgmpc_ros.nodes.{module}', '--ros-args',
+            '--params-file', str(CONFIG)]
+    for name, value in params:
+        args += ['-p', f'{name}:={value}']
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+
+
+def finish(proc, sig=signal.SIGINT, timeout=20.0):
+    """Stop a process with ``sig`` if it still runs, wait for it; return (status, output)."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate(timeout=10)
+    return proc.returncode, out
