@@ -178,7 +178,9 @@ class PgmpcNode(Node):
         if self.policy_source == 'topic':
             query_pub = self.create_publisher(JointState, interface.POLICY_QUERY,
                                               qos.POLICY_QOS)
-            self.topic_policy = TopicPolicy(query_pub.publish, values['policy_timeout'])
+            self.topic_policy = TopicPolicy(
+                query_pub.publish, values['policy_timeout'],
+                matched=lambda: query_pub.get_subscription_count() > 0)
             self.create_subscription(JointState, interface.POLICY_ANSWER,
                                      self.topic_policy.on_answer, qos.POLICY_QOS,
                                      callback_group=self._answers)

@@ -31,11 +31,15 @@ start of each step with :meth:`TopicPolicy.begin_step`; the next step tries agai
 """
 
 import threading
+import time
 from typing import Callable, Optional, Tuple
 
 import numpy as np
 from pgmpc_ros.nodes import conversions as conv
 from sensor_msgs.msg import JointState
+
+#: Seconds between looks whether the query publisher has matched the policy node.
+MATCH_POLL_S = 0.005
 
 
 class PolicyUnavailable(RuntimeError):
@@ -51,7 +55,10 @@ class TopicPolicy:
     publish : callable
         Publishes a query message (the publisher's ``publish``).
     timeout_s : float
-        Seconds of wall time to wait for each answer.
+        Seconds of wall time to wait for each answer (including the wait for ``matched``).
+    matched : callable, optional
+        Returns whether the query publisher has a subscriber (e.g. ``lambda:
+        pub.get_subscription_count() > 0``); a query waits for it before it is sent.
 
     Attributes
     ----------
@@ -66,8 +73,10 @@ class TopicPolicy:
 
     """
 
-    def __init__(self, publish: Callable[[JointState], None], timeout_s: float):
+    def __init__(self, publish: Callable[[JointState], None], timeout_s: float,
+                 matched: Optional[Callable[[], bool]] = None):
         self._publish = publish
+        self._matched = matched
         self.timeout_s = float(timeout_s)
         self.stamp: Tuple[int, int] = (0, 0)
         self.queries = 0
@@ -95,8 +104,14 @@ class TopicPolicy:
             query_id = f'q{self.queries}'
             self._waiting, self._answer = query_id, None
             self._event.clear()
+        deadline = time.monotonic() + self.timeout_s
+        # A query published before discovery matched it with the policy node is lost (the
+        # topic is volatile): wait for the match, within the same timeout.
+        while (self._matched is not None and not self._matched()
+               and time.monotonic() < deadline):
+            time.sleep(MATCH_POLL_S)
         self._publish(conv.query_msg(x, w, self.stamp, query_id))
-        if not self._event.wait(self.timeout_s):
+        if not self._event.wait(max(0.0, deadline - time.monotonic())):
             with self._lock:
                 self._waiting = None
                 self.timeouts += 1
