@@ -24,7 +24,8 @@ components named by :attr:`EconomicOCP.terminal_idx` only.
 """
 
 from dataclasses import dataclass, field, replace
-from typing import Callable, Optional, Sequence
+import math
+from typing import Callable, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -53,6 +54,39 @@ def _frozen_array(values, name: str, size: Optional[int] = None) -> np.ndarray:
         raise ValueError(f'{name} must have {size} entries, got {arr.shape[0]}')
     arr.setflags(write=False)
     return arr
+
+
+class ScalarData(NamedTuple):
+    """
+    The bounds and ``E u = e`` of a problem as Python floats.
+
+    The per-step checks of one state or one input (2 and 5 numbers in the energy example)
+    run on these in plain Python: a numpy call costs a microsecond or more even on a
+    vector this short, and each command passes several checks.
+
+    Attributes
+    ----------
+    x_lb, x_ub, u_lb, u_ub : tuple of float
+        The bounds.
+    E : tuple of tuple
+        Per row of ``E``, its non-zero entries as ``(column, coefficient)`` pairs.
+    e : tuple of float
+        The right-hand side.
+
+    """
+
+    x_lb: tuple
+    x_ub: tuple
+    u_lb: tuple
+    u_ub: tuple
+    E: tuple
+    e: tuple
+
+
+def _scalar_data(x_lb, x_ub, u_lb, u_ub, E: np.ndarray, e) -> ScalarData:
+    rows = tuple(tuple((j, float(c)) for j, c in enumerate(row) if c != 0.0) for row in E)
+    return ScalarData(tuple(x_lb.tolist()), tuple(x_ub.tolist()), tuple(u_lb.tolist()),
+                      tuple(u_ub.tolist()), rows, tuple(e.tolist()))
 
 
 @dataclass(frozen=True)
@@ -152,6 +186,9 @@ class EconomicOCP:
         object.__setattr__(self, 'terminal_idx', tuple(int(i) for i in self.terminal_idx))
         object.__setattr__(self, 'gamma', float(self.gamma))
         object.__setattr__(self, 'N', int(self.N))
+        # not a field: derived from the fields above, rebuilt by dataclasses.replace
+        object.__setattr__(self, 'scalar', _scalar_data(self.x_lb, self.x_ub, self.u_lb,
+                                                        self.u_ub, E, self.e))
 
     def with_horizon(self, N: int) -> 'EconomicOCP':
         """Return the same problem with horizon ``N``."""
@@ -206,23 +243,51 @@ class TerminalIngredients:
         return self.slack_penalty > 0.0
 
 
+def finite_floats(values, size: int) -> Optional[list]:
+    """Return ``values`` as a list of ``size`` finite floats, or None (wrong size, not finite)."""
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != (size,):
+        return None
+    out = arr.tolist()
+    return out if all(map(math.isfinite, out)) else None
+
+
+def bounds_excess(values: Sequence[float], lb: Sequence[float], ub: Sequence[float]) -> float:
+    """Return ``max(0, max(lb - v), max(v - ub))`` of finite Python floats."""
+    worst = 0.0
+    for v, lo, hi in zip(values, lb, ub):
+        if lo - v > worst:
+            worst = lo - v
+        if v - hi > worst:
+            worst = v - hi
+    return worst
+
+
+def balance_excess(data: ScalarData, u: Sequence[float]) -> float:
+    """Return ``max |E u - e|`` of finite Python floats (0 without rows)."""
+    worst = 0.0
+    for row, target in zip(data.E, data.e):
+        miss = abs(sum([c * u[j] for j, c in row]) - target)
+        if miss > worst:
+            worst = miss
+    return worst
+
+
 def input_violation(ocp: EconomicOCP, u: np.ndarray) -> float:
     """Return the largest violation of ``u_lb <= u <= u_ub`` and ``E u = e`` (inf: not finite)."""
-    u = np.asarray(u, dtype=float)
-    if u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
+    values = finite_floats(u, ocp.n_u)
+    if values is None:
         return float('inf')
-    worst = max(0.0, float(np.max(ocp.u_lb - u)), float(np.max(u - ocp.u_ub)))
-    if ocp.E.shape[0]:
-        worst = max(worst, float(np.max(np.abs(ocp.E @ u - ocp.e))))
-    return worst
+    data = ocp.scalar
+    return max(bounds_excess(values, data.u_lb, data.u_ub), balance_excess(data, values))
 
 
 def state_violation(ocp: EconomicOCP, x: np.ndarray) -> float:
     """Return the largest violation of ``x_lb <= x <= x_ub`` (inf if not a finite state)."""
-    x = np.asarray(x, dtype=float)
-    if x.shape != (ocp.n_x,) or not np.all(np.isfinite(x)):
+    values = finite_floats(x, ocp.n_x)
+    if values is None:
         return float('inf')
-    return max(0.0, float(np.max(ocp.x_lb - x)), float(np.max(x - ocp.x_ub)))
+    return bounds_excess(values, ocp.scalar.x_lb, ocp.scalar.x_ub)
 
 
 def inputs_violation(ocp: EconomicOCP, inputs: np.ndarray) -> float:

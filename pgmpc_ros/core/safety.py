@@ -31,11 +31,13 @@ Everything here is a pure function of numpy arrays and frozen dataclasses (no RO
 """
 
 from dataclasses import dataclass
+import math
 from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
 
-from pgmpc_ros.core.problem import EconomicOCP
+from pgmpc_ros.core.problem import (balance_excess, bounds_excess, EconomicOCP,
+                                    finite_floats, input_violation, state_violation)
 
 #: Largest change a repair may make to a command: solver round-off, not a new command.
 REPAIR_TOL = 1e-6
@@ -143,12 +145,12 @@ def check_state(x, stamp_step: int, last_step: Optional[int], now_step: int,
         return Verdict(False, 'state is not a list of numbers')
     if arr.size != ocp.n_x:
         return Verdict(False, f'state has {arr.size} entries, expected {ocp.n_x}')
-    if not np.all(np.isfinite(arr)):
+    values = arr.tolist()
+    if not all(map(math.isfinite, values)):
         return Verdict(False, f'state is not finite: {_fmt(arr)}')
-    below, above = ocp.x_lb - arr, arr - ocp.x_ub
-    worst = int(np.argmax(np.maximum(below, above)))
-    excess = max(below[worst], above[worst])
-    if excess > tol:
+    if bounds_excess(values, ocp.scalar.x_lb, ocp.scalar.x_ub) > tol:
+        below, above = ocp.x_lb - arr, arr - ocp.x_ub
+        worst = int(np.argmax(np.maximum(below, above)))
         name = _name(ocp.state_names, worst, 'x')
         return Verdict(False, f'state {name} = {arr[worst]:.6g} is outside '
                               f'[{ocp.x_lb[worst]:.6g}, {ocp.x_ub[worst]:.6g}]')
@@ -193,10 +195,11 @@ def check_forecast(prices, needed_len: int, n_w: int = 1,
         return Verdict(False, 'forecast is not a list of numbers')
     if arr.size % n_w:
         return Verdict(False, f'forecast has {arr.size} numbers, not a multiple of {n_w}')
-    if not np.all(np.isfinite(arr)):
+    values = arr.tolist()
+    if not all(map(math.isfinite, values)):
         bad = int(np.flatnonzero(~np.isfinite(arr))[0]) // n_w
         return Verdict(False, f'forecast row {bad} is not finite')
-    if not allow_negative and np.any(arr < 0.0):
+    if not allow_negative and values and min(values) < 0.0:
         bad = int(np.flatnonzero(arr < 0.0)[0]) // n_w
         return Verdict(False, f'forecast row {bad} is negative: {arr[bad * n_w]:.6g}')
     rows = arr.size // n_w
@@ -233,17 +236,27 @@ def pivot_columns(E: np.ndarray) -> Tuple[int, ...]:
 
 def balance_residual(ocp: EconomicOCP, u: np.ndarray) -> float:
     """Return ``max |E u - e|`` relative to the round-off scale ``max(1, |e|, |E| |u|)``."""
-    if not ocp.E.shape[0]:
+    values = finite_floats(u, ocp.n_u)
+    if values is None:
+        return float('inf')
+    return _balance_residual(ocp, values)
+
+
+def _balance_residual(ocp: EconomicOCP, values: list) -> float:
+    data = ocp.scalar
+    if not data.E:
         return 0.0
-    scale = max(1.0, float(np.max(np.abs(ocp.e))), float(np.max(np.abs(ocp.E) @ np.abs(u))))
-    return float(np.max(np.abs(ocp.E @ u - ocp.e))) / scale
+    scale = max(1.0, max(map(abs, data.e)),
+                max(sum([abs(c * values[j]) for j, c in row]) for row in data.E))
+    return balance_excess(data, values) / scale
 
 
 def input_exact(ocp: EconomicOCP, u: np.ndarray) -> bool:
     """Return whether ``u`` is finite, in the bounds exactly and balanced to round-off."""
-    return bool(u.shape == (ocp.n_u,) and np.all(np.isfinite(u))
-                and np.all(u >= ocp.u_lb) and np.all(u <= ocp.u_ub)
-                and balance_residual(ocp, u) <= BALANCE_RTOL)
+    values = finite_floats(u, ocp.n_u)
+    return bool(values is not None
+                and bounds_excess(values, ocp.scalar.u_lb, ocp.scalar.u_ub) == 0.0
+                and _balance_residual(ocp, values) <= BALANCE_RTOL)
 
 
 def repair_input(ocp: EconomicOCP, u: np.ndarray) -> Optional[np.ndarray]:
@@ -289,10 +302,9 @@ def next_state_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w_k: np
     """Return how far ``f(x, u)`` leaves the state bounds, worst over ``ocp.f`` and ``models``."""
     worst = 0.0
     for f in (ocp.f, *models):
-        x_next = np.asarray(f(x, u, w_k), dtype=float).reshape(-1)
-        if x_next.shape != (ocp.n_x,) or not np.all(np.isfinite(x_next)):
-            return float('inf')
-        worst = max(worst, float(np.max(ocp.x_lb - x_next)), float(np.max(x_next - ocp.x_ub)))
+        worst = max(worst, state_violation(ocp, np.asarray(f(x, u, w_k), dtype=float)))
+        if worst == float('inf'):
+            break
     return worst
 
 
@@ -345,12 +357,12 @@ def safe_command(ocp: EconomicOCP, x, u, w_k, fallback_u,
         size = 'not numbers' if arr is None else f'{arr.size} entries, expected {ocp.n_u}'
         return _use_fallback(ocp, x, w_k, fallbacks, models, tol, None,
                              f'command has {size}', float('inf'), float('nan'))
-    if not np.all(np.isfinite(arr)):
+    if finite_floats(arr, ocp.n_u) is None:
         return _use_fallback(ocp, x, w_k, fallbacks, models, tol, arr,
                              f'command is not finite: {_fmt(arr)}', float('inf'), float('nan'))
-    given_violation = _input_violation(ocp, arr)
+    given_violation = input_violation(ocp, arr)
     repaired = repair_input(ocp, arr)
-    change = float('inf') if repaired is None else float(np.max(np.abs(repaired - arr)))
+    change = float('inf') if repaired is None else _change(arr, repaired)
     if repaired is None or change > tol:
         return _use_fallback(ocp, x, w_k, fallbacks, models, tol, arr,
                              f'command violates the input constraints by '
@@ -441,22 +453,10 @@ def _vector(values) -> Optional[np.ndarray]:
         return None
 
 
-def _input_violation(ocp: EconomicOCP, u: np.ndarray) -> float:
-    with np.errstate(over='ignore', invalid='ignore'):
-        return _input_violation_unguarded(ocp, u)
-
-
-def _input_violation_unguarded(ocp: EconomicOCP, u: np.ndarray) -> float:
-    worst = max(0.0, float(np.max(ocp.u_lb - u)), float(np.max(u - ocp.u_ub)))
-    if ocp.E.shape[0]:
-        worst = max(worst, float(np.max(np.abs(ocp.E @ u - ocp.e))))
-    return worst
-
-
 def _change(given: Optional[np.ndarray], out: np.ndarray) -> float:
     if given is None or given.shape != out.shape or not np.all(np.isfinite(given)):
         return float('inf')
-    return float(np.max(np.abs(out - given)))
+    return max((abs(a - b) for a, b in zip(out.tolist(), given.tolist())), default=0.0)
 
 
 def _name(names: tuple, i: int, prefix: str) -> str:
