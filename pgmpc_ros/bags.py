@@ -47,6 +47,7 @@ from pgmpc_ros import interface
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores
 
 #: Storage formats a bag can be written in, the first is the default.
@@ -557,7 +558,12 @@ def _stack(arrays: list) -> np.ndarray:
 
 
 class TopicSeries(NamedTuple):
-    """The messages of one topic: ``steps[i]`` is the step of message ``values[i]``."""
+    """
+    The messages of one topic: ``steps[i]`` is the step of message ``values[i]``.
+
+    A message whose bytes do not deserialize as its type (recorded as they came, e.g.
+    from a faulty publisher) is not in the arrays; :func:`unreadable_messages` counts them.
+    """
 
     steps: np.ndarray
     values: np.ndarray
@@ -589,24 +595,47 @@ def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
     types = bag_topics(bag_dir)
     wanted = set(types) if topics is None else set(topics)
     steps, values = {t: [] for t in wanted}, {t: [] for t in wanted}
-    ts = typestore()
     for msg in read_messages(bag_dir):
         if msg.topic in wanted:
-            steps[msg.topic].append(step_of_ns(msg.t_ns, dt_s))
-            values[msg.topic].append(
-                message_values(msg.msgtype, ts.deserialize_cdr(msg.data, msg.msgtype)))
+            decoded = _deserialize(msg)
+            if decoded is not None:
+                steps[msg.topic].append(step_of_ns(msg.t_ns, dt_s))
+                values[msg.topic].append(message_values(msg.msgtype, decoded))
     return {t: TopicSeries(np.asarray(steps[t], dtype=int), _stack(values[t]))
             for t in sorted(wanted)}
 
 
+def unreadable_messages(bag_dir) -> dict:
+    """Return, per topic with any, how many messages of a bag do not deserialize."""
+    counts: dict = {}
+    for msg in read_messages(bag_dir):
+        if _deserialize(msg) is None:
+            counts[msg.topic] = counts.get(msg.topic, 0) + 1
+    return counts
+
+
+def _deserialize(msg):
+    """Return the message of a bag entry, None when its bytes are not of its type."""
+    try:
+        return typestore().deserialize_cdr(msg.data, msg.msgtype)
+    except (SerdeError, struct.error, ValueError, IndexError, UnicodeDecodeError):
+        return None
+
+
 def read_diagnostics(bag_dir, dt_s: Optional[float] = None) -> list:
-    """Return the /diagnostics statuses as dicts (step, name, level, message, values)."""
+    """
+    Return the /diagnostics statuses as dicts (step, name, level, message, values).
+
+    A message whose bytes do not deserialize is skipped (see :class:`TopicSeries`).
+    """
     dt_s = bag_dt_s(bag_dir) if dt_s is None else dt_s
     out = []
     for msg in read_messages(bag_dir):
         if msg.topic != interface.DIAGNOSTICS:
             continue
-        arr = typestore().deserialize_cdr(msg.data, msg.msgtype)
+        arr = _deserialize(msg)
+        if arr is None:
+            continue
         for status in arr.status:
             level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
             out.append({'step': step_of_ns(msg.t_ns, dt_s), 'name': status.name,

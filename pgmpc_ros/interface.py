@@ -32,6 +32,9 @@ Layouts (``sensor_msgs/JointState`` is used as a stamped, named float64 vector):
 * policy answer: ``name = ['u1', ..., 'u5']``, stamp copied from the query.
 """
 
+#: Topic names as resolved in the root namespace (and as bags hold them). The nodes create
+#: them relative (:func:`node_topic`): in a namespace (``--ros-args -r __ns:=/site_1``)
+#: a site's topics are ``/site_1/plant/state`` and so on.
 CLOCK = '/clock'
 STATE = '/plant/state'
 PRICE_FORECAST = '/plant/price_forecast'
@@ -57,8 +60,18 @@ TOPIC_TYPES = {
     PLANT_COST: 'std_msgs/msg/Float64',
 }
 
+#: Topics that stay global in a namespace: ``/clock`` (rclpy's time source subscribes to
+#: the absolute name; remap it per site, ``-r /clock:=clock``, for one sim clock per
+#: site) and ``/diagnostics`` (the aggregator's input; a status names its node).
+GLOBAL_TOPICS = (CLOCK, DIAGNOSTICS)
+
 STATE_NAMES = ['x1', 'x2']
 INPUT_NAMES = ['u1', 'u2', 'u3', 'u4', 'u5']
+
+
+def node_topic(topic: str) -> str:
+    """Return the name a node creates ``topic`` with: relative, but for :data:`GLOBAL_TOPICS`."""
+    return topic if topic in GLOBAL_TOPICS else topic.lstrip('/')
 
 
 def stamp_of_step(k: int, dt_s: float) -> tuple:

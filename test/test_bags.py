@@ -107,6 +107,7 @@ def test_round_trip_per_topic_arrays(tmp_path, storage):
     assert data[interface.POLICY_QUERY].steps.size == 0
     diag = bags.read_diagnostics(bag)
     assert diag[3]['step'] == 3 and diag[3]['values'] == {'solve_time_ms': '3.5'}
+    assert bags.unreadable_messages(bag) == {}
 
 
 def test_read_run_gives_trajectories(tmp_path):

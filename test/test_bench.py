@@ -82,9 +82,16 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
     assert abs(full['production_ref_cost'] - ref) <= 1e-6 * max(abs(ref), 100.0)
     assert [f['sites'] for f in res['fleet']] == list(bench.QUICK['sites'])
     for row in res['fleet']:
-        assert positive(row['period_ms_p50']) and positive(row['per_site_ms'])
+        assert positive(row['period_ms']) and positive(row['per_site_ms'])
+        assert row['per_site_ms'] == pytest.approx(row['period_ms'] / row['sites'])
         assert positive(row['python_kb_per_site'])
         assert row['rss_mb_per_site'] is None or row['rss_mb_per_site'] >= 0.0
+        if 'ros_skipped' in row:
+            continue
+        # the ROS sites ran the core sites' closed loops, every step
+        assert row['ros_bit_equal'] and row['ros_missed'] == 0
+        assert positive(row['ros_period_ms']) and positive(row['ros_setup_s'])
+        assert row['ros_per_site_ms'] == pytest.approx(row['ros_period_ms'] / row['sites'])
     ros = res['ros']
     assert 'skipped' in ros or (positive(ros['ratio']) and ros['missed'] == 0)
     for key in ('c_over_a_p50', 'c_over_a_cpu_p50', 'horizon_cpu_exponent', 'ros_over_core',

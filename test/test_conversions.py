@@ -50,6 +50,31 @@ def test_vector_cdr_is_vector_msg(stamp, n, names, frame_id):
     np.testing.assert_array_equal(conv.vector_of(back), values)   # bit for bit
 
 
+@pytest.mark.parametrize('stamp', STAMPS)
+@pytest.mark.parametrize('n', [0, 1, 2, 5, 49])
+@pytest.mark.parametrize('names,frame_id', [
+    ((), ''), (('x1', 'x2'), ''), (('u1', 'u2', 'u3'), 'abc'), (('long name é',), 'q-17')])
+def test_stamped_vector_reads_what_rclpy_writes(stamp, n, names, frame_id):
+    values = np.random.default_rng(n + 7).normal(size=n) * 1e3
+    msg = conv.vector_msg(values, stamp, names, frame_id)
+    msg.velocity = [1.0, 2.0]          # fields after position are skipped, whatever they hold
+    for data in (serialize_message(msg), conv.vector_cdr(values, stamp, names, frame_id)):
+        got_stamp, got = conv.stamped_vector(data)
+        assert got_stamp == stamp
+        np.testing.assert_array_equal(got, values)                 # bit for bit
+        assert got.flags.writeable
+    got_stamp, got = conv.stamped_vector(msg)                       # a message works too
+    assert got_stamp == stamp and np.array_equal(got, values)
+
+
+def test_stamped_vector_rejects_what_is_not_a_joint_state():
+    good = conv.state_cdr(np.array([1.0, 2.0]), (1800, 0))
+    for bad in (b'', good[:4], good[:20], good[:-9], b'\x00\x01\x00\x00' + b'\xff' * 40,
+                b'\x00\x00\x00\x00garbage'):
+        with pytest.raises(ValueError, match='JointState'):
+            conv.stamped_vector(bad)
+
+
 def test_named_builders():
     x, u, p = np.array([1200.5, 6720.25]), np.array([1.0, -2.5, 3.0]), np.linspace(0, 1, 49)
     stamp = (1800, 0)

@@ -39,7 +39,7 @@ from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
 from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 from pgmpc_ros.nodes.policy_node import PolicyNode
-from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+from pgmpc_ros.nodes.spinning import BackgroundSpinner, make_executor, spin_until, stop_executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -115,6 +115,11 @@ class FaultyPlant(PlantSimNode):
 
 
 # Fault functions ------------------------------------------------------------------------
+
+def state_unreadable(state, forecast, k):
+    """Publish bytes that are no ``JointState`` in place of the state (a fault)."""
+    return conv.state_cdr(np.array(state.position), conv.stamp_of(state))[:30], forecast
+
 
 def state_values(values):
     """Return a fault replacing the state's numbers by ``values``."""
@@ -216,8 +221,13 @@ def run_loop(context, bag_dir, steps, faults=(), pgmpc=None, plant=None, policy=
     plant_node = FaultyPlant(dict(faults), context=context,
                              parameter_overrides=params(**plant_values))
     nodes['plant'] = plant_node
-    executor = make_executor(context, threaded=True)
-    for node in nodes.values():
+    # pgmpc_node blocks in its callback while it asks the policy (topic): the policy node
+    # runs in a thread of its own (nodes['policy_spinner']; pause() silences it)
+    looped = [node for name, node in nodes.items() if name != 'policy']
+    if policy is not None:
+        nodes['policy_spinner'] = BackgroundSpinner(context, [nodes['policy']])
+    executor = make_executor(context)
+    for node in looped:
         executor.add_node(node)
     start = time.monotonic()
     try:
@@ -240,8 +250,10 @@ def run_loop(context, bag_dir, steps, faults=(), pgmpc=None, plant=None, policy=
         spin_until(executor, lambda: False, 0.2)
     finally:
         wall_s = time.monotonic() - start
+        if policy is not None:
+            nodes.pop('policy_spinner').stop()
         live = [n for n in nodes.values() if n.handle is not None]
-        stop_executor(executor, live)
+        stop_executor(executor, [n for n in live if n in looped])
         nodes['recorder'].close()
         for node in live:
             node.destroy_node()

@@ -23,14 +23,17 @@ the node did with each fault (counted by kind, reported in /diagnostics).
 
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
+from pgmpc_ros import bags, interface
 from pgmpc_ros.core.pgmpc import CANDIDATE, SAFE, SOLVED
 from test_faults_common import (audit, forecast_missing, forecast_values, nothing, report,
-                                run_loop, state_inf, state_nan, state_stamp, state_values)
+                                run_loop, state_inf, state_nan, state_stamp, state_unreadable,
+                                state_values)
 
 STEPS = 30
 # Garbage states, three steps apart (a fault right after another changes which check
 # fires first, e.g. "backwards" needs an accepted state just before).
 STATE_FAULTS = {
+    1: ('state_size', state_unreadable),       # raw bytes that are no JointState
     3: ('state_finite', state_nan),
     6: ('state_finite', state_inf),
     9: ('state_size', state_values([1200.0, 6720.0, 1.0])),
@@ -73,6 +76,9 @@ def test_garbage_states_are_rejected_and_no_command_is_published_for_them(ros_co
     last = loop.probe.statuses()[-1][2]
     assert last['input_rejected'] == str(len(STATE_FAULTS))
     assert last['rejected_state_bounds'] == '2'
+    # The recorder kept the unreadable bytes as they came; the bag reader skips and counts
+    # them.
+    assert bags.unreadable_messages(loop.bag_dir) == {interface.STATE: 1}
     assert figures['violating'] == 0
     report('garbage_states', inputs=node.gate.accepted + node.gate.rejected,
            faults=len(STATE_FAULTS), survived=len(STATE_FAULTS), **figures)

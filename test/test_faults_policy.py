@@ -15,7 +15,7 @@
 """
 Fault injection: the policy_node that pgmpc_node asks (``policy_source: topic``) goes silent.
 
-The policy node stops answering mid-run (nothing spins it) and answers again six steps
+The policy node stops answering mid-run (its thread stops spinning it) and answers again six steps
 later. pgmpc_node
 must not hang: each policy query times out after ``policy_timeout`` and, once one has timed
 out, the other queries of the same step fail at once; the core's chain falls back.
@@ -33,27 +33,28 @@ def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_context, t
     def kill_and_restart(executor, nodes):
         plant = nodes['plant']
         assert spin_until(executor, lambda: plant.k >= DOWN, 60.0)
-        # The policy node stops answering: nothing spins it any more.
-        policy_node = nodes['policy']
-        executor.remove_node(policy_node)
+        # The policy node stops answering: its thread stops spinning it.
+        policy_node, spinner = nodes['policy'], nodes['policy_spinner']
+        assert spinner.pause()
         answered = policy_node.answered
         assert spin_until(executor, lambda: plant.k >= BACK, 60.0)
         assert policy_node.answered == answered     # it really was silent
-        executor.add_node(policy_node)              # and answers again
+        spinner.resume()                            # and answers again
 
     loop = run_loop(ros_context, tmp_path / 'bag', STEPS,
                     pgmpc={'policy_source': 'topic', 'policy_timeout': 1.0},
-                    plant={'command_timeout': 60.0}, policy={}, between=kill_and_restart,
+                    plant={'command_timeout': 30.0}, policy={}, between=kill_and_restart,
                     timeout_s=300.0)
     figures = audit(loop, STEPS)
     node, policy = loop.pgmpc, loop.pgmpc.topic_policy
-    # Every step got its command although the policy was gone for six steps. (A step that
-    # re-centres asks the policy N times in a row: on a loaded machine such a step can take
-    # several seconds, hence the plant's generous command_timeout.)
+    # Every step got its command although the policy was gone for six steps.
     assert loop.run.missed == 0 and figures['commands'] == STEPS
     statuses = [v for _, m, v in loop.probe.statuses() if 'fallback_level' in v]
     assert [int(v['step']) for v in statuses] == list(range(STEPS))
     levels = [v['fallback_level'] for v in statuses]
+    # Before it went silent every query was answered in time (a round trip takes about a
+    # millisecond: the policy node runs in a thread of its own).
+    assert set(levels[:DOWN]) <= {'solved', 'recentred'}, levels
     timeouts = [0] + [int(v['policy_timeouts']) for v in statuses]
     # At most one wait of policy_timeout per step; the other queries failed at once.
     assert max(b - a for a, b in zip(timeouts, timeouts[1:])) == 1
@@ -62,10 +63,9 @@ def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_context, t
     assert levels[DOWN + 1:BACK] == ['safe'] * (BACK - DOWN - 1), levels
     assert all(timeouts[k + 1] - timeouts[k] == 1 for k in range(DOWN + 1, BACK))
     assert node.level_counts[SAFE] == levels.count('safe')
-    # The new policy node answers: PG-MPC re-centres and solves again.
-    # (the new node is discovered after a few steps, whose number depends on the machine)
+    # The policy node answers again: PG-MPC re-centres and solves again, every step.
     back = next(k for k in range(BACK, STEPS) if levels[k] != 'safe')
-    assert back <= STEPS - 5 and set(levels[back:]) <= {'solved', 'recentred'}, levels
+    assert back <= BACK + 1 and set(levels[back:]) <= {'solved', 'recentred'}, levels
     assert figures['violating'] == 0
     report('policy_node_dies', queries=policy.queries, timeouts=policy.timeouts,
            failed_fast=policy.failed_fast, faults=1, survived=1,

@@ -30,7 +30,8 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 from pgmpc_ros.nodes.policy_node import PolicyNode
-from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+from pgmpc_ros.nodes.spinning import (BackgroundSpinner, make_executor, spin_until,
+                                      stop_executor)
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -85,14 +86,19 @@ def run_loop(context, controller='pgmpc', policy_source='inline', steps=STEPS):
     plant = PlantSimNode(context=context, parameter_overrides=params(
         steps=steps, command_timeout=60.0))
     nodes += [policy, probe, plant]
-    executor = make_executor(context, threaded=pgmpc is not None and pgmpc.needs_threads)
-    for node in nodes:
+    # a topic policy is asked from inside pgmpc_node's callback: its own thread answers
+    spinner = BackgroundSpinner(context, [policy]) if policy_source == 'topic' else None
+    looped = [node for node in nodes if spinner is None or node is not policy]
+    executor = make_executor(context)
+    for node in looped:
         executor.add_node(node)
     try:
         assert spin_until(executor, lambda: plant.done, timeout_s=120.0), 'loop did not finish'
         spin_until(executor, lambda: len(probe.diagnostics) >= steps, timeout_s=5.0)
     finally:
-        stop_executor(executor, nodes)
+        if spinner is not None:
+            spinner.stop()
+        stop_executor(executor, looped)
     return scenario, plant, pgmpc, policy, probe
 
 
@@ -159,7 +165,7 @@ def test_timer_trigger_on_sim_time_solves_each_due_step_once(ros_context):
         trigger='timer', use_sim_time=True))
     plant = PlantSimNode(context=ros_context, parameter_overrides=params(
         steps=6, command_timeout=0.5))
-    executor = make_executor(ros_context, threaded=False)
+    executor = make_executor(ros_context)
     for node in (pgmpc, plant):
         executor.add_node(node)
     try:

@@ -56,7 +56,7 @@ def pgmpc_with_client(ros_context):
     node = PgmpcNode(context=ros_context)
     client_node = Node('param_client', context=ros_context)
     client = AsyncParameterClient(client_node, 'pgmpc_node')
-    executor = make_executor(ros_context, threaded=False)
+    executor = make_executor(ros_context)
     executor.add_node(node)
     executor.add_node(client_node)
     assert client.wait_for_services(timeout_sec=10.0)

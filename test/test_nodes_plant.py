@@ -59,7 +59,7 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
         steps=6, x0=x0, command_timeout=30.0, wait_for_controller=False))
     sender = Node('commander', context=ros_context)
     pub = sender.create_publisher(JointState, interface.COMMAND, qos.COMMAND_QOS)
-    executor = make_executor(ros_context, threaded=False)
+    executor = make_executor(ros_context)
     for node in (plant, sender):
         executor.add_node(node)
     valid = np.array([30.0, 0.0, 0.0, 5.0, 5.0])
@@ -79,13 +79,17 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
                 pub.publish(conv.command_msg(valid, conv.stamp_of_step(3, DT)))
                 spin_until(executor, lambda: plant.stale > 0, 10.0)
                 assert plant.k == 1
+                # So are bytes that are no JointState (the subscription is raw).
+                pub.publish(conv.command_cdr(valid, conv.stamp_of_step(1, DT))[:30])
+                spin_until(executor, lambda: plant.stale > 1, 10.0)
+                assert plant.k == 1
             pub.publish(conv.command_msg(np.array(u), conv.stamp_of_step(k, DT)))
             assert spin_until(executor, lambda: plant.k == k + 1, 10.0), f'step {k} stuck'
     finally:
         stop_executor(executor, [plant, sender])
         sender.destroy_node()
     run = plant.result()
-    assert plant.done and run.missed == 0 and run.stale == 1
+    assert plant.done and run.missed == 0 and run.stale == 2
     assert run.rejected == {'size': 1, 'finite': 1, 'bounds': 1, 'balance': 1, 'state': 1}
     applied = [valid if kind == '' else GRID for kind, _ in commands]
     np.testing.assert_array_equal(run.inputs, np.array(applied))
@@ -99,7 +103,7 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
 def test_lockstep_timeout_counts_missed_steps(ros_context):
     plant = PlantSimNode(context=ros_context, parameter_overrides=params(
         steps=3, command_timeout=0.1, wait_for_controller=False))
-    executor = make_executor(ros_context, threaded=False)
+    executor = make_executor(ros_context)
     executor.add_node(plant)
     try:
         assert spin_until(executor, lambda: plant.done, 10.0)
@@ -115,7 +119,7 @@ def test_lockstep_timeout_counts_missed_steps(ros_context):
 def test_plant_waits_for_a_controller_before_counting(ros_context):
     plant = PlantSimNode(context=ros_context, parameter_overrides=params(
         steps=3, command_timeout=0.05))
-    executor = make_executor(ros_context, threaded=False)
+    executor = make_executor(ros_context)
     executor.add_node(plant)
     try:
         spin_until(executor, lambda: False, 0.5)

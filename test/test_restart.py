@@ -146,7 +146,7 @@ def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
     for topic, profile in ((interface.COMMAND, qos.COMMAND_QOS),
                            (interface.STATE, qos.STATE_QOS)):
         probe.create_subscription(JointState, topic, seen[topic].append, deep(profile))
-    executor = make_executor(context, threaded=False)
+    executor = make_executor(context)
     executor.add_node(probe)
 
     def steps(topic):

@@ -12,12 +12,13 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""make_executor: EventsExecutor single-threaded, SingleThreadedExecutor where it must."""
+"""make_executor: EventsExecutor, SingleThreadedExecutor where it must; BackgroundSpinner."""
 
 from pgmpc_ros.nodes import spinning
-from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+from pgmpc_ros.nodes.spinning import (BackgroundSpinner, make_executor, spin_until,
+                                      stop_executor)
 import pytest
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
@@ -44,7 +45,7 @@ def ping_pong(context, executor, nodes, with_info=False):
 
 def test_single_threaded_is_the_events_executor(ros_context, monkeypatch):
     monkeypatch.delenv(spinning.EXECUTOR_ENV, raising=False)
-    executor, nodes = make_executor(ros_context, threaded=False), []
+    executor, nodes = make_executor(ros_context), []
     try:
         assert executor.kind == EVENTS and executor.context is ros_context
         assert ping_pong(ros_context, executor, nodes) == [0.0, 1.0, 2.0]
@@ -57,7 +58,7 @@ def test_single_threaded_is_the_events_executor(ros_context, monkeypatch):
 
 def test_a_node_needing_message_info_moves_all_to_single(ros_context, monkeypatch):
     monkeypatch.delenv(spinning.EXECUTOR_ENV, raising=False)
-    executor, nodes = make_executor(ros_context, threaded=False), []
+    executor, nodes = make_executor(ros_context), []
     try:
         first = Node('first', context=ros_context)
         nodes.append(first)
@@ -74,17 +75,14 @@ def test_a_node_needing_message_info_moves_all_to_single(ros_context, monkeypatc
 
 def test_environment_and_argument_choose(ros_context, monkeypatch):
     monkeypatch.setenv(spinning.EXECUTOR_ENV, 'single')
-    executor = make_executor(ros_context, threaded=False)
+    executor = make_executor(ros_context)
     assert executor.kind == 'single'
     executor.shutdown()
     monkeypatch.setenv(spinning.EXECUTOR_ENV, 'bogus')
     with pytest.raises(ValueError, match=spinning.EXECUTOR_ENV):
-        make_executor(ros_context, threaded=False)
-    threaded = make_executor(ros_context, threaded=True)
-    assert isinstance(threaded, MultiThreadedExecutor)
-    threaded.shutdown()
+        make_executor(ros_context)
     if EVENTS == 'events':
-        executor, nodes = make_executor(ros_context, threaded=False, kind='events'), []
+        executor, nodes = make_executor(ros_context, kind='events'), []
         node = Node('info', context=ros_context)
         nodes.append(node)
         node.create_subscription(Float64, '/y', lambda msg, info: None, 10)
@@ -93,4 +91,52 @@ def test_environment_and_argument_choose(ros_context, monkeypatch):
                 executor.add_node(node)
         finally:
             stop_executor(executor, [])
+            node.destroy_node()
+
+
+def test_a_callback_may_wait_for_a_node_spun_in_the_background(ros_context):
+    """The pattern of the topic policy: a callback blocks until another node answers."""
+    import threading
+    import time
+    asker, answerer = Node('asker', context=ros_context), Node('answerer', context=ros_context)
+    answers, got = [], threading.Event()
+    reply = answerer.create_publisher(Float64, '/answer', 10)
+    answerer.create_subscription(Float64, '/question',
+                                 lambda msg: reply.publish(Float64(data=2.0 * msg.data)), 10)
+    client = Node('client', context=ros_context)
+    ask = client.create_publisher(Float64, '/question', 10)
+    client.create_subscription(Float64, '/answer',
+                               lambda msg: (answers.append(msg.data), got.set()), 10)
+    waited = []
+
+    def blocking_callback(msg):
+        got.clear()
+        start = time.monotonic()
+        ask.publish(Float64(data=msg.data))
+        waited.append(got.wait(1.0) and time.monotonic() - start)
+
+    trigger = asker.create_publisher(Float64, '/trigger', 10)
+    asker.create_subscription(Float64, '/trigger', blocking_callback, 10)
+    background = BackgroundSpinner(ros_context, [answerer, client])
+    executor = make_executor(ros_context)
+    executor.add_node(asker)
+    try:
+        for k in range(5):
+            trigger.publish(Float64(data=float(k)))
+        assert spin_until(executor, lambda: len(waited) == 5, timeout_s=10.0)
+        assert answers == [0.0, 2.0, 4.0, 6.0, 8.0]
+        assert all(w is not False for w in waited), waited
+        # paused, the background nodes do not answer; resumed, they do again
+        assert background.pause()
+        trigger.publish(Float64(data=5.0))
+        assert spin_until(executor, lambda: len(waited) == 6, timeout_s=10.0)
+        assert waited[-1] is False and len(answers) == 5
+        background.resume()
+        trigger.publish(Float64(data=6.0))
+        assert spin_until(executor, lambda: len(waited) == 7, timeout_s=10.0)
+        assert spin_until(executor, lambda: 12.0 in answers, timeout_s=5.0)
+    finally:
+        background.stop()
+        stop_executor(executor, [asker])
+        for node in (asker, answerer, client):
             node.destroy_node()

@@ -42,6 +42,7 @@ import warnings
 
 import numpy as np
 
+from pgmpc_ros.cli.fleet import rss_bytes, run_fleet
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum, simulate
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
@@ -66,7 +67,7 @@ QUICK = {'steps': 48, 'horizons': (24, 48, 96), 'sites': (2, 4), 'sample': 4,
          'scale_steps': 6, 'full_steps': 480, 'ref_steps': 240, 'periods': 2, 'ros_steps': 24,
          'reps': 1}
 FULL = {'sample': 60, 'scale_steps': 48, 'full_steps': FULL_STEPS, 'ref_steps': 1152,
-        'periods': 5, 'ros_steps': None, 'reps': 5}
+        'periods': 24, 'ros_steps': None, 'reps': 5}
 
 
 class BenchError(ValueError):
@@ -481,42 +482,70 @@ def full_horizon(steps: int, ref_steps: int,
     return out
 
 
-def _rss_bytes() -> Optional[int]:
-    try:
-        with open('/proc/self/statm') as handle:
-            return int(handle.read().split()[1]) * os.sysconf('SC_PAGE_SIZE')
-    except (OSError, ValueError, IndexError):
-        return None
-
-
-def fleet(sites: int, periods: int) -> dict:
-    """Step ``sites`` independent PG-MPC controllers one period each, ``periods`` times."""
+def site_scenarios(sites: int, periods: int) -> List[Scenario]:
+    """Return the fleet's sites: the default scenario with ``x0`` and prices varied per site."""
     base = default_scenario()
-    rss0 = _rss_bytes()
+    return [tiled_scenario(periods, base.N, x0=base.x0 * (0.5 + (i % 10) / 10.0),
+                           shift=17 * i) for i in range(sites)]
+
+
+def fleet(sites: int, periods: int, with_ros: bool = True,
+          notes: Optional[List[str]] = None) -> dict:
+    """
+    Dispatch ``sites`` PG-MPC sites for ``periods`` periods: core objects, then ROS sites.
+
+    The core fleet steps one controller per site in a Python loop; the ROS fleet is
+    :func:`pgmpc_ros.cli.fleet.run_fleet`: a plant and a pgmpc node per site, each site in
+    its own namespace, all in one process and one executor. Both run the same sites, and
+    the ROS states are checked against the core's (``ros_bit_equal``).
+
+    Returns
+    -------
+    dict
+        ``sites``, ``periods``; the core's ``period_ms`` (mean wall time of one period of
+        all sites), ``per_site_ms``, ``rss_mb_per_site``, ``python_kb_per_site``; and
+        ``ros_period_ms``, ``ros_per_site_ms``, ``ros_rss_mb_per_site``, ``ros_setup_s``,
+        ``ros_bit_equal``, ``ros_missed`` (or ``ros_skipped``).
+
+    """
+    scenarios = site_scenarios(sites, periods)
+    rss0 = rss_bytes()
     tracemalloc.start()
-    members = []
-    for i in range(sites):
-        x0 = base.x0 * (0.5 + (i % 10) / 10.0)
-        scenario = tiled_scenario(periods, base.N, x0=x0, shift=17 * i)
-        members.append([scenario, build_controller('pgmpc', scenario), scenario.x0.copy()])
+    members = [[sc, build_controller('pgmpc', sc), [sc.x0.copy()]] for sc in scenarios]
     py_bytes = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
-    period_s = []
-    N = base.N
+    N = scenarios[0].N
+    start = time.perf_counter()
     for k in range(periods):
-        start = time.perf_counter()
-        for member in members:
-            scenario, controller, x = member
-            w = scenario.w
+        for scenario, controller, states in members:
+            w, x = scenario.w, states[-1]
             decision = controller.step(x, w[k:k + N + 1])
-            member[2] = scenario.ocp.f(x, decision.u, w[k])
-        period_s.append(time.perf_counter() - start)
-    rss1 = _rss_bytes()
-    period_ms = float(np.median(period_s) * 1e3)
-    return {'sites': sites, 'period_ms_p50': period_ms, 'per_site_ms': period_ms / sites,
-            'rss_mb_per_site': (None if rss0 is None or rss1 is None
-                                else (rss1 - rss0) / sites / 2 ** 20),
-            'python_kb_per_site': py_bytes / sites / 1024.0}
+            states.append(scenario.ocp.f(x, decision.u, w[k]))
+    period_ms = (time.perf_counter() - start) / periods * 1e3
+    rss1 = rss_bytes()
+    out = {'sites': sites, 'periods': periods, 'period_ms': period_ms,
+           'per_site_ms': period_ms / sites,
+           'rss_mb_per_site': (None if rss0 is None or rss1 is None
+                               else (rss1 - rss0) / sites / 2 ** 20),
+           'python_kb_per_site': py_bytes / sites / 1024.0}
+    if not with_ros:
+        out['ros_skipped'] = '--no-ros'
+        return out
+    try:
+        ros = run_fleet(scenarios)
+    except ImportError as exc:
+        out['ros_skipped'] = str(exc).splitlines()[0]
+        if notes is not None:
+            notes.append(f'ROS fleet skipped: {out["ros_skipped"]}')
+        return out
+    out.update(ros_period_ms=ros['period_ms'], ros_per_site_ms=ros['per_site_ms'],
+               ros_rss_mb_per_site=ros['rss_mb_per_site'], ros_setup_s=ros['setup_s'],
+               ros_missed=ros['missed'] + ros['rejected'] + (0 if ros['done'] else 1),
+               ros_bit_equal=all(np.array_equal(np.array(member[2]), states)
+                                 for member, states in zip(members, ros['states'])))
+    if notes is not None and not ros['done']:
+        notes.append(f'ROS fleet of {sites} sites did not finish')
+    return out
 
 
 #: The ROS runs timed against the core loop, each repetition (see :func:`ros_lockstep`).
@@ -678,8 +707,10 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
     scaling = horizon_scaling(horizons, cfg['scale_steps'], tick=progress)
     full = full_horizon(cfg['full_steps'], cfg['ref_steps'], tick=progress)
     fleets = []
+    if with_ros and sites:
+        fleet(1, 2, notes=[])        # node set-up and first-call costs out of the figures
     for m in sites:
-        fleets.append(fleet(m, cfg['periods']))
+        fleets.append(fleet(m, cfg['periods'], with_ros, notes))
         progress(f'fleet M = {m}')
     ros = {'skipped': '--no-ros'}
     if with_ros:
@@ -770,12 +801,25 @@ def format_report(res: dict) -> str:
               f'against {full["cvxpy_ref_s"]:.2f} s (cvxpy reference, the default of '
               f'full_horizon_optimum); costs {full["production_ref_cost"]:.1f} and '
               f'{full["cvxpy_ref_cost"]:.1f}']
-    lines += ['', 'fleet: M independent PG-MPC sites in one process, one period each',
+    lines += ['', 'fleet: M PG-MPC sites in one process, mean wall time of one period of all '
+              'sites; core controllers, then ROS sites (plant + pgmpc node per namespace)',
               f'{"M":>5} {"period [ms]":>12} {"per site [ms]":>14} {"RSS/site [MB]":>14} '
-              f'{"py heap/site [kB]":>18}']
+              f'{"py heap/site [kB]":>18} {"ROS period [ms]":>16} {"ROS per site [ms]":>18} '
+              f'{"ROS RSS/site [MB]":>18} {"ROS set-up [s]":>15}']
     for row in res['fleet']:
-        lines.append(f'{row["sites"]:5d} {row["period_ms_p50"]:12.1f} {row["per_site_ms"]:14.2f} '
-                     f'{_fmt(row["rss_mb_per_site"]):>14} {row["python_kb_per_site"]:18.1f}')
+        line = (f'{row["sites"]:5d} {row["period_ms"]:12.1f} {row["per_site_ms"]:14.2f} '
+                f'{_fmt(row["rss_mb_per_site"]):>14} {row["python_kb_per_site"]:18.1f}')
+        if 'ros_skipped' in row:
+            line += f'  ROS skipped: {row["ros_skipped"]}'
+        else:
+            line += (f' {row["ros_period_ms"]:16.1f} {row["ros_per_site_ms"]:18.2f} '
+                     f'{_fmt(row["ros_rss_mb_per_site"]):>18} {row["ros_setup_s"]:15.1f}')
+        lines.append(line)
+    ros_rows = [row for row in res['fleet'] if 'ros_skipped' not in row]
+    if ros_rows:
+        lines.append('ROS sites equal the core sites bit for bit: '
+                     f'{all(row["ros_bit_equal"] for row in ros_rows)}; missed or rejected '
+                     f'steps {sum(row["ros_missed"] for row in ros_rows)}')
     lines += [''] + format_ros(res['ros'])
     t = res['targets']
     lines += ['', f'targets: (c)/(a) p50 = {_fmt(t["c_over_a_p50"])} wall, '

@@ -48,7 +48,7 @@ from pathlib import Path
 import sys
 import tempfile
 import time
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -75,7 +75,7 @@ class DemoError(ValueError):
 
 
 @contextlib.contextmanager
-def _discovery(range_name: Optional[str]):
+def discovery_range(range_name: Optional[str]):
     """Set ``ROS_AUTOMATIC_DISCOVERY_RANGE`` while a Context initialises (None: keep env)."""
     key = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
     old = os.environ.get(key)
@@ -102,7 +102,40 @@ def model_overrides(scenario: Scenario, with_policy: bool) -> Dict[str, float]:
     return {k: float(v) for k, v in values.items()}
 
 
-def _as_parameters(values: Dict[str, object]):
+def node_parameters(scenario: Scenario, price_csv, controller: str = 'pgmpc',
+                    policy_source: str = 'inline', backend: str = 'production',
+                    command_timeout: float = 30.0) -> Tuple[dict, dict, dict]:
+    """
+    Return the parameters of the plant, policy and pgmpc nodes that run ``scenario``.
+
+    The plant runs in lockstep on sim time and reads its prices from ``price_csv``; see
+    :func:`run_demo` for the other arguments.
+
+    Returns
+    -------
+    tuple of dict
+        ``(plant, policy, pgmpc)`` parameter values by name.
+
+    """
+    plant = dict(model_overrides(scenario, False), x0=[float(v) for v in scenario.x0],
+                 price_csv=str(price_csv), steps=int(scenario.steps), dt=DT_S,
+                 horizon=int(scenario.N) + 1, lockstep=True,
+                 command_timeout=float(command_timeout))
+    # In mode guide the policy node only answers queries (stamps copied from them): it
+    # needs no clock, so it does not subscribe to /clock every step.
+    policy = dict(model_overrides(scenario, True), use_sim_time=controller == 'policy',
+                  mode='control' if controller == 'policy' else 'guide')
+    pgmpc = dict(model_overrides(scenario, True), use_sim_time=True,
+                 controller=controller if controller != 'policy' else 'pgmpc',
+                 policy_source=policy_source, solver_backend=backend,
+                 horizon=int(scenario.N), gamma=float(scenario.gamma),
+                 tau=float(scenario.terminal.tau), rho=float(scenario.terminal.rho),
+                 control_period=DT_S)
+    return plant, policy, pgmpc
+
+
+def as_parameters(values: Dict[str, object]):
+    """Return rclpy ``Parameter`` objects of a dict of values (for ``parameter_overrides``)."""
     from rclpy.parameter import Parameter
     return [Parameter(name, value=value) for name, value in values.items()]
 
@@ -170,7 +203,7 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
     from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
     from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
     from pgmpc_ros.nodes.policy_node import PolicyNode
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+    from pgmpc_ros.nodes.spinning import BackgroundSpinner, make_executor, stop_executor
 
     if controller not in ROS_CONTROLLERS:
         raise DemoError(f'controller must be one of {", ".join(ROS_CONTROLLERS)}, '
@@ -181,45 +214,37 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
     with tempfile.TemporaryDirectory(prefix='pgmpc_demo_') as tmp:
         price_csv = Path(tmp) / 'prices.csv'
         write_prices(price_csv, scenario.prices)
-        plant_values = dict(model_overrides(scenario, False), x0=[float(v) for v in scenario.x0],
-                            price_csv=str(price_csv), steps=int(scenario.steps), dt=DT_S,
-                            horizon=int(scenario.N) + 1, lockstep=True,
-                            command_timeout=float(command_timeout))
-        # In mode guide the policy node only answers queries (stamps copied from them): it
-        # needs no clock, so it does not subscribe to /clock every step.
-        policy_values = dict(model_overrides(scenario, True),
-                             use_sim_time=controller == 'policy',
-                             mode='control' if controller == 'policy' else 'guide')
-        pgmpc_values = dict(model_overrides(scenario, True), use_sim_time=True,
-                            controller=controller if controller != 'policy' else 'pgmpc',
-                            policy_source=policy_source, solver_backend=backend,
-                            horizon=int(scenario.N), gamma=float(scenario.gamma),
-                            tau=float(scenario.terminal.tau), rho=float(scenario.terminal.rho),
-                            control_period=DT_S)
+        plant_values, policy_values, pgmpc_values = node_parameters(
+            scenario, price_csv, controller, policy_source, backend, command_timeout)
         context = Context()
-        with _discovery(discovery):
+        with discovery_range(discovery):
             rclpy.init(args=[], context=context)
         nodes = []
-        executor = None
+        executor = spinner = None
         try:
             if controller != 'policy':
                 pgmpc = PgmpcNode(context=context,
-                                  parameter_overrides=_as_parameters(pgmpc_values))
+                                  parameter_overrides=as_parameters(pgmpc_values))
                 nodes.append(pgmpc)
             else:
                 pgmpc = None
-            nodes.append(PolicyNode(context=context,
-                                    parameter_overrides=_as_parameters(policy_values)))
+            policy_node = PolicyNode(context=context,
+                                     parameter_overrides=as_parameters(policy_values))
+            nodes.append(policy_node)
+            if policy_source == 'topic':
+                # pgmpc_node blocks in its callback until the policy answers: the policy
+                # node must be spun by another thread than the loop's
+                spinner = BackgroundSpinner(context, [policy_node], name='policy_node')
             recorder = None
             if bag_dir is not None:
                 recorder = make_recorder(bag_dir, context, controller)
                 nodes.append(recorder)
             plant = PlantSimNode(context=context,
-                                 parameter_overrides=_as_parameters(plant_values))
+                                 parameter_overrides=as_parameters(plant_values))
             nodes.append(plant)
-            threaded = pgmpc is not None and pgmpc.needs_threads
-            executor = make_executor(context, threaded)
-            for node in nodes:
+            looped = [node for node in nodes if spinner is None or node is not policy_node]
+            executor = make_executor(context)
+            for node in looped:
                 executor.add_node(node)
             setup_s = time.perf_counter() - started
             loop_start = time.perf_counter()
@@ -237,8 +262,10 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
             solve_s = np.array(pgmpc.solve_s if pgmpc is not None else [])
             levels = list(pgmpc.level_counts) if pgmpc is not None else []
         finally:
+            if spinner is not None:
+                spinner.stop()
             if executor is not None:
-                stop_executor(executor, nodes)
+                stop_executor(executor, looped)
             for node in nodes:
                 node.destroy_node()
             rclpy.try_shutdown(context=context)

@@ -338,6 +338,57 @@ def _key_chunk(key: str) -> bytes:
     return chunk
 
 
+def _skip_string(data: bytes, offset: int) -> int:
+    """Return the offset after the CDR string at ``offset``, 4-aligned (from the body)."""
+    (size,) = _U32.unpack_from(data, offset)
+    end = offset + 4 + size
+    if size == 0 or end > len(data):
+        raise ValueError('malformed CDR string')
+    return end + (-(end - 4) % 4)
+
+
+def stamped_vector(msg) -> Tuple[Stamp, np.ndarray]:
+    """
+    Return ``(stamp, position)`` of a ``JointState``, given as a message or as its CDR bytes.
+
+    The state, forecast and command subscriptions are raw (``raw=True``): their bytes
+    are read here without building a ``JointState`` and its ``Header``, ``Time`` and four
+    sequences, which rclpy's conversion otherwise does for each message. Bytes in another
+    encoding than little-endian plain CDR go through ``deserialize_message``.
+
+    Raises
+    ------
+    ValueError
+        When the bytes are not a serialized ``JointState``.
+
+    """
+    if not isinstance(msg, (bytes, bytearray, memoryview)):
+        return stamp_of(msg), vector_of(msg)
+    data = bytes(msg)
+    if data[:4] != _CDR_LE:
+        from rclpy.serialization import deserialize_message
+        try:
+            decoded = deserialize_message(data, JointState)
+        except Exception as exc:  # noqa: B902 - the binding raises plain Exceptions
+            raise ValueError(f'not a serialized JointState: {exc}') from None
+        return stamp_of(decoded), vector_of(decoded)
+    try:
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        offset = _skip_string(data, 12)                 # header.frame_id
+        (names,) = _U32.unpack_from(data, offset)
+        offset += 4
+        for _ in range(names):
+            offset = _skip_string(data, offset)
+        (count,) = _U32.unpack_from(data, offset)
+        offset += 4
+        if count:
+            offset += -(offset - 4) % 8
+        values = np.frombuffer(data, dtype='<f8', count=count, offset=offset).astype(float)
+    except (struct.error, ValueError):
+        raise ValueError('not a serialized JointState (truncated or malformed)') from None
+    return (sec, nanosec), values
+
+
 def diagnostics_cdr(stamp: Stamp, name: str, level: bytes, message: str,
                     values: Dict[str, object], hardware_id: str = '') -> bytes:
     """

@@ -115,6 +115,12 @@ class InputGate:
         verdict = check_forecast(prices, self.ocp.N + 1, self.ocp.n_w)
         return self._count(verdict, _FORECAST_WORDS)
 
+    def unreadable(self, what: str, reason: str) -> Verdict:
+        """Count a message whose bytes are no ``JointState`` (``what``: state or forecast)."""
+        words = _STATE_WORDS if what == 'state' else _FORECAST_WORDS
+        return self._count(Verdict(False, f'{what} is not a list of numbers ({reason})'),
+                           words)
+
     def _count(self, verdict: Verdict, words) -> Verdict:
         if verdict.ok:
             self.accepted += 1

@@ -32,9 +32,9 @@ When it acts (parameter ``trigger``):
   keeps its own time (wall clock, no lockstep).
 
 ``policy_source``: ``inline`` evaluates ``policy_class`` in the node; ``topic`` asks a
-``policy_node`` (``mode: guide``) over topics with a blocking round trip, so the node then
-runs in a ``MultiThreadedExecutor`` and receives the answers in a callback group of their
-own (see :mod:`pgmpc_ros.nodes.topic_policy`). Both give the identical closed loop.
+``policy_node`` (``mode: guide``) over topics with a blocking round trip; the answers
+arrive on a helper node ``<name>_policy_client`` spun by a thread of its own (see
+:mod:`pgmpc_ros.nodes.topic_policy`). Both give the identical closed loop.
 
 ``tau`` and ``rho`` may be changed at runtime (validated, then applied with
 ``PolicyGuidedMPC.set_terminal``); everything else is read-only. A positive
@@ -88,20 +88,20 @@ from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.core.runs import make_controller
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport
 from pgmpc_ros.core.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
+from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.input_check import InputGate, KINDS
 from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL)
+from pgmpc_ros.nodes.spinning import BackgroundSpinner
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
-                             SingleThreadedExecutor)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -111,7 +111,6 @@ CONTROLLERS = ('pgmpc', 'mpc')
 POLICY_SOURCES = ('inline', 'topic')
 TRIGGERS = ('pair', 'timer')
 DEFAULT_POLICY_CLASS = 'pgmpc_ros.core.energy:RulePolicy'
-DIAGNOSTIC_NAME = 'pgmpc_node: controller'
 #: How often the node looks whether a held state has waited ``forecast_timeout`` (wall s).
 FORECAST_WATCH_PERIOD_S = 0.02
 
@@ -173,18 +172,11 @@ class PgmpcNode(Node):
         except ValueError as exc:
             raise NodeConfigError(str(exc)) from None
 
-        self._answers = MutuallyExclusiveCallbackGroup()
         self.topic_policy: Optional[TopicPolicy] = None
+        self._policy_client: Optional[Node] = None
+        self._policy_spinner: Optional[BackgroundSpinner] = None
         if self.policy_source == 'topic':
-            query_pub = self.create_publisher(JointState, interface.POLICY_QUERY,
-                                              qos.POLICY_QOS)
-            self.topic_policy = TopicPolicy(
-                query_pub.publish, values['policy_timeout'],
-                matched=lambda: query_pub.get_subscription_count() > 0)
-            self.create_subscription(JointState, interface.POLICY_ANSWER,
-                                     self.topic_policy.on_answer, qos.POLICY_QOS,
-                                     callback_group=self._answers)
-            policy = self.topic_policy
+            policy = self._start_policy_client(values['policy_timeout'])
         else:
             try:
                 policy = load_policy(values['policy_class'], params=self.params)
@@ -220,15 +212,20 @@ class PgmpcNode(Node):
         self._state_wall: Optional[float] = None
         self._last_step: Optional[int] = None
 
-        self._command_pub = self.create_publisher(JointState, interface.COMMAND,
+        self._command_pub = self.create_publisher(JointState, node_topic(interface.COMMAND),
                                                   qos.COMMAND_QOS)
-        self._plan_pub = self.create_publisher(Float64MultiArray, interface.PLAN, qos.PLAN_QOS)
-        self._x_f_pub = self.create_publisher(JointState, interface.X_F, qos.X_F_QOS)
+        self._plan_pub = self.create_publisher(Float64MultiArray, node_topic(interface.PLAN),
+                                               qos.PLAN_QOS)
+        self._x_f_pub = self.create_publisher(JointState, node_topic(interface.X_F),
+                                              qos.X_F_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, interface.DIAGNOSTICS,
                                                qos.DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, interface.STATE, self._on_state, qos.STATE_QOS)
-        self.create_subscription(JointState, interface.PRICE_FORECAST, self._on_forecast,
-                                 qos.FORECAST_QOS)
+        self.diagnostic_name = f'{self.get_fully_qualified_name().lstrip("/")}: controller'
+        # raw: the callbacks read the CDR bytes (conversions.stamped_vector)
+        self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
+                                 qos.STATE_QOS, raw=True)
+        self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
+                                 self._on_forecast, qos.FORECAST_QOS, raw=True)
         if self.trigger == 'timer':
             self.create_timer(values['control_period'], self._on_tick)
         if self.forecast_timeout > 0.0:
@@ -244,10 +241,38 @@ class PgmpcNode(Node):
             f'trigger={self.trigger} time_limit={self.solver_time_limit:g} s '
             f'max_state_age={self.max_age_steps} steps')
 
-    @property
-    def needs_threads(self) -> bool:
-        """Return whether the node must spin in a multi-threaded executor (topic policy)."""
-        return self.topic_policy is not None
+    def _start_policy_client(self, timeout_s: float) -> TopicPolicy:
+        """
+        Create the node that asks policy_node, spun by a thread of its own; return the policy.
+
+        A PG-MPC step calls the policy inside this node's callback and blocks until the
+        answer is in, so the answers must arrive on another thread: the query publisher
+        and the answer subscription live on ``<name>_policy_client`` (same namespace),
+        which a :class:`~pgmpc_ros.nodes.spinning.BackgroundSpinner` spins. This node then
+        runs in any single-threaded executor.
+        """
+        client = Node(f'{self.get_name()}_policy_client', namespace=self.get_namespace(),
+                      context=self.context)
+        query_pub = client.create_publisher(JointState, node_topic(interface.POLICY_QUERY),
+                                            qos.POLICY_QOS)
+        policy = TopicPolicy(query_pub.publish, timeout_s,
+                             matched=lambda: query_pub.get_subscription_count() > 0)
+        client.create_subscription(JointState, node_topic(interface.POLICY_ANSWER),
+                                   policy.on_answer, qos.POLICY_QOS)
+        self._policy_client, self.topic_policy = client, policy
+        self._policy_spinner = BackgroundSpinner(self.context, [client],
+                                                 name='pgmpc_policy_client')
+        return policy
+
+    def destroy_node(self) -> None:
+        """Stop and destroy the policy client (topic policy), then this node."""
+        if self._policy_spinner is not None:
+            self._policy_spinner.stop()
+            self._policy_spinner = None
+        if self._policy_client is not None:
+            self._policy_client.destroy_node()
+            self._policy_client = None
+        super().destroy_node()
 
     def _step(self, stamp) -> int:
         return interface.step_of_stamp(stamp[0], stamp[1], self.dt_s)
@@ -262,8 +287,12 @@ class PgmpcNode(Node):
             return None
         return interface.step_of_stamp(sec, nanosec, self.dt_s)
 
-    def _on_state(self, msg: JointState) -> None:
-        stamp, x = conv.stamp_of(msg), conv.vector_of(msg)
+    def _on_state(self, msg) -> None:
+        try:
+            stamp, x = conv.stamped_vector(msg)
+        except ValueError as exc:
+            self._reject('state', self.gate.unreadable('state', str(exc)).reason)
+            return
         verdict = self.gate.state(x, self._step(stamp), self._now_step())
         if not verdict.ok:
             self._reject('state', verdict.reason)
@@ -272,8 +301,12 @@ class PgmpcNode(Node):
         self._state_wall = time.monotonic()
         self._try_solve()
 
-    def _on_forecast(self, msg: JointState) -> None:
-        stamp, prices = conv.stamp_of(msg), conv.vector_of(msg)
+    def _on_forecast(self, msg) -> None:
+        try:
+            stamp, prices = conv.stamped_vector(msg)
+        except ValueError as exc:
+            self._reject('forecast', self.gate.unreadable('forecast', str(exc)).reason)
+            return
         verdict = self.gate.forecast(prices)
         if not verdict.ok:
             self._bad_forecast_stamp = stamp
@@ -467,7 +500,7 @@ class PgmpcNode(Node):
         values.update({f'count_{name}': n for name, n in zip(FALLBACK_NAMES, self.level_counts)})
         values.update({f'safety_{name}': self.safety_counts[name] for name in ACTIONS})
         values.update({f'rejected_{kind}': self.gate.counts[kind] for kind in KINDS})
-        return conv.diagnostics_cdr(stamp, DIAGNOSTIC_NAME, level, message, values)
+        return conv.diagnostics_cdr(stamp, self.diagnostic_name, level, message, values)
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
         """Accept a change of tau/rho only if the pair forms valid terminal ingredients."""
@@ -506,8 +539,7 @@ def main(args=None) -> int:
         print(f'pgmpc_node: error: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = MultiThreadedExecutor(num_threads=2) if node.needs_threads \
-        else SingleThreadedExecutor()
+    executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         executor.spin()

@@ -44,6 +44,7 @@ from pgmpc_ros.core.pgmpc import FEASIBILITY_TOL
 from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.core.problem import state_violation
 from pgmpc_ros.core.scenario import load_prices, PAPER_HORIZON, PAPER_STEPS, ScenarioError
+from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.command_check import CommandCheck, REASONS
@@ -104,7 +105,7 @@ class PlantRun:
     missed : int
         Steps without a command in time.
     stale : int
-        Commands whose stamp was not the current step's.
+        Commands ignored: stamped for another step than the current one, or unreadable.
 
     """
 
@@ -164,12 +165,14 @@ class PlantSimNode(Node):
         self._step_started = time.monotonic()
 
         self._clock_pub = self.create_publisher(ClockMsg, interface.CLOCK, qos.CLOCK_QOS)
-        self._state_pub = self.create_publisher(JointState, interface.STATE, qos.STATE_QOS)
-        self._forecast_pub = self.create_publisher(JointState, interface.PRICE_FORECAST,
-                                                   qos.FORECAST_QOS)
-        self._cost_pub = self.create_publisher(Float64, interface.PLANT_COST, qos.COST_QOS)
-        self.create_subscription(JointState, interface.COMMAND, self._on_command,
-                                 qos.COMMAND_QOS)
+        self._state_pub = self.create_publisher(JointState, node_topic(interface.STATE),
+                                                qos.STATE_QOS)
+        self._forecast_pub = self.create_publisher(
+            JointState, node_topic(interface.PRICE_FORECAST), qos.FORECAST_QOS)
+        self._cost_pub = self.create_publisher(Float64, node_topic(interface.PLANT_COST),
+                                               qos.COST_QOS)
+        self.create_subscription(JointState, node_topic(interface.COMMAND), self._on_command,
+                                 qos.COMMAND_QOS, raw=True)   # conversions.stamped_vector
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -209,15 +212,21 @@ class PlantSimNode(Node):
             self._forecast_pub.publish(conv.forecast_cdr(window, stamp))
         self._step_started = time.monotonic()
 
-    def _on_command(self, msg: JointState) -> None:
-        if self.done or conv.stamp_of(msg) != self._stamp(self.k):
+    def _on_command(self, msg) -> None:
+        try:
+            stamp, u = conv.stamped_vector(msg)
+        except ValueError as exc:
             self.stale += 1
+            self.get_logger().warning(f'ignoring a command: {exc}', throttle_duration_sec=5.0)
+            return
+        if self.done or stamp != self._stamp(self.k):
+            self.stale += 1
+            step = interface.step_of_stamp(stamp[0], stamp[1], self.dt_s)
             self.get_logger().warning(
-                f'ignoring a command stamped for step {conv.step_of(msg, self.dt_s)} '
-                f'at step {self.k}', throttle_duration_sec=5.0)
+                f'ignoring a command stamped for step {step} at step {self.k}',
+                throttle_duration_sec=5.0)
             return
         self._got_command = True
-        u = conv.vector_of(msg)
         kind, reason = self.check(self._states[-1], u, self.prices[self.k:self.k + 1])
         if kind:
             self.rejected[kind] += 1
@@ -235,7 +244,7 @@ class PlantSimNode(Node):
             return
         now = time.monotonic()
         if (self.wait_for_controller and not self._got_command
-                and self.count_publishers(interface.COMMAND) == 0):
+                and self.count_publishers(node_topic(interface.COMMAND)) == 0):
             self._step_started = now
             self.get_logger().info('waiting for a controller on ' + interface.COMMAND,
                                    throttle_duration_sec=10.0)

@@ -34,6 +34,7 @@ from pgmpc_ros import interface
 from pgmpc_ros.core.energy import energy_ocp
 from pgmpc_ros.core.pgmpc import PolicyController
 from pgmpc_ros.core.policy import load_policy
+from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.matching import StepPairs
@@ -71,19 +72,19 @@ class PolicyNode(Node):
         self.answered = 0
         self.commands = 0
         if self.mode == 'guide':
-            self._answer_pub = self.create_publisher(JointState, interface.POLICY_ANSWER,
-                                                     qos.POLICY_QOS)
-            self.create_subscription(JointState, interface.POLICY_QUERY, self._on_query,
-                                     qos.POLICY_QOS)
+            self._answer_pub = self.create_publisher(
+                JointState, node_topic(interface.POLICY_ANSWER), qos.POLICY_QOS)
+            self.create_subscription(JointState, node_topic(interface.POLICY_QUERY),
+                                     self._on_query, qos.POLICY_QOS)
         else:
             self.controller = PolicyController(self.policy)
             self._pairs = StepPairs()
-            self._command_pub = self.create_publisher(JointState, interface.COMMAND,
-                                                      qos.COMMAND_QOS)
-            self.create_subscription(JointState, interface.STATE, self._on_state,
-                                     qos.STATE_QOS)
-            self.create_subscription(JointState, interface.PRICE_FORECAST, self._on_forecast,
-                                     qos.FORECAST_QOS)
+            self._command_pub = self.create_publisher(
+                JointState, node_topic(interface.COMMAND), qos.COMMAND_QOS)
+            self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
+                                     qos.STATE_QOS, raw=True)
+            self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
+                                     self._on_forecast, qos.FORECAST_QOS, raw=True)
         self.get_logger().info(f'policy {values["policy_class"]} in mode {self.mode}')
 
     def _on_query(self, msg: JointState) -> None:
@@ -91,12 +92,20 @@ class PolicyNode(Node):
         self._answer_pub.publish(conv.answer_msg(self.policy(x, w), msg))
         self.answered += 1
 
-    def _on_state(self, msg: JointState) -> None:
-        self._pairs.add_state(conv.stamp_of(msg), conv.vector_of(msg))
+    def _on_state(self, msg) -> None:
+        try:
+            self._pairs.add_state(*conv.stamped_vector(msg))
+        except ValueError as exc:
+            self.get_logger().warning(f'state ignored: {exc}', throttle_duration_sec=5.0)
+            return
         self._act()
 
-    def _on_forecast(self, msg: JointState) -> None:
-        self._pairs.add_forecast(conv.stamp_of(msg), conv.vector_of(msg))
+    def _on_forecast(self, msg) -> None:
+        try:
+            self._pairs.add_forecast(*conv.stamped_vector(msg))
+        except ValueError as exc:
+            self.get_logger().warning(f'forecast ignored: {exc}', throttle_duration_sec=5.0)
+            return
         self._act()
 
     def _act(self) -> None:

@@ -40,31 +40,26 @@ EXECUTOR_ENV = 'PGMPC_EXECUTOR'
 EXECUTOR_KINDS = ('auto', 'events', 'single')
 
 
-def make_executor(context, threaded: bool, num_threads: int = 3, kind: Optional[str] = None):
+def make_executor(context, kind: Optional[str] = None) -> 'LockstepExecutor':
     """
-    Return a multi-threaded executor of ``context``, or a :class:`LockstepExecutor`.
+    Return the single-threaded :class:`LockstepExecutor` of ``context``.
+
+    No node of this package needs a multi-threaded executor: a callback that waits for
+    another node's answer has that node spun by a :class:`BackgroundSpinner`.
 
     Parameters
     ----------
     context : rclpy.context.Context
         The context the executor spins.
-    threaded : bool
-        ``MultiThreadedExecutor`` (e.g. a node asking the policy over topics) if True.
-    num_threads : int
-        Threads of the multi-threaded executor.
     kind : str, optional
-        Single-threaded executor: one of :data:`EXECUTOR_KINDS`; default
-        ``$PGMPC_EXECUTOR`` or ``auto``.
+        One of :data:`EXECUTOR_KINDS`; default ``$PGMPC_EXECUTOR`` or ``auto``.
 
     Returns
     -------
-    rclpy.executors.Executor or LockstepExecutor
+    LockstepExecutor
         The executor; add the nodes to it.
 
     """
-    if threaded:
-        from rclpy.executors import MultiThreadedExecutor
-        return MultiThreadedExecutor(num_threads=num_threads, context=context)
     return LockstepExecutor(context, kind)
 
 
@@ -193,6 +188,73 @@ class LockstepExecutor:
         if name.startswith('__') or name == '_inner':
             raise AttributeError(name)
         return getattr(self._inner, name)
+
+
+class BackgroundSpinner:
+    """
+    Spin some nodes in a thread of their own, with their own single-threaded executor.
+
+    For a callback that blocks on another node's answer (pgmpc_node asking the policy
+    over topics): the node that receives the answer must be spun by another thread than
+    the one blocked. rclpy 7's ``MultiThreadedExecutor`` does that badly: a callback
+    handed to its pool but not yet started is handed over again on every turn of the
+    spin loop (rclpy issue 1452, fixed after 7.1.6), which kept the GIL from the pool and
+    made a policy round trip take 40-90 ms at the median and over a second at worst in
+    one process. Two single-threaded executors, one per thread, do not have that problem.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context
+        The nodes' context.
+    nodes : sequence of rclpy.node.Node
+        The nodes; none of them may be in another executor.
+    name : str
+        Name of the thread.
+    period_s : float
+        Longest wait of one ``spin_once`` (how soon :meth:`pause` and :meth:`stop` act).
+
+    """
+
+    def __init__(self, context, nodes: Sequence, name: str = 'pgmpc_spinner',
+                 period_s: float = 0.05):
+        import threading
+        self._executor = make_executor(context)
+        self._nodes = list(nodes)
+        for node in self._nodes:
+            self._executor.add_node(node)
+        self._period_s = float(period_s)
+        self._run = threading.Event()
+        self._run.set()
+        self._idle = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        context = self._executor.context
+        while not self._stop.is_set() and context.ok():
+            if not self._run.is_set():
+                self._idle.set()
+                self._run.wait(self._period_s)
+                continue
+            self._idle.clear()
+            self._executor.spin_once(timeout_sec=self._period_s)
+
+    def pause(self, timeout_s: float = 2.0) -> bool:
+        """Stop spinning (callbacks are not called) until :meth:`resume`; True once idle."""
+        self._run.clear()
+        return self._idle.wait(timeout_s)
+
+    def resume(self) -> None:
+        """Spin again after :meth:`pause`."""
+        self._run.set()
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop the thread and the executor (the nodes stay; destroy them afterwards)."""
+        self._stop.set()
+        self._run.set()
+        self._thread.join(timeout_s)
+        stop_executor(self._executor, self._nodes)
 
 
 def spin_until(executor, done: Callable[[], bool], timeout_s: float,

@@ -20,9 +20,10 @@ like any other policy. Each call publishes a query (``[x..., w...]``, stamped wi
 that asks, a fresh id in ``header.frame_id``) and blocks until the answer with that id
 arrives or the timeout passes (:class:`PolicyUnavailable`).
 
-Blocking needs the answer to be delivered by another thread: the node that owns the policy
-subscribes to the answers in a callback group of their own and spins in a
-``MultiThreadedExecutor``; :meth:`TopicPolicy.on_answer` is that subscription's callback.
+Blocking needs the answer to be delivered by another thread: pgmpc_node publishes the
+queries and subscribes to the answers on a helper node spun by a thread of its own
+(:class:`~pgmpc_ros.nodes.spinning.BackgroundSpinner`); :meth:`TopicPolicy.on_answer` is
+that subscription's callback.
 
 A policy node that stops answering must not stall the controller for many timeouts in one
 step (a PG-MPC step asks up to N + 2 times): after a timeout, every further query of the
