@@ -214,3 +214,37 @@ def test_check_forecast_reasons():
 def teardown_module():
     """Print the figures the README quotes (run with ``-s`` to see them)."""
     print('\nsafety figures: ' + ', '.join(f'{k} = {v}' for k, v in sorted(COUNTS.items())))
+
+
+def _numpy_reference(ocp, u, x):
+    """The checks as numpy expressions (what the plain-Python versions must equal)."""
+    with np.errstate(over='ignore', invalid='ignore'):
+        u_viol = max(0.0, float(np.max(ocp.u_lb - u)), float(np.max(u - ocp.u_ub)),
+                     float(np.max(np.abs(ocp.E @ u - ocp.e))))
+        x_viol = max(0.0, float(np.max(ocp.x_lb - x)), float(np.max(x - ocp.x_ub)))
+        scale = max(1.0, float(np.max(np.abs(ocp.e))), float(np.max(np.abs(ocp.E) @ np.abs(u))))
+        residual = float(np.max(np.abs(ocp.E @ u - ocp.e))) / scale
+    return u_viol, x_viol, residual
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-1e6, 1e6), min_size=5, max_size=5),
+       st.lists(st.floats(-1e5, 1e5), min_size=2, max_size=2))
+def test_plain_python_checks_equal_their_numpy_expressions(u_list, x_list):
+    u, x = np.array(u_list), np.array(x_list)
+    u_viol, x_viol, residual = _numpy_reference(OCP, u, x)
+    assert input_violation(OCP, u) == pytest.approx(u_viol, rel=1e-12, abs=1e-9)
+    assert state_violation(OCP, x) == pytest.approx(x_viol, rel=1e-12, abs=1e-12)
+    assert balance_residual(OCP, u) == pytest.approx(residual, rel=1e-9, abs=1e-15)
+    exact = bool(np.all(u >= OCP.u_lb) and np.all(u <= OCP.u_ub) and residual <= BALANCE_RTOL)
+    assert input_exact(OCP, u) == exact or abs(residual - BALANCE_RTOL) < 1e-15
+
+
+def test_scalar_data_follows_replace():
+    from dataclasses import replace
+    other = replace(OCP, u_ub=np.full(5, 7.0), E=np.array([[0.0, 2.0, 0.0, 0.0, 1.0]]),
+                    e=np.array([3.0]))
+    assert other.scalar.u_ub == (7.0,) * 5
+    assert other.scalar.E == (((1, 2.0), (4, 1.0)),) and other.scalar.e == (3.0,)
+    assert OCP.scalar.E == (((0, 1.0), (3, 1.0), (4, 1.0)),)
+    assert input_violation(other, np.array([0.0, 1.0, 0.0, 0.0, 1.0])) == 0.0

@@ -31,6 +31,7 @@ import contextlib
 import inspect
 import os
 import sys
+import threading
 import time
 from typing import Callable, Optional, Sequence
 
@@ -217,7 +218,6 @@ class BackgroundSpinner:
 
     def __init__(self, context, nodes: Sequence, name: str = 'pgmpc_spinner',
                  period_s: float = 0.05):
-        import threading
         self._executor = make_executor(context)
         self._nodes = list(nodes)
         for node in self._nodes:
@@ -247,6 +247,7 @@ class BackgroundSpinner:
 
     def resume(self) -> None:
         """Spin again after :meth:`pause`."""
+        self._idle.clear()
         self._run.set()
 
     def stop(self, timeout_s: float = 2.0) -> None:
