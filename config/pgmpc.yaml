@@ -7,8 +7,11 @@
 # Only tau and rho of pgmpc_node can change at runtime (ros2 param set); the rest is
 # read-only once the node runs. Note the two horizons: pgmpc_node's horizon is N, the
 # plant's is the forecast length N + 1.
+# The keys /**/<node> match the node in any namespace (a site: -r __ns:=/site_001); a
+# plain "pgmpc_node:" would match only the root namespace, and a namespaced node would
+# silently keep its defaults.
 
-plant_sim_node:
+/**/plant_sim_node:
   ros__parameters:
     # Model numbers (paper, section IV).
     eta1: 0.99
@@ -27,7 +30,7 @@ plant_sim_node:
     wait_for_controller: true
     command_tolerance: 1.0e-06
 
-pgmpc_node:
+/**/pgmpc_node:
   ros__parameters:
     eta1: 0.99
     eta2: 0.95
@@ -53,7 +56,7 @@ pgmpc_node:
     max_state_age: 3600.0     # ROS-time seconds a state stamp may lag (or lead) now
     forecast_timeout: 0.0     # wall s a state waits for its forecast; 0 = wait
 
-policy_node:
+/**/policy_node:
   ros__parameters:
     eta1: 0.99
     eta2: 0.95

@@ -152,8 +152,8 @@ def test_ros2_run_pgmpc_node_reads_params_file(install_prefix, ros_domain, tmp_p
         except AssertionError:
             proc.kill()
             raise AssertionError(f'pgmpc_node output:\n{proc.communicate(timeout=10)[0]}')
-        horizon = yaml.safe_load(installed_yaml.read_text())['pgmpc_node']['ros__parameters'][
-            'horizon']
+        config = yaml.safe_load(installed_yaml.read_text())
+        horizon = config['/**/pgmpc_node']['ros__parameters']['horizon']
         assert values == {'tau': 1234.5, 'rho': 2.25, 'horizon': horizon}
         assert proc.poll() is None, 'pgmpc_node exited early'
         proc.send_signal(signal.SIGINT)

@@ -45,9 +45,10 @@ NODES = {'plant_sim_node': (PlantSimNode, plant_sim_node.SPECS),
 
 
 def yaml_parameters():
-    """Return node name -> ros__parameters of the shipped YAML."""
+    """Return node name -> ros__parameters of the shipped YAML (keys ``/**/<node>``)."""
     data = yaml.safe_load(CONFIG.read_text())
-    return {name: section['ros__parameters'] for name, section in data.items()}
+    assert all(key.startswith('/**/') for key in data), 'a key without /**/ misses namespaces'
+    return {name[len('/**/'):]: section['ros__parameters'] for name, section in data.items()}
 
 
 @pytest.fixture
@@ -157,3 +158,25 @@ def test_bad_configuration_is_one_clear_error(ros_context, overrides, text):
                   parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()])
     assert text in str(info.value)
     assert len(str(info.value).splitlines()) == 1
+
+
+@pytest.mark.parametrize('namespace', ['', '/site_007'])
+def test_yaml_reaches_a_node_in_any_namespace(ros_isolated, tmp_path, namespace):
+    import rclpy
+    from rclpy.context import Context
+    changed = tmp_path / 'changed.yaml'
+    text = CONFIG.read_text()
+    assert text.count('tau: 1680.0') == 1
+    changed.write_text(text.replace('tau: 1680.0', 'tau: 1234.5'))
+    args = ['pgmpc_node', '--ros-args', '--params-file', str(changed)]
+    if namespace:
+        args += ['-r', f'__ns:={namespace}']
+    context = Context()
+    rclpy.init(args=args, context=context)
+    try:
+        node = PgmpcNode(context=context)
+        assert node.get_namespace() == (namespace or '/')
+        assert node.get_parameter('tau').value == 1234.5 == node.terminal.tau
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
