@@ -23,10 +23,12 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'pgmpc.yaml'
 
 
-def node_process(module, env, *params):
+def node_process(module, env, *params, namespace=None):
     """Start ``pgmpc_ros.nodes.<module>`` with the YAML and ``-p name:=value`` overrides."""
     args = [sys.executable, '-m', f'pgmpc_ros.nodes.{module}', '--ros-args',
             '--params-file', str(CONFIG)]
+    if namespace is not None:
+        args += ['-r', f'__ns:={namespace}']
     for name, value in params:
         args += ['-p', f'{name}:={value}']
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

@@ -19,6 +19,7 @@ plant_sim_node, policy_node (``mode: guide``), pgmpc_node (``policy_source: topi
 bag_recorder_node run as four processes with ``--params-file config/pgmpc.yaml``, a unique
 ``ROS_DOMAIN_ID`` and localhost-only discovery, and complete a 48-step lockstep loop. The
 plant's total equals the core closed loop's on the same scenario within 1e-6 relative.
+A plant and a pgmpc_node started in a namespace (``-r __ns:=/site_b``) run their loop there.
 """
 
 import re
@@ -91,3 +92,43 @@ def test_three_processes_complete_48_steps(ros_domain, tmp_path):
     run_bag = bags.read_run(bag)
     assert run_bag.total_cost == pytest.approx(ros_total, rel=1e-12)
     assert np.all(np.diff(run_bag.cost_steps) == 1)
+
+
+def test_a_site_in_a_namespace_runs_as_processes(ros_domain):
+    """plant and pgmpc processes in /site_b complete the loop; the root namespace stays empty."""
+    import rclpy
+    from rclpy.context import Context
+    from pgmpc_ros.core.runs import run
+    from pgmpc_ros.core.scenario import default_scenario
+
+    steps, site = 24, '/site_b'
+    pgmpc = node_process('pgmpc_node', ros_domain, ('use_sim_time', 'true'), namespace=site)
+    plant = None
+    context = Context()
+    rclpy.init(args=[], context=context)
+    try:
+        probe = rclpy.create_node('root_probe', context=context)
+        deadline = time.monotonic() + 30.0
+        names = set()
+        while f'{site}/pgmpc/command' not in names and time.monotonic() < deadline:
+            time.sleep(0.1)
+            names = {name for name, _ in probe.get_topic_names_and_types()}
+        probe.destroy_node()
+        plant = node_process('plant_sim_node', ros_domain, ('steps', steps),
+                             ('command_timeout', 30.0), namespace=site)
+        try:
+            out, _ = plant.communicate(timeout=120)
+        except subprocess.TimeoutExpired:
+            plant.kill()
+            out, _ = plant.communicate(timeout=10)
+    finally:
+        rclpy.try_shutdown(context=context)
+        status, pgmpc_out = finish(pgmpc)
+    assert {f'{site}/pgmpc/command', f'{site}/pgmpc/plan', f'{site}/pgmpc/x_f'} <= names
+    assert not names & {interface.COMMAND, interface.PLAN, interface.X_F, interface.STATE}
+    assert plant is not None and plant.returncode == 0, out
+    assert status == 0, pgmpc_out
+    last = [line for line in out.splitlines() if line.strip()][-1]
+    assert 'missed=0' in last and 'rejected=0' in last, last
+    total = float(re.search(r'total_cost=([-+0-9.eE]+)', last).group(1))
+    assert total == pytest.approx(run('pgmpc', default_scenario(steps)).total_cost, rel=1e-9)
