@@ -95,7 +95,7 @@ def test_three_processes_complete_48_steps(ros_domain, tmp_path):
 
 
 def test_a_site_in_a_namespace_runs_as_processes(ros_domain):
-    """plant and pgmpc processes in /site_b complete the loop; the root namespace stays empty."""
+    """Run plant and pgmpc processes in /site_b: the loop completes, the root stays empty."""
     import rclpy
     from rclpy.context import Context
     from pgmpc_ros.core.runs import run

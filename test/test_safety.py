@@ -217,7 +217,7 @@ def teardown_module():
 
 
 def _numpy_reference(ocp, u, x):
-    """The checks as numpy expressions (what the plain-Python versions must equal)."""
+    """Return the checks as numpy expressions (what the plain-Python versions must equal)."""
     with np.errstate(over='ignore', invalid='ignore'):
         u_viol = max(0.0, float(np.max(ocp.u_lb - u)), float(np.max(u - ocp.u_ub)),
                      float(np.max(np.abs(ocp.E @ u - ocp.e))))
