@@ -116,6 +116,7 @@ def test_quick_run_ros_loop_variants(quick_run):
     assert ros['ratio'] == ros['ros_ratio']
     assert ros['ros_executor'] == ('events' if events_executor_available() else 'single')
     assert ros['recorder_executor'] == ros['single_executor'] == 'single'
+    assert ros['topic_executor'] == ros['ros_executor']
 
 
 def test_percentiles_and_fit():

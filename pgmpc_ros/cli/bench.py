@@ -553,6 +553,7 @@ ROS_VARIANTS = {
     'ros': 'plant + policy + pgmpc nodes (pgmpc_demo)',
     'recorder': 'the same + bag recorder (pgmpc_demo --bag)',
     'single': 'the same, no recorder, SingleThreadedExecutor',
+    'topic': 'the same, policy_source: topic',
 }
 
 
@@ -561,7 +562,8 @@ def _median_ratio(num: Sequence[float], den: Sequence[float]) -> float:
 
 
 def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
-                 single: bool = True, tick: Callable[[str], None] = lambda text: None) -> dict:
+                 single: bool = True, topic: bool = True,
+                 tick: Callable[[str], None] = lambda text: None) -> dict:
     """
     Time the ROS lockstep loop of ``pgmpc_demo`` against the core loop, in one process.
 
@@ -571,8 +573,10 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     first to the last step (node set-up excluded). The core loop is
     ``closed_loop.simulate`` of the same PG-MPC controller. Each repetition runs the core
     loop, then the ROS loop, and also (``recorder``) the ROS loop with the bag recorder
-    (which needs ``MessageInfo``, so SingleThreadedExecutor) and (``single``) the ROS loop
-    without recorder on SingleThreadedExecutor; a short run of each comes first so that no
+    (which needs ``MessageInfo``, so SingleThreadedExecutor), (``single``) the ROS loop
+    without recorder on SingleThreadedExecutor and (``topic``) the ROS loop with
+    ``policy_source: topic``, pgmpc_node asking policy_node for every ``pi(x)`` (the
+    policy node spun by a thread of its own); a short run of each comes first so that no
     loop pays first-call costs. The ratios are medians over the repetitions of
     ``ROS wall / core wall`` of the same repetition (timings drift on a shared machine).
 
@@ -588,6 +592,8 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
         Also time the loop with the bag recorder.
     single : bool
         Also time the loop on SingleThreadedExecutor.
+    topic : bool
+        Also time the loop with the policy asked over topics.
     tick : callable
         Called after each repetition.
 
@@ -609,9 +615,10 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
         return {'skipped': str(exc).splitlines()[0]}
     import tempfile
     scenario = tiled_scenario(steps, 48)
-    variants = ['ros'] + (['recorder'] if recorder else []) + (['single'] if single else [])
+    variants = (['ros'] + (['recorder'] if recorder else []) + (['single'] if single else [])
+                + (['topic'] if topic else []))
     events = 'events' if spinning.events_executor_available() else 'single'
-    executors = {'ros': events, 'recorder': 'single', 'single': 'single'}
+    executors = {'ros': events, 'recorder': 'single', 'single': 'single', 'topic': events}
 
     def core_loop(sc):
         return simulate(sc.ocp, build_controller('pgmpc', sc), sc.x0, sc.w, sc.steps)
@@ -622,7 +629,8 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
         try:
             bag = os.path.join(tmp, f'{variant}{rep}') if variant == 'recorder' else None
             return run_demo(sc, bag_dir=bag, controller='pgmpc', backend='production',
-                            discovery='OFF')
+                            discovery='OFF',
+                            policy_source='topic' if variant == 'topic' else 'inline')
         finally:
             if kind is None:
                 os.environ.pop(spinning.EXECUTOR_ENV, None)
