@@ -248,3 +248,22 @@ def test_scalar_data_follows_replace():
     assert other.scalar.E == (((1, 2.0), (4, 1.0)),) and other.scalar.e == (3.0,)
     assert OCP.scalar.E == (((0, 1.0), (3, 1.0), (4, 1.0)),)
     assert input_violation(other, np.array([0.0, 1.0, 0.0, 0.0, 1.0])) == 0.0
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(0.0, 100.0), st.floats(0.0, 100.0), st.floats(0.0, 20.0),
+       st.floats(0.0, 20.0), st.floats(0.0, 2400.0), st.floats(0.0, 33600.0))
+def test_the_fast_path_gives_what_the_full_path_gives(u2, u3, u4, u5, x1, x2):
+    """A command that passes unchanged: the shortcut and the full check agree exactly."""
+    from pgmpc_ros.core import safety
+    u = np.array([40.0 - u4 - u5, u2, u3, u4, u5])
+    x, w_k = np.array([x1, x2]), np.array([1.5])
+    for models in ((), (PESSIMISTIC,)):
+        fast = safety._passed(OCP, x, u, w_k, models, safety.REPAIR_TOL)
+        full = safety._checked_command(OCP, x, u, w_k, GRID, models, safety.REPAIR_TOL, True)
+        if fast is None:
+            assert full[1].action != 'passed' or full[1].change != 0.0
+            continue
+        COUNTS['fast path'] += 1
+        np.testing.assert_array_equal(fast[0], full[0])
+        assert fast[1] == full[1]

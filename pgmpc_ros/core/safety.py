@@ -345,6 +345,15 @@ def safe_command(ocp: EconomicOCP, x, u, w_k, fallback_u,
         What was done and why.
 
     """
+    passed = _passed(ocp, x, u, w_k, models, tol)
+    if passed is not None:
+        return passed
+    return _checked_command(ocp, x, u, w_k, fallback_u, models, tol, blend)
+
+
+def _checked_command(ocp, x, u, w_k, fallback_u, models, tol,
+                     blend) -> Tuple[np.ndarray, SafetyReport]:
+    """Return :func:`safe_command`'s result by the full path: repair, blend, fall back."""
     x = _vector(x)
     w_k = np.asarray(w_k, dtype=float).reshape(-1)
     fallbacks = _fallback_list(fallback_u)
@@ -386,6 +395,31 @@ def safe_command(ocp: EconomicOCP, x, u, w_k, fallback_u,
             break
     return _use_fallback(ocp, x, w_k, fallbacks, models, tol, arr, reason, given_violation,
                          state_violation)
+
+
+def _passed(ocp, x, u, w_k, models, tol) -> Optional[Tuple[np.ndarray, SafetyReport]]:
+    """
+    Return what :func:`safe_command` returns for a command that passes unchanged, else None.
+
+    The common case, checked without the repair: ``u`` in ``U`` exactly (bounds, and
+    ``E u = e`` to round-off), a finite state of the right size and every next state
+    within the bounds up to ``tol``. Anything else takes the full path.
+    """
+    try:
+        values, x_values = finite_floats(u, ocp.n_u), finite_floats(x, ocp.n_x)
+    except (TypeError, ValueError):
+        return None
+    if (values is None or x_values is None
+            or bounds_excess(values, ocp.scalar.u_lb, ocp.scalar.u_ub) != 0.0
+            or _balance_residual(ocp, values) > BALANCE_RTOL):
+        return None
+    u_out = np.array(values)
+    violation = next_state_violation(ocp, np.array(x_values), u_out,
+                                     np.asarray(w_k, dtype=float).reshape(-1), models)
+    if violation > tol:
+        return None
+    return u_out, SafetyReport('passed', True, '', balance_excess(ocp.scalar, values),
+                               violation, 0.0)
 
 
 def _checked(ocp, x, w_k, u, models, tol) -> Optional[np.ndarray]:

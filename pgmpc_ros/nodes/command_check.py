@@ -21,11 +21,9 @@ within a tolerance. :func:`check_command` returns the reason a command fails, so
 caller can count and log it.
 """
 
-from dataclasses import replace
-
 import numpy as np
 
-from pgmpc_ros.core.problem import EconomicOCP, input_violation, state_violation
+from pgmpc_ros.core.problem import balance_excess, bounds_excess, EconomicOCP, state_violation
 
 #: Kinds of rejection, in the order they are checked.
 REASONS = ('size', 'finite', 'bounds', 'balance', 'state')
@@ -47,8 +45,6 @@ class CommandCheck:
     def __init__(self, ocp: EconomicOCP, tol: float):
         self.ocp = ocp
         self.tol = float(tol)
-        # The same problem without the equality rows measures the bounds alone.
-        self._bounds_only = replace(ocp, E=np.zeros((0, ocp.n_u)), e=np.zeros(0))
 
     def __call__(self, x: np.ndarray, u: np.ndarray, w_k: np.ndarray):
         """
@@ -75,10 +71,11 @@ class CommandCheck:
             return 'size', f'command has {u.shape[0]} entries, expected {ocp.n_u}'
         if not np.all(np.isfinite(u)):
             return 'finite', 'command has a non-finite entry'
-        bounds = input_violation(self._bounds_only, u)
+        values = u.tolist()
+        bounds = bounds_excess(values, ocp.scalar.u_lb, ocp.scalar.u_ub)
         if bounds > self.tol:
             return 'bounds', f'command is outside the input bounds by {bounds:.3g}'
-        balance = input_violation(ocp, u)
+        balance = max(bounds, balance_excess(ocp.scalar, values))   # = input_violation
         if balance > self.tol:
             return 'balance', f'command misses the demand balance by {balance:.3g}'
         beyond = state_violation(ocp, ocp.f(x, u, w_k))
