@@ -135,3 +135,25 @@ def test_diagnostics_cdr_cache_keeps_types_apart():
         data = conv.diagnostics_cdr((1, 0), 'n', DiagnosticStatus.OK, 'm', {'v': value, 3: value})
         back = same_as_rclpy(data, msg, 'diagnostic_msgs/msg/DiagnosticArray')
         assert conv.diagnostic_values(back) == {'v': conv._text(value), '3': conv._text(value)}
+
+
+def test_diagnostic_encoder_re_encodes_only_what_changed_and_stays_exact():
+    """One encoder over many steps: every message equals the one built afresh."""
+    encoder = conv.DiagnosticEncoder('site_1/pgmpc_node: controller', 'hw')
+    steps = [
+        {'step': 0, 'ms': 0.5, 'kind': 'solved', 'count': 1, 'flag': True, 'none': None},
+        {'step': 1, 'ms': 0.5, 'kind': 'solved', 'count': 1, 'flag': True, 'none': None},
+        {'step': 2, 'ms': -0.0, 'kind': 'safe é', 'count': 2, 'flag': False, 'none': None},
+        {'step': 3, 'ms': 0.0, 'kind': 'safe é', 'count': 2.0, 'flag': 0, 'none': ''},
+        {'other': 'layout'},                        # a new layout: every pair anew
+        {'step': 5, 'ms': 1e-300, 'kind': '', 'count': 2, 'flag': 1, 'none': None},
+    ]
+    levels = [DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR]
+    for k, values in enumerate(steps):
+        stamp, level = (k * 1800, 0), levels[k % 3]
+        data = encoder.encode(stamp, level, f'message {k}', tuple(values),
+                              list(values.values()))
+        msg = conv.diagnostics_msg(stamp, 'site_1/pgmpc_node: controller', level,
+                                   f'message {k}', values, hardware_id='hw')
+        back = same_as_rclpy(data, msg, 'diagnostic_msgs/msg/DiagnosticArray')
+        assert conv.diagnostic_values(back) == {key: conv._text(v) for key, v in values.items()}

@@ -232,11 +232,6 @@ _EMPTY_FRAME = b'\x01\x00\x00\x00\x00\x00\x00\x00'
 _CACHE_SIZE = 64
 _vector_layouts: Dict[tuple, bytes] = {}
 _plan_layouts: Dict[tuple, bytes] = {}
-_key_chunks: Dict[str, bytes] = {}
-#: ``(key, type, value) -> key and value strings`` of diagnostics values that repeat from
-#: step to step (str, int, bool, None; a float is written afresh: -0.0 equals 0.0).
-_pair_chunks: Dict[tuple, bytes] = {}
-_PAIR_CACHE_SIZE = 4096
 
 
 def _cdr_string(text: str) -> bytes:
@@ -328,14 +323,60 @@ def plan_cdr(plan_x: np.ndarray, plan_u: np.ndarray) -> bytes:
     return _CDR_LE + layout + table.tobytes()
 
 
-def _key_chunk(key: str) -> bytes:
-    """Return a ``KeyValue.key`` string and the padding after it (the key is 4-aligned)."""
-    chunk = _key_chunks.get(key)
-    if chunk is None:
-        chunk = _cdr_string(key)
-        if len(_key_chunks) < 4 * _CACHE_SIZE:
-            _key_chunks[key] = chunk
-    return chunk
+class DiagnosticEncoder:
+    """
+    Serialize the ``DiagnosticArray`` of one status step after step (CDR bytes).
+
+    A node reports the same keys every step, and most values (counters, names) are as
+    they were the step before: the encoder keeps the bytes of each key/value pair and
+    re-encodes only the pairs whose value changed (a float always: ``-0.0 == 0.0``), so
+    a step allocates a few small strings instead of ~80.
+
+    Parameters
+    ----------
+    name : str
+        Status name, e.g. ``pgmpc_node: controller``.
+    hardware_id : str
+        Optional hardware id.
+
+    """
+
+    def __init__(self, name: str, hardware_id: str = ''):
+        self._fixed = (_cdr_string(name), _cdr_string(hardware_id))
+        self._keys: tuple = ()
+        self._key_chunks: list = []
+        self._last: list = []
+        self._chunks: list = []
+
+    def encode(self, stamp: Stamp, level, message: str, keys: tuple,
+               values: Sequence) -> bytes:
+        """
+        Return the serialized ``DiagnosticArray`` (see :func:`diagnostics_cdr`).
+
+        ``keys`` and ``values`` are the key/value pairs in order; pass the same ``keys``
+        tuple every step (a new layout re-encodes every pair).
+        """
+        if keys != self._keys:
+            self._keys = tuple(keys)
+            self._key_chunks = [_cdr_string(str(key)) for key in self._keys]
+            self._last = [_UNSET] * len(self._keys)
+            self._chunks = [b''] * len(self._keys)
+        last, chunks, key_chunks = self._last, self._chunks, self._key_chunks
+        for i, value in enumerate(values):
+            old = last[i]
+            if value.__class__ is float or old.__class__ is not value.__class__ or old != value:
+                chunks[i] = key_chunks[i] + _cdr_string(_text(value))
+                last[i] = value
+        level = bytes([level]) if isinstance(level, int) else bytes(level)
+        name, hardware_id = self._fixed
+        # header (stamp, frame_id '') to offset 16, one status: its level at 20, padded to 24
+        return b''.join((_CDR_LE, _STAMP.pack(int(stamp[0]), int(stamp[1])), _EMPTY_FRAME,
+                         _U32.pack(1), level, _ZEROS[3], name, _cdr_string(message),
+                         hardware_id, _U32.pack(len(chunks)), *chunks))
+
+
+#: Marks a pair not yet encoded (equal to no value).
+_UNSET = object()
 
 
 def _skip_string(data: bytes, offset: int) -> int:
@@ -415,25 +456,5 @@ def diagnostics_cdr(stamp: Stamp, name: str, level: bytes, message: str,
         The CDR bytes of the ``DiagnosticArray``.
 
     """
-    level = bytes([level]) if isinstance(level, int) else bytes(level)
-    # header (stamp, frame_id '') to offset 16, one status: its level at 20, padded to 24
-    parts = [_CDR_LE, _STAMP.pack(int(stamp[0]), int(stamp[1])), _EMPTY_FRAME, _U32.pack(1),
-             level, _ZEROS[3], _cdr_string(name), _cdr_string(message),
-             _cdr_string(hardware_id), _U32.pack(len(values))]
-    # this loop runs for each of the ~40 values of every step: most of them (counters,
-    # names) are as they were the step before, and their bytes come from a cache
-    pairs, append = _pair_chunks, parts.append
-    for key, value in values.items():
-        cls = value.__class__
-        if cls is str or cls is int or cls is bool or value is None:
-            chunk = pairs.get((key, cls, value))
-            if chunk is None:
-                chunk = _key_chunk(str(key)) + _cdr_string(_text(value))
-                if len(pairs) >= _PAIR_CACHE_SIZE:
-                    pairs.clear()
-                pairs[(key, cls, value)] = chunk
-            append(chunk)
-        else:
-            append(_key_chunk(str(key)))
-            append(_cdr_string(_text(value)))
-    return b''.join(parts)
+    return DiagnosticEncoder(name, hardware_id).encode(stamp, level, message, tuple(values),
+                                                       list(values.values()))

@@ -75,7 +75,7 @@ import math
 import sys
 import threading
 import time
-from typing import List, Optional
+from typing import Dict, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
@@ -111,6 +111,13 @@ CONTROLLERS = ('pgmpc', 'mpc')
 POLICY_SOURCES = ('inline', 'topic')
 TRIGGERS = ('pair', 'timer')
 DEFAULT_POLICY_CLASS = 'pgmpc_ros.core.energy:RulePolicy'
+#: Keys of the counters every status carries after the values of its step (in this order).
+COUNTERS = (('tau', 'rho', 'solver_time_limit', 'recentre_count', 'controller_resets',
+             'errors', 'input_accepted', 'input_rejected', 'last_input_error',
+             'without_forecast', 'held_steps', 'controller_errors', 'policy_timeouts')
+            + tuple(f'count_{name}' for name in FALLBACK_NAMES)
+            + tuple(f'safety_{name}' for name in ACTIONS)
+            + tuple(f'rejected_{kind}' for kind in KINDS))
 #: How often the node looks whether a held state has waited ``forecast_timeout`` (wall s).
 FORECAST_WATCH_PERIOD_S = 0.02
 
@@ -221,6 +228,7 @@ class PgmpcNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, interface.DIAGNOSTICS,
                                                qos.DIAGNOSTICS_QOS)
         self.diagnostic_name = f'{self.get_fully_qualified_name().lstrip("/")}: controller'
+        self._diag_encoders: Dict[tuple, conv.DiagnosticEncoder] = {}
         # raw: the callbacks read the CDR bytes (conversions.stamped_vector)
         self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
                                  qos.STATE_QOS, raw=True)
@@ -474,33 +482,27 @@ class PgmpcNode(Node):
 
     def _status_msg(self, stamp, level, message: str, values: dict) -> bytes:
         """
-        Return the status with ``values`` and every counter of the node.
+        Return the status with ``values`` and every counter of the node (:data:`COUNTERS`).
 
-        It is the serialized ``DiagnosticArray`` (``conversions.diagnostics_cdr``, for
-        ``Publisher.publish``): building its ~40 ``KeyValue`` objects and converting them
-        was a tenth of the ROS loop's time.
+        It is the serialized ``DiagnosticArray`` (for ``Publisher.publish``), made by a
+        :class:`~pgmpc_ros.nodes.conversions.DiagnosticEncoder` per layout of ``values``:
+        of the ~40 pairs only those whose value changed are encoded again.
         """
-        values = dict(values)
-        values.update({
-            'tau': self.terminal.tau,
-            'rho': self.terminal.rho,
-            'solver_time_limit': self.solver_time_limit,
-            'recentre_count': getattr(self.controller, 'recentre_count', 0),
-            'controller_resets': self.controller_resets,
-            'errors': self.errors,
-            'input_accepted': self.gate.accepted,
-            'input_rejected': self.gate.rejected,
-            'last_input_error': self.gate.last_reason,
-            'without_forecast': self.without_forecast,
-            'held_steps': self.held_steps,
-            'controller_errors': self.controller_errors,
-            'policy_timeouts': (self.topic_policy.timeouts if self.topic_policy is not None
-                                else 0),
-        })
-        values.update({f'count_{name}': n for name, n in zip(FALLBACK_NAMES, self.level_counts)})
-        values.update({f'safety_{name}': self.safety_counts[name] for name in ACTIONS})
-        values.update({f'rejected_{kind}': self.gate.counts[kind] for kind in KINDS})
-        return conv.diagnostics_cdr(stamp, self.diagnostic_name, level, message, values)
+        layout = tuple(values)
+        encoder = self._diag_encoders.get(layout)
+        if encoder is None:
+            encoder = self._diag_encoders[layout] = conv.DiagnosticEncoder(self.diagnostic_name)
+        gate = self.gate
+        counters = [
+            self.terminal.tau, self.terminal.rho, self.solver_time_limit,
+            getattr(self.controller, 'recentre_count', 0), self.controller_resets,
+            self.errors, gate.accepted, gate.rejected, gate.last_reason,
+            self.without_forecast, self.held_steps, self.controller_errors,
+            self.topic_policy.timeouts if self.topic_policy is not None else 0,
+            *self.level_counts, *[self.safety_counts[name] for name in ACTIONS],
+            *[gate.counts[kind] for kind in KINDS]]
+        return encoder.encode(stamp, level, message, layout + COUNTERS,
+                              [*values.values(), *counters])
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
         """Accept a change of tau/rho only if the pair forms valid terminal ingredients."""
