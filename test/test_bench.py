@@ -109,8 +109,10 @@ def test_quick_run_ros_loop_variants(quick_run):
     # the ROS closed loop is the core loop, bit for bit, with and without the recorder
     assert ros['bit_equal'] and ros['rejected'] == 0
     assert len(ros['core_wall_s']) == ros['reps'] == bench.QUICK['reps']
+    assert len(ros['core_solve_ms']) == ros['reps'] and all(map(positive, ros['core_solve_ms']))
     for variant, label in bench.ROS_VARIANTS.items():
         assert len(ros[f'{variant}_wall_s']) == ros['reps']
+        assert all(map(positive, ros[f'{variant}_solve_ms']))
         assert positive(ros[f'{variant}_ratio'])
         assert label in '\n'.join(text[:-1])
     assert ros['ratio'] == ros['ros_ratio']

@@ -602,6 +602,8 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     dict
         ``core_wall_s`` and, per variant of :data:`ROS_VARIANTS` timed, ``<v>_wall_s``
         (lists over the repetitions), ``<v>_ratio`` (median) and ``<v>_executor``;
+        ``core_solve_ms`` and ``<v>_solve_ms``: the p50 of the solve call inside the loop,
+        per repetition (the same call as path (a));
         ``ratio`` is ``ros_ratio``; ``bit_equal`` (the ROS states and inputs equal the
         core's exactly), ``missed`` and ``rejected`` (summed over the ROS runs).
 
@@ -637,9 +639,10 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
             else:
                 os.environ[spinning.EXECUTOR_ENV] = kind
 
-    out = {'steps': steps, 'reps': reps, 'core_wall_s': [], 'missed': 0, 'rejected': 0,
-           'bit_equal': True}
+    out = {'steps': steps, 'reps': reps, 'core_wall_s': [], 'core_solve_ms': [], 'missed': 0,
+           'rejected': 0, 'bit_equal': True}
     out.update({f'{v}_wall_s': [] for v in variants})
+    out.update({f'{v}_solve_ms': [] for v in variants})
     try:
         with tempfile.TemporaryDirectory(prefix='pgmpc_bench_') as tmp:
             warm = tiled_scenario(min(steps, 24), 48)
@@ -649,9 +652,11 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
             for rep in range(reps):
                 core = core_loop(scenario)
                 out['core_wall_s'].append(core.wall_s)
+                out['core_solve_ms'].append(_p50_ms(core.solve_s))
                 for variant in variants:
                     ros = ros_loop(scenario, variant, tmp, rep)
                     out[f'{variant}_wall_s'].append(float(ros['wall_s']))
+                    out[f'{variant}_solve_ms'].append(float(ros['solve_ms_p50']))
                     out['missed'] += int(ros.get('missed') or 0)
                     out['rejected'] += int(ros.get('rejected') or 0)
                     out['bit_equal'] = bool(
@@ -754,18 +759,23 @@ def format_ros(ros: dict) -> List[str]:
         return [f'ROS lockstep loop: skipped ({ros["skipped"]})']
     lines = [f'ROS lockstep loop against the core loop, {ros["steps"]} steps, '
              f'{ros["reps"]} repetition(s); x core = median of ROS / core per repetition',
-             f'{"loop":<48} {"executor":<8} {"wall [s], each repetition":<27} {"x core":>6}']
+             f'{"loop":<48} {"executor":<8} {"wall [s], each repetition":<27} {"x core":>6} '
+             f'{"solve p50 [ms]":>15}']
     lines.append('-' * len(lines[-1]))
 
-    def row(label, executor, walls, ratio):
+    def row(label, executor, walls, ratio, solve_ms):
         text = ' '.join(f'{w:.2f}' for w in walls)
-        lines.append(f'{label:<48} {executor:<8} {text:<27} {ratio:6.2f}')
+        solve = _fmt(float(np.median(solve_ms)) if solve_ms else None, '.3f')
+        lines.append(f'{label:<48} {executor:<8} {text:<27} {ratio:6.2f} {solve:>15}')
 
-    row('core (closed_loop.simulate, PG-MPC)', '-', ros['core_wall_s'], 1.0)
+    row('core (closed_loop.simulate, PG-MPC)', '-', ros['core_wall_s'], 1.0,
+        ros.get('core_solve_ms', []))
     for variant, label in ROS_VARIANTS.items():
         if f'{variant}_wall_s' in ros:
             row(label, ros[f'{variant}_executor'], ros[f'{variant}_wall_s'],
-                ros[f'{variant}_ratio'])
+                ros[f'{variant}_ratio'], ros.get(f'{variant}_solve_ms', []))
+    lines.append('solve p50: median over the repetitions of the p50 of the solve call inside '
+                 'the loop (path (a))')
     lines.append("ROS states and inputs equal the core loop's bit for bit: "
                  f'{ros["bit_equal"]}; missed steps {ros["missed"]}, '
                  f'rejected commands {ros["rejected"]}')
