@@ -263,10 +263,6 @@ def run_loop(context, bag_dir, steps, faults=(), pgmpc=None, plant=None, policy=
 def remove_node(executor, node) -> None:
     """Take ``node`` out of the running loop and destroy it (a node that dies)."""
     executor.remove_node(node)
-    deadline = time.monotonic() + 5.0
-    for task in list(getattr(executor, '_futures', [])):
-        while not task.done() and time.monotonic() < deadline:
-            time.sleep(0.001)
     node.destroy_node()
 
 

@@ -43,23 +43,10 @@ EXECUTOR_KINDS = ('auto', 'events', 'single')
 
 def make_executor(context, kind: Optional[str] = None) -> 'LockstepExecutor':
     """
-    Return the single-threaded :class:`LockstepExecutor` of ``context``.
+    Return the :class:`LockstepExecutor` of ``context`` (``kind``: see there).
 
     No node of this package needs a multi-threaded executor: a callback that waits for
     another node's answer has that node spun by a :class:`BackgroundSpinner`.
-
-    Parameters
-    ----------
-    context : rclpy.context.Context
-        The context the executor spins.
-    kind : str, optional
-        One of :data:`EXECUTOR_KINDS`; default ``$PGMPC_EXECUTOR`` or ``auto``.
-
-    Returns
-    -------
-    LockstepExecutor
-        The executor; add the nodes to it.
-
     """
     return LockstepExecutor(context, kind)
 
@@ -267,15 +254,8 @@ def spin_until(executor, done: Callable[[], bool], timeout_s: float,
     return done()
 
 
-def stop_executor(executor, nodes: Sequence, timeout_s: float = 2.0) -> None:
-    """Stop ``executor`` and let callbacks already handed to its threads finish."""
+def stop_executor(executor, nodes: Sequence) -> None:
+    """Take ``nodes`` out of ``executor`` and shut it down."""
     for node in nodes:
         executor.remove_node(node)
-    # MultiThreadedExecutor keeps the callbacks it handed to its threads in ``_futures``;
-    # one still running when the executor's guard condition or its node is destroyed
-    # fails, so wait for them first.
-    deadline = time.monotonic() + timeout_s
-    for task in list(getattr(executor, '_futures', [])):
-        while not task.done() and time.monotonic() < deadline:
-            time.sleep(0.001)
     executor.shutdown()
