@@ -46,7 +46,12 @@ setup(
             'ros-jazzy-rclpy[fastrtps]',
             'ros-jazzy-common-interfaces',
         ],
+        # Peer (e) of pgmpc_bench.
+        'bench': [
+            'do-mpc>=4.6',
+        ],
         'test': [
+            'do-mpc>=4.6',
             'pytest>=7',
             'hypothesis>=6',
             'ros-jazzy-ament-flake8',

@@ -14,6 +14,7 @@
 
 """``pgmpc_bench --quick``: every row is there and holds sane numbers (speed is not tested)."""
 
+import importlib.util
 import json
 import math
 
@@ -56,6 +57,12 @@ def test_quick_run_has_every_row(quick_run):
     assert res['latency']['fallback_steps'] == 0
     for key in ('d', 'e'):
         assert 'skipped' in paths[key] or positive(paths[key]['p50_ms'])
+    # the test extra installs the peers: they run, and on the same problems
+    for key, module in (('d', 'casadi'), ('e', 'do_mpc')):
+        if importlib.util.find_spec(module) is not None:
+            assert positive(paths[key]['p50_ms']), paths[key]
+            assert paths[key]['n'] == bench.QUICK['sample']
+            assert key in res['latency']['objective_rel_diff_vs_a']
     # Every path solved the same problems as the production path.
     for key, diff in res['latency']['objective_rel_diff_vs_a'].items():
         assert diff <= 1e-5, key

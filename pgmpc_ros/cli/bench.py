@@ -356,7 +356,7 @@ def latency(steps: int, sample: int, notes: List[str],
         peer = DoMpcPeer(ocp, terminal)
     except ImportError:
         peer = None
-        out['e'] = {'skipped': 'do-mpc not installed (optional: pip install do-mpc)'}
+        out['e'] = {'skipped': 'do-mpc not installed (optional extra: pgmpc_ros[bench])'}
     if peer is not None:
         e_s, diffs = [], []
         for x, w, x_f, _, plan in _sample(calls, sample):
