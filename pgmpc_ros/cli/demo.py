@@ -192,9 +192,10 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
     Returns
     -------
     dict
-        ``cost``, ``max_violation``, ``solve_ms_p50``, ``wall_s`` (the loop),
-        ``setup_s`` (nodes built), ``steps``, ``missed``, ``rejected``, ``level_counts``,
-        ``bag_dir`` and the arrays ``states``, ``inputs``, ``stage_costs``.
+        ``cost``, ``max_violation``, ``solve_ms_p50``, ``wall_s`` (the loop), ``cpu_s``
+        (the process's CPU time over the loop), ``setup_s`` (nodes built), ``steps``,
+        ``missed``, ``rejected``, ``level_counts``, ``bag_dir`` and the arrays
+        ``states``, ``inputs``, ``stage_costs``.
 
     """
     import rclpy
@@ -247,7 +248,7 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
             for node in looped:
                 executor.add_node(node)
             setup_s = time.perf_counter() - started
-            loop_start = time.perf_counter()
+            loop_start, cpu_start = time.perf_counter(), time.process_time()
             reported = 0
             while not plant.done and context.ok():
                 executor.spin_once(timeout_sec=0.5)
@@ -255,6 +256,7 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
                     progress(reported)
                     reported += 1
             wall_s = time.perf_counter() - loop_start
+            cpu_s = time.process_time() - cpu_start
             if recorder is not None:
                 _drain(executor, recorder, scenario.steps)
                 recorder.close()
@@ -275,6 +277,7 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
         'max_violation': trajectory_violation(scenario.ocp, result.states, result.inputs),
         'solve_ms_p50': float(np.median(solve_s) * 1e3) if solve_s.size else None,
         'wall_s': wall_s,
+        'cpu_s': cpu_s,
         'setup_s': setup_s,
         'steps': int(result.inputs.shape[0]),
         'missed': result.missed,

@@ -58,6 +58,8 @@ class ClosedLoopResult:
         ``x_f(k)`` used at each step (PG-MPC only).
     wall_s : float
         Wall time of the whole run.
+    cpu_s : float
+        CPU time of the process (all its threads) over the run.
 
     """
 
@@ -71,6 +73,7 @@ class ClosedLoopResult:
     levels: np.ndarray
     centres: Optional[np.ndarray]
     wall_s: float
+    cpu_s: float
 
     @property
     def solve_ms_p50(self) -> Optional[float]:
@@ -124,7 +127,7 @@ def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps:
     centres = []
     states[0] = x0
     controller.reset()
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     for k in range(steps):
         decision: Decision = controller.step(states[k], w[k:k + N + 1])
         inputs[k] = decision.u
@@ -140,13 +143,14 @@ def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps:
             states[k + 1] = plant(k, states[k], inputs[k], w[k])
         if progress is not None:
             progress(k)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     return ClosedLoopResult(
         name=controller.name, states=states, inputs=inputs, stage_costs=costs,
         total_cost=float(costs.sum()),
         max_violation=trajectory_violation(ocp, states, inputs),
         solve_s=np.array(solve_s), levels=levels,
-        centres=np.array(centres) if len(centres) == steps else None, wall_s=wall)
+        centres=np.array(centres) if len(centres) == steps else None, wall_s=wall,
+        cpu_s=cpu)
 
 
 def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps: int,
@@ -182,7 +186,7 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
     w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)[:steps]
     if w.shape[0] < steps:
         raise ValueError(f'need {steps} rows of step data, got {w.shape[0]}')
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     full = ocp.with_horizon(steps)
     plan = solver_factory(full).solve(np.asarray(x0, float), w)
     if not plan.ok:
@@ -198,4 +202,4 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
         total_cost=float(costs.sum()),
         max_violation=trajectory_violation(ocp, states, inputs),
         solve_s=np.array([]), levels=np.zeros(steps, dtype=int), centres=None,
-        wall_s=time.perf_counter() - start)
+        wall_s=time.perf_counter() - start, cpu_s=time.process_time() - cpu_start)
