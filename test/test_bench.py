@@ -102,7 +102,7 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
     ros = res['ros']
     assert 'skipped' in ros or (positive(ros['ratio']) and ros['missed'] == 0)
     for key in ('c_over_a_p50', 'c_over_a_cpu_p50', 'horizon_cpu_exponent', 'ros_over_core',
-                'ros_over_core_cpu', 'ros_over_core_at_most_1_25'):
+                'ros_over_core_cpu', 'ros_over_core_min', 'ros_over_core_at_most_1_25'):
         assert key in res['targets']
 
 
@@ -122,13 +122,16 @@ def test_quick_run_ros_loop_variants(quick_run):
         assert len(ros[f'{variant}_wall_s']) == len(ros[f'{variant}_cpu_s']) == ros['reps']
         assert all(map(positive, ros[f'{variant}_cpu_s']))
         assert positive(ros[f'{variant}_cpu_ratio'])
+        fastest = min(ros[f'{variant}_wall_s']) / min(ros['core_wall_s'])
+        assert ros[f'{variant}_min_ratio'] == pytest.approx(fastest)
         assert all(map(positive, ros[f'{variant}_solve_ms']))
         assert positive(ros[f'{variant}_ratio'])
         assert label in '\n'.join(text[:-1])
-    assert ros['ratio'] == ros['ros_ratio'] and ros['cpu_ratio'] == ros['ros_cpu_ratio']
-    # the verdict holds for the wall and the CPU ratio alike
+    for kind in ('ratio', 'cpu_ratio', 'min_ratio'):
+        assert ros[kind] == ros[f'ros_{kind}']
+    # the verdict holds for each of the three ratios
     verdict = res['targets']['ros_over_core_at_most_1_25']
-    assert verdict == (max(ros['ratio'], ros['cpu_ratio']) <= 1.25)
+    assert verdict == (max(ros['ratio'], ros['cpu_ratio'], ros['min_ratio']) <= 1.25)
     assert ros['ros_executor'] == ('events' if events_executor_available() else 'single')
     assert ros['recorder_executor'] == ros['single_executor'] == 'single'
     assert ros['topic_executor'] == ros['ros_executor']

@@ -602,10 +602,11 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     dict
         ``core_wall_s``, ``core_cpu_s`` and, per variant of :data:`ROS_VARIANTS` timed,
         ``<v>_wall_s`` and ``<v>_cpu_s`` (lists over the repetitions; CPU: the process's,
-        all threads), ``<v>_ratio`` and ``<v>_cpu_ratio`` (medians) and ``<v>_executor``;
+        all threads), ``<v>_ratio`` and ``<v>_cpu_ratio`` (medians), ``<v>_min_ratio``
+        (the fastest repetition over the fastest core loop) and ``<v>_executor``;
         ``core_solve_ms`` and ``<v>_solve_ms``: the p50 of the solve call inside the loop,
         per repetition (the same call as path (a));
-        ``ratio`` is ``ros_ratio``, ``cpu_ratio`` ``ros_cpu_ratio``; ``bit_equal`` (the
+        ``ratio``, ``cpu_ratio`` and ``min_ratio`` are the ``ros_`` ones; ``bit_equal`` (the
         ROS states and inputs equal the core's exactly), ``missed`` and ``rejected``
         (summed over the ROS runs).
 
@@ -674,8 +675,10 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     for variant in variants:
         out[f'{variant}_ratio'] = _median_ratio(out[f'{variant}_wall_s'], out['core_wall_s'])
         out[f'{variant}_cpu_ratio'] = _median_ratio(out[f'{variant}_cpu_s'], out['core_cpu_s'])
+        out[f'{variant}_min_ratio'] = min(out[f'{variant}_wall_s']) / min(out['core_wall_s'])
         out[f'{variant}_executor'] = executors[variant]
     out['ratio'], out['cpu_ratio'] = out['ros_ratio'], out['ros_cpu_ratio']
+    out['min_ratio'] = out['ros_min_ratio']
     if not out['bit_equal']:
         notes.append('ROS closed loop differs from the core loop')
     return out
@@ -737,7 +740,7 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
     r = ratios(lat['paths'])
     paths = lat['paths']
     cpu_ratio = paths['c']['cpu_p50_ms'] / paths['a']['cpu_p50_ms']
-    ros_ratio, ros_cpu_ratio = ros.get('ratio'), ros.get('cpu_ratio')
+    ros_ratios = [ros.get(key) for key in ('ratio', 'cpu_ratio', 'min_ratio')]
     targets = {
         'c_over_a_p50': r.get('c'), 'c_over_a_p50_at_least_3': bool(r.get('c', 0.0) >= 3.0),
         'c_over_a_cpu_p50': cpu_ratio,
@@ -745,10 +748,11 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
         'horizon_cpu_exponent': scaling['cpu_exponent'],
         'horizon_cpu_exponent_at_most_1': bool(scaling['cpu_exponent'] <= 1.0),
         'horizon_iteration_exponent': scaling['iteration_exponent'],
-        'ros_over_core': ros_ratio,
-        'ros_over_core_cpu': ros_cpu_ratio,
-        'ros_over_core_at_most_1_25': (None if ros_ratio is None
-                                       else bool(max(ros_ratio, ros_cpu_ratio) <= 1.25)),
+        'ros_over_core': ros_ratios[0],
+        'ros_over_core_cpu': ros_ratios[1],
+        'ros_over_core_min': ros_ratios[2],
+        'ros_over_core_at_most_1_25': (None if None in ros_ratios
+                                       else bool(max(ros_ratios) <= 1.25)),
         'full_horizon_s': full['production_s'],
     }
     return {'latency': lat, 'ratios': r, 'horizons': scaling, 'full_horizon': full,
@@ -766,24 +770,24 @@ def format_ros(ros: dict) -> List[str]:
     if 'skipped' in ros:
         return [f'ROS lockstep loop: skipped ({ros["skipped"]})']
     lines = [f'ROS lockstep loop against the core loop, {ros["steps"]} steps, '
-             f'{ros["reps"]} repetition(s); x core = median of ROS / core per repetition, '
-             "of the wall time and of the process's CPU time",
+             f'{ros["reps"]} repetition(s); x core: median of ROS / core per repetition '
+             "(wall time; CPU: the process's CPU time), min: fastest ROS / fastest core run",
              f'{"loop":<48} {"executor":<8} {"wall [s], each repetition":<27} {"x core":>6} '
-             f'{"x core CPU":>10} {"solve p50 [ms]":>15}']
+             f'{"CPU":>5} {"min":>5} {"solve p50 [ms]":>15}']
     lines.append('-' * len(lines[-1]))
 
-    def row(label, executor, walls, ratio, cpu_ratio, solve_ms):
+    def row(label, executor, walls, ratios, solve_ms):
         text = ' '.join(f'{w:.2f}' for w in walls)
         solve = _fmt(float(np.median(solve_ms)) if solve_ms else None, '.3f')
-        lines.append(f'{label:<48} {executor:<8} {text:<27} {ratio:6.2f} {cpu_ratio:10.2f} '
-                     f'{solve:>15}')
+        lines.append(f'{label:<48} {executor:<8} {text:<27} {ratios[0]:6.2f} '
+                     f'{ratios[1]:5.2f} {ratios[2]:5.2f} {solve:>15}')
 
-    row('core (closed_loop.simulate, PG-MPC)', '-', ros['core_wall_s'], 1.0, 1.0,
+    row('core (closed_loop.simulate, PG-MPC)', '-', ros['core_wall_s'], (1.0, 1.0, 1.0),
         ros.get('core_solve_ms', []))
     for variant, label in ROS_VARIANTS.items():
         if f'{variant}_wall_s' in ros:
             row(label, ros[f'{variant}_executor'], ros[f'{variant}_wall_s'],
-                ros[f'{variant}_ratio'], ros[f'{variant}_cpu_ratio'],
+                [ros[f'{variant}_{kind}'] for kind in ('ratio', 'cpu_ratio', 'min_ratio')],
                 ros.get(f'{variant}_solve_ms', []))
     lines.append('solve p50: median over the repetitions of the p50 of the solve call inside '
                  'the loop (path (a))')
@@ -856,7 +860,8 @@ def format_report(res: dict) -> str:
               f'exponent = {_fmt(t["horizon_exponent"])} wall, '
               f'{_fmt(t["horizon_cpu_exponent"])} CPU '
               f'(<= 1: {t["horizon_cpu_exponent_at_most_1"]}); '
-              f'ROS/core = {_fmt(t["ros_over_core"])} wall, {_fmt(t["ros_over_core_cpu"])} CPU '
+              f'ROS/core = {_fmt(t["ros_over_core"])} wall, {_fmt(t["ros_over_core_cpu"])} CPU, '
+              f'{_fmt(t["ros_over_core_min"])} min '
               f'(<= 1.25: {t["ros_over_core_at_most_1_25"]}); '
               f'full horizon {full["steps"]} steps {full["production_s"]:.2f} s']
     lines += [f'note: {note}' for note in res['notes']]
