@@ -110,7 +110,9 @@ def test_a_site_in_a_namespace_runs_as_processes(ros_domain):
         probe = rclpy.create_node('root_probe', context=context)
         deadline = time.monotonic() + 30.0
         names = set()
-        while f'{site}/pgmpc/command' not in names and time.monotonic() < deadline:
+        wanted = {f'{site}/pgmpc/command', f'{site}/pgmpc/plan', f'{site}/pgmpc/x_f'}
+        # discovery announces a process's publishers one by one: wait for all of them
+        while not wanted <= names and time.monotonic() < deadline:
             time.sleep(0.1)
             names = {name for name, _ in probe.get_topic_names_and_types()}
         probe.destroy_node()
@@ -124,7 +126,7 @@ def test_a_site_in_a_namespace_runs_as_processes(ros_domain):
     finally:
         rclpy.try_shutdown(context=context)
         status, pgmpc_out = finish(pgmpc)
-    assert {f'{site}/pgmpc/command', f'{site}/pgmpc/plan', f'{site}/pgmpc/x_f'} <= names
+    assert wanted <= names
     assert not names & {interface.COMMAND, interface.PLAN, interface.X_F, interface.STATE}
     assert plant is not None and plant.returncode == 0, out
     assert status == 0, pgmpc_out

@@ -140,3 +140,24 @@ def test_a_callback_may_wait_for_a_node_spun_in_the_background(ros_context):
         stop_executor(executor, [asker])
         for node in (asker, answerer, client):
             node.destroy_node()
+
+
+def test_a_background_spinner_ends_quietly_when_its_context_shuts_down(ros_isolated, monkeypatch):
+    """Shutting the context down under a spinning thread ends the thread, no exception."""
+    import threading
+    import time
+    import rclpy
+    from rclpy.context import Context
+    raised = []
+    monkeypatch.setattr(threading, 'excepthook', raised.append)
+    for _ in range(5):
+        context = Context()
+        rclpy.init(args=[], context=context)
+        node = Node('idle', context=context)
+        background = BackgroundSpinner(context, [node], period_s=0.5)
+        time.sleep(0.05)  # the thread now waits inside spin_once
+        rclpy.try_shutdown(context=context)
+        background.stop()
+        assert not background._thread.is_alive()
+        node.destroy_node()
+    assert raised == []

@@ -218,6 +218,7 @@ class BackgroundSpinner:
         self._thread.start()
 
     def _loop(self) -> None:
+        from rclpy.executors import ExternalShutdownException
         context = self._executor.context
         while not self._stop.is_set() and context.ok():
             if not self._run.is_set():
@@ -225,7 +226,11 @@ class BackgroundSpinner:
                 self._run.wait(self._period_s)
                 continue
             self._idle.clear()
-            self._executor.spin_once(timeout_sec=self._period_s)
+            try:
+                self._executor.spin_once(timeout_sec=self._period_s)
+            except ExternalShutdownException:
+                # the context was shut down while this thread waited: that ends the thread
+                return
 
     def pause(self, timeout_s: float = 2.0) -> bool:
         """Stop spinning (callbacks are not called) until :meth:`resume`; True once idle."""
