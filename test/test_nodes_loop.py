@@ -159,6 +159,41 @@ def test_policy_node_control_mode_equals_core(ros_context):
     assert policy.commands == STEPS
 
 
+def test_streams_are_built_only_while_someone_listens(ros_context):
+    """Without a listener no plan, x_f or status is built; a late listener gets every step."""
+    steps, join = 24, 8
+    scenario = default_scenario(steps=steps)
+    pgmpc = PgmpcNode(context=ros_context, parameter_overrides=params(use_sim_time=True))
+    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
+        steps=steps, command_timeout=60.0))
+    built = []
+    original = pgmpc._diagnostics
+    pgmpc._diagnostics = lambda stamp, *rest: built.append(pgmpc._step(stamp)) or original(
+        stamp, *rest)
+    nodes = [pgmpc, plant]
+    executor = make_executor(ros_context)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: plant.k >= join, timeout_s=60.0)
+        assert built == [] and pgmpc.steps_done >= join
+        probe = Probe(context=ros_context)
+        nodes.append(probe)
+        executor.add_node(probe)
+        assert spin_until(executor, lambda: plant.done, timeout_s=60.0)
+        spin_until(executor, lambda: len(probe.diagnostics) >= len(built), timeout_s=5.0)
+    finally:
+        stop_executor(executor, nodes)
+    # the loop is the core's all the same, and the probe got each step since it matched
+    assert_matches_core(scenario, plant, 'pgmpc')
+    first = built[0]
+    assert join <= first < steps and built == list(range(first, steps))
+    assert [conv.step_of(m, DT) for m in probe.x_f] == built
+    assert len(probe.plans) == len(built)
+    assert [int(conv.diagnostic_values(m)['step']) for m in probe.diagnostics] == built
+    assert pgmpc.level_counts[0] == steps     # counted without a listener as well
+
+
 def test_timer_trigger_on_sim_time_solves_each_due_step_once(ros_context):
     """A sim-time timer never fires at t = 0: step 0 times out, then one solve per step."""
     pgmpc = PgmpcNode(context=ros_context, parameter_overrides=params(

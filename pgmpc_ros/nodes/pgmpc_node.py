@@ -18,7 +18,8 @@
 It subscribes to the plant's state and price forecast and, for each step whose state and
 forecast it holds (matched by stamp), runs the core controller's ``step`` (the policy
 rollout and the horizon solve), then publishes the command stamped with that step, the
-plan, the centre ``x_f`` and a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics``.
+plan, the centre ``x_f`` and a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics``
+(the last three, volatile streams, only while a subscription is matched: :func:`listened`).
 
 When it acts (parameter ``trigger``):
 
@@ -151,6 +152,19 @@ SPECS = model_specs(POLICY_MODEL) + [
               'wall seconds a valid state waits for its forecast before the node acts '
               'without a solve; 0 = wait (no command)', 0.0, 1e6),
 ]
+
+
+def listened(publisher) -> bool:
+    """
+    Return whether a subscription is matched to ``publisher`` (of a volatile topic).
+
+    A volatile writer keeps nothing for subscriptions that match later, so a message
+    published while none is matched is delivered to no one: skipping it changes nothing a
+    subscriber, recorder or late joiner could see. A lockstep simulation without listeners
+    on plan, x_f and ``/diagnostics`` then does not build them each step (about 0.05 ms of
+    a step, mostly the status's ~40 key/value pairs). Not for latched topics.
+    """
+    return publisher.get_subscription_count() > 0
 
 
 def choice(values: dict, name: str, allowed) -> str:
@@ -448,11 +462,14 @@ class PgmpcNode(Node):
             self.solve_s.append(decision.solve_s)
         # Published serialized (conversions' *_cdr): the same messages, built cheaper.
         self._command_pub.publish(conv.command_cdr(u, stamp))
-        if decision.plan_x is not None:
+        # Plan, x_f and the status are volatile streams: what is published while no
+        # subscription is matched reaches no one, so it is not built (see listened()).
+        if decision.plan_x is not None and listened(self._plan_pub):
             self._plan_pub.publish(conv.plan_cdr(decision.plan_x, decision.plan_u))
-        if decision.x_f is not None:
+        if decision.x_f is not None and listened(self._x_f_pub):
             self._x_f_pub.publish(conv.state_cdr(decision.x_f, stamp))
-        self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
+        if listened(self._diag_pub):
+            self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
 
     def _diagnostics(self, stamp, decision: Decision, report: SafetyReport,
                      note: str = '') -> bytes:
