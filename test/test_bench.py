@@ -76,6 +76,11 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
     rows = res['horizons']['rows']
     assert [r['N'] for r in rows] == list(bench.QUICK['horizons'])
     assert all(positive(r['p50_ms']) and positive(r['cpu_p50_ms']) for r in rows)
+    # interleaved rounds: each row's p50 is its best round's
+    assert res['horizons']['rounds'] == bench.QUICK['scale_rounds']
+    for r in rows:
+        assert len(r['rounds_p50_ms']) == bench.QUICK['scale_rounds']
+        assert r['p50_ms'] == min(r['rounds_p50_ms'])
     # the production solver's Clarabel iterations are counted (and cost a positive time)
     assert all(positive(r['iters_p50']) and positive(r['iter_us_p50']) for r in rows)
     assert math.isfinite(res['horizons']['iteration_exponent'])

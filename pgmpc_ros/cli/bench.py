@@ -64,10 +64,10 @@ DEFAULT_HORIZONS = (24, 48, 96, 192, 384)
 DEFAULT_SITES = (10, 100)
 FULL_STEPS = 11520
 QUICK = {'steps': 48, 'horizons': (24, 48, 96), 'sites': (2, 4), 'sample': 4,
-         'scale_steps': 6, 'full_steps': 480, 'ref_steps': 240, 'periods': 2, 'ros_steps': 24,
-         'reps': 1}
-FULL = {'sample': 60, 'scale_steps': 48, 'full_steps': FULL_STEPS, 'ref_steps': 1152,
-        'periods': 24, 'ros_steps': None, 'reps': 5}
+         'scale_steps': 6, 'scale_rounds': 2, 'full_steps': 480, 'ref_steps': 240,
+         'periods': 2, 'ros_steps': 24, 'reps': 1}
+FULL = {'sample': 60, 'scale_steps': 48, 'scale_rounds': 5, 'full_steps': FULL_STEPS,
+        'ref_steps': 1152, 'periods': 24, 'ros_steps': None, 'reps': 5}
 
 
 class BenchError(ValueError):
@@ -423,7 +423,24 @@ class IterationCounter:
         return getattr(self.inner, name)
 
 
-def horizon_scaling(horizons: Sequence[int], steps: int,
+def _scaling_run(N: int, steps: int) -> dict:
+    """Return one PG-MPC loop's row of :func:`horizon_scaling` at horizon ``N``."""
+    scenario = tiled_scenario(steps, N)
+    controller = build_controller('pgmpc', scenario)
+    recorder = RecordingSolver(controller.solver)
+    controller.solver = recorder
+    counter = IterationCounter.attach(recorder.inner)
+    loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
+    row = {'N': int(N), **percentiles(loop.solve_s),
+           'cpu_p50_ms': _p50_ms(recorder.cpu_s), 'iters_p50': None, 'iter_us_p50': None}
+    if counter is not None and counter.iterations and min(counter.iterations) > 0:
+        per_iter = np.asarray(counter.solve_s) / np.asarray(counter.iterations)
+        row.update(iters_p50=float(np.median(counter.iterations)),
+                   iter_us_p50=float(np.median(per_iter) * 1e6))
+    return row
+
+
+def horizon_scaling(horizons: Sequence[int], steps: int, rounds: int = 1,
                     tick: Callable[[str], None] = lambda text: None) -> dict:
     """
     Return the production p50 per N over a short PG-MPC loop, and the fitted exponents.
@@ -431,26 +448,31 @@ def horizon_scaling(horizons: Sequence[int], steps: int,
     Besides the solve call (wall and thread CPU time) each row has the median number of
     Clarabel iterations and the median time per iteration, so that a growth faster than
     ``N`` can be told apart: more iterations, or dearer ones.
+
+    The horizons run in ``rounds`` interleaved rounds (every ``N`` once, then again): the
+    machine's speed drifts over seconds, and one sweep in order gives a slow patch to a
+    few horizons only, which tilts the fit (one full run fitted 0.99 instead of 1.1 when
+    ``N = 24`` and ``48`` happened to run 40 % slow). Each timing of a row is its best
+    round (lowest); ``rounds_p50_ms`` keeps every round's p50.
     """
+    runs: Dict[int, List[dict]] = {int(N): [] for N in horizons}
+    for r in range(max(1, int(rounds))):
+        for N in runs:
+            runs[N].append(_scaling_run(N, steps))
+        tick(f'horizons, round {r + 1}')
     rows = []
-    for N in horizons:
-        scenario = tiled_scenario(steps, N)
-        controller = build_controller('pgmpc', scenario)
-        recorder = RecordingSolver(controller.solver)
-        controller.solver = recorder
-        counter = IterationCounter.attach(recorder.inner)
-        loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
-        row = {'N': int(N), **percentiles(loop.solve_s),
-               'cpu_p50_ms': _p50_ms(recorder.cpu_s), 'iters_p50': None, 'iter_us_p50': None}
-        if counter is not None and counter.iterations and min(counter.iterations) > 0:
-            per_iter = np.asarray(counter.solve_s) / np.asarray(counter.iterations)
-            row.update(iters_p50=float(np.median(counter.iterations)),
-                       iter_us_p50=float(np.median(per_iter) * 1e6))
+    for N, done in runs.items():
+        row = dict(min(done, key=lambda run: run['p50_ms']))
+        row['cpu_p50_ms'] = min(run['cpu_p50_ms'] for run in done)
+        per_iter = [run['iter_us_p50'] for run in done]
+        if None not in per_iter:
+            row['iter_us_p50'] = min(per_iter)
+        row['rounds_p50_ms'] = [run['p50_ms'] for run in done]
         rows.append(row)
-        tick(f'horizon N = {N}')
     Ns = [r['N'] for r in rows]
     per_iter = [r['iter_us_p50'] for r in rows]
-    return {'rows': rows, 'exponent': _fit_exponent(Ns, [r['p50_ms'] for r in rows]),
+    return {'rows': rows, 'rounds': max(1, int(rounds)),
+            'exponent': _fit_exponent(Ns, [r['p50_ms'] for r in rows]),
             'cpu_exponent': _fit_exponent(Ns, [r['cpu_p50_ms'] for r in rows]),
             'iteration_exponent': (None if None in per_iter
                                    else _fit_exponent(Ns, per_iter))}
@@ -684,10 +706,9 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     return out
 
 
-def bench_units(horizons: Sequence[int], sites: Sequence[int], with_ros: bool,
-                reps: int) -> int:
+def bench_units(rounds: int, sites: Sequence[int], with_ros: bool, reps: int) -> int:
     """Return how many times :func:`run_bench` calls ``progress`` (a bar's total)."""
-    return 5 + len(horizons) + 3 + len(sites) + (reps if with_ros else 0)
+    return 5 + rounds + 3 + len(sites) + (reps if with_ros else 0)
 
 
 def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample: int,
@@ -726,7 +747,8 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
     reps = cfg['reps'] if reps is None else reps
     notes: List[str] = []
     lat = latency(steps, sample, notes, tick=progress)
-    scaling = horizon_scaling(horizons, cfg['scale_steps'], tick=progress)
+    scaling = horizon_scaling(horizons, cfg['scale_steps'], cfg['scale_rounds'],
+                              tick=progress)
     full = full_horizon(cfg['full_steps'], cfg['ref_steps'], tick=progress)
     fleets = []
     if with_ros and sites:
@@ -817,13 +839,17 @@ def format_report(res: dict) -> str:
         lines.append(f'{name:<48} {row["p50_ms"]:9.2f} {row["p95_ms"]:9.2f} '
                      f'{row["max_ms"]:9.2f} {row["n"]:5d} {ratio:7.2f} {_fmt(diff, ".1e"):>9} '
                      f'{_fmt(row.get("cpu_p50_ms")):>8}')
-    lines += ['', 'per-step cost against N (production, PG-MPC closed loop)',
+    rounds = res['horizons'].get('rounds', 1)
+    lines += ['', f'per-step cost against N (production, PG-MPC closed loop; best of {rounds} '
+              'interleaved round(s), max/min: slowest over fastest round p50)',
               f'{"N":>5} {"p50 [ms]":>9} {"p95 [ms]":>9} {"cpu p50 [ms]":>13} '
-              f'{"iterations":>10} {"per iteration [us]":>19}']
+              f'{"iterations":>10} {"per iteration [us]":>19} {"max/min":>8}']
     for row in res['horizons']['rows']:
+        spread = row.get('rounds_p50_ms') or [row['p50_ms']]
         lines.append(f'{row["N"]:5d} {row["p50_ms"]:9.2f} {row["p95_ms"]:9.2f} '
                      f'{row["cpu_p50_ms"]:13.2f} {_fmt(row.get("iters_p50"), ".1f"):>10} '
-                     f'{_fmt(row.get("iter_us_p50"), ".1f"):>19}')
+                     f'{_fmt(row.get("iter_us_p50"), ".1f"):>19} '
+                     f'{max(spread) / min(spread):8.2f}')
     lines.append(f'fitted exponent p50 ~ N^k: k = {_fmt(res["horizons"]["exponent"])} (wall), '
                  f'{_fmt(res["horizons"]["cpu_exponent"])} (thread CPU time), '
                  f'{_fmt(res["horizons"].get("iteration_exponent"))} (per iteration)')
@@ -889,7 +915,7 @@ def main(args=None) -> int:
     except BenchError as exc:
         print(f'pgmpc_bench: error: {exc}', file=sys.stderr)
         return 2
-    total = bench_units(horizons, sites, not ns.no_ros, reps)
+    total = bench_units(cfg['scale_rounds'], sites, not ns.no_ros, reps)
     with progress_bar(total, 'bench', quiet=ns.quiet, unit='part') as bar:
         def progress(text: str) -> None:
             bar.set_postfix_str(text)
