@@ -19,6 +19,7 @@ Each test has its own Context with DDS discovery OFF (fixture ``ros_context``).
 """
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
@@ -27,7 +28,7 @@ from pgmpc_ros.core.runs import run
 from pgmpc_ros.core.scenario import default_scenario
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
-from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+from pgmpc_ros.nodes.pgmpc_node import listened, PgmpcNode
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 from pgmpc_ros.nodes.policy_node import PolicyNode
 from pgmpc_ros.nodes.spinning import (BackgroundSpinner, make_executor, spin_until,
@@ -179,6 +180,12 @@ def test_streams_are_built_only_while_someone_listens(ros_context):
         assert built == [] and pgmpc.steps_done >= join
         probe = Probe(context=ros_context)
         nodes.append(probe)
+        # not spinning, the loop stands still until all three streams have matched
+        streams = (pgmpc._plan_pub, pgmpc._x_f_pub, pgmpc._diag_pub)
+        deadline = time.monotonic() + 10.0
+        while not all(map(listened, streams)) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        matched_at = plant.k
         executor.add_node(probe)
         assert spin_until(executor, lambda: plant.done, timeout_s=60.0)
         spin_until(executor, lambda: len(probe.diagnostics) >= len(built), timeout_s=5.0)
@@ -186,8 +193,7 @@ def test_streams_are_built_only_while_someone_listens(ros_context):
         stop_executor(executor, nodes)
     # the loop is the core's all the same, and the probe got each step since it matched
     assert_matches_core(scenario, plant, 'pgmpc')
-    first = built[0]
-    assert join <= first < steps and built == list(range(first, steps))
+    assert built == list(range(matched_at, steps)) and matched_at >= join
     assert [conv.step_of(m, DT) for m in probe.x_f] == built
     assert len(probe.plans) == len(built)
     assert [int(conv.diagnostic_values(m)['step']) for m in probe.diagnostics] == built
