@@ -278,7 +278,7 @@ class PgmpcNode(Node):
         query_pub = client.create_publisher(JointState, node_topic(interface.POLICY_QUERY),
                                             qos.POLICY_QOS)
         policy = TopicPolicy(query_pub.publish, timeout_s,
-                             matched=lambda: query_pub.get_subscription_count() > 0)
+                             matched=lambda: listened(query_pub))
         client.create_subscription(JointState, node_topic(interface.POLICY_ANSWER),
                                    policy.on_answer, qos.POLICY_QOS)
         self._policy_client, self.topic_policy = client, policy
@@ -309,12 +309,19 @@ class PgmpcNode(Node):
             return None
         return interface.step_of_stamp(sec, nanosec, self.dt_s)
 
-    def _on_state(self, msg) -> None:
+    def _read(self, what: str, msg):
+        """Return ``(stamp, values)`` of a raw state or forecast; reject unreadable bytes."""
         try:
-            stamp, x = conv.stamped_vector(msg)
+            return conv.stamped_vector(msg)
         except ValueError as exc:
-            self._reject('state', self.gate.unreadable('state', str(exc)).reason)
+            self._reject(what, self.gate.unreadable(what, str(exc)).reason)
+            return None
+
+    def _on_state(self, msg) -> None:
+        read = self._read('state', msg)
+        if read is None:
             return
+        stamp, x = read
         verdict = self.gate.state(x, self._step(stamp), self._now_step())
         if not verdict.ok:
             self._reject('state', verdict.reason)
@@ -324,11 +331,10 @@ class PgmpcNode(Node):
         self._try_solve()
 
     def _on_forecast(self, msg) -> None:
-        try:
-            stamp, prices = conv.stamped_vector(msg)
-        except ValueError as exc:
-            self._reject('forecast', self.gate.unreadable('forecast', str(exc)).reason)
+        read = self._read('forecast', msg)
+        if read is None:
             return
+        stamp, prices = read
         verdict = self.gate.forecast(prices)
         if not verdict.ok:
             self._bad_forecast_stamp = stamp

@@ -93,18 +93,17 @@ class PolicyNode(Node):
         self.answered += 1
 
     def _on_state(self, msg) -> None:
-        try:
-            self._pairs.add_state(*conv.stamped_vector(msg))
-        except ValueError as exc:
-            self.get_logger().warning(f'state ignored: {exc}', throttle_duration_sec=5.0)
-            return
-        self._act()
+        self._take('state', msg, self._pairs.add_state)
 
     def _on_forecast(self, msg) -> None:
+        self._take('forecast', msg, self._pairs.add_forecast)
+
+    def _take(self, what: str, msg, add) -> None:
+        """Hand a raw state or forecast to ``add(stamp, values)`` and act; warn if unreadable."""
         try:
-            self._pairs.add_forecast(*conv.stamped_vector(msg))
+            add(*conv.stamped_vector(msg))
         except ValueError as exc:
-            self.get_logger().warning(f'forecast ignored: {exc}', throttle_duration_sec=5.0)
+            self.get_logger().warning(f'{what} ignored: {exc}', throttle_duration_sec=5.0)
             return
         self._act()
 
