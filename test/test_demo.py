@@ -49,8 +49,10 @@ def test_demo_json_matches_core(ros_isolated, capsys):
 def test_run_demo_records_a_bag(ros_isolated, tmp_path):
     scenario = default_scenario(steps=12)
     bag_dir = tmp_path / 'bag'
-    result = demo.run_demo(scenario, bag_dir=bag_dir)
+    reported = []
+    result = demo.run_demo(scenario, bag_dir=bag_dir, progress=reported.append)
     assert result['steps'] == 12 and result['bag_dir'] == str(bag_dir)
+    assert reported == list(range(12))   # the progress hook: once per step, in order
     recorded = bags.read_run(bag_dir)
     np.testing.assert_array_equal(recorded.state_steps, np.arange(13))
     np.testing.assert_array_equal(recorded.x, result['states'])

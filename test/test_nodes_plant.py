@@ -103,12 +103,18 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
 def test_lockstep_timeout_counts_missed_steps(ros_context):
     plant = PlantSimNode(context=ros_context, parameter_overrides=params(
         steps=3, command_timeout=0.1, wait_for_controller=False))
+    taken = []
+    plant.on_step = taken.append
     executor = make_executor(ros_context)
     executor.add_node(plant)
     try:
-        assert spin_until(executor, lambda: plant.done, 10.0)
+        assert not plant.finished.done()
+        # The future ends the spin once the last step is taken (the demo's loop).
+        executor.spin_until_future_complete(plant.finished, timeout_sec=10.0)
+        assert plant.finished.done() and plant.done
     finally:
         stop_executor(executor, [plant])
+    assert plant.finished.result() == 3 and taken == [0, 1, 2]
     run = plant.result()
     assert run.missed == 3
     np.testing.assert_array_equal(run.inputs, np.tile(GRID, (3, 1)))
@@ -126,6 +132,7 @@ def test_plant_waits_for_a_controller_before_counting(ros_context):
     finally:
         stop_executor(executor, [plant])
     assert plant.k == 0 and plant.missed == 0 and not plant.done
+    assert not plant.finished.done()
     plant.destroy_node()
 
 

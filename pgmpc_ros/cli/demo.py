@@ -247,14 +247,13 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
             executor = make_executor(context)
             for node in looped:
                 executor.add_node(node)
+            plant.on_step = progress
             setup_s = time.perf_counter() - started
             loop_start, cpu_start = time.perf_counter(), time.process_time()
-            reported = 0
+            # One call runs the whole loop (no return to Python between callbacks); the
+            # timeout only lets a shut-down context end it.
             while not plant.done and context.ok():
-                executor.spin_once(timeout_sec=0.5)
-                while progress is not None and reported < plant.k:
-                    progress(reported)
-                    reported += 1
+                executor.spin_until_future_complete(plant.finished, timeout_sec=0.5)
             wall_s = time.perf_counter() - loop_start
             cpu_s = time.process_time() - cpu_start
             if recorder is not None:

@@ -118,9 +118,11 @@ def run_fleet(scenarios: Sequence[Scenario], backend: str = 'production',
             setup_s = time.perf_counter() - started
             loop_start = time.perf_counter()
             deadline = loop_start + timeout_s
-            while (not all(plant.done for plant in plants) and context.ok()
-                   and time.perf_counter() < deadline):
-                executor.spin_once(timeout_sec=0.5)
+            # All sites advance whichever plant's future is waited on.
+            for plant in plants:
+                while (not plant.done and context.ok()
+                       and time.perf_counter() < deadline):
+                    executor.spin_until_future_complete(plant.finished, timeout_sec=0.5)
             wall_s = time.perf_counter() - loop_start
             rss1 = rss_bytes()
             topics = sorted(name for name, _ in nodes[0].get_topic_names_and_types())

@@ -30,12 +30,16 @@ last valid command received for it is applied.
 
 After ``steps`` steps the node publishes the final state, logs ``total_cost=<value>``
 (``repr`` precision, the sum of the stage costs as the core sums them) and exits with 0.
+
+In one process (demo, tests, bench), :attr:`PlantSimNode.finished` is a future done after
+the last step, to spin on with ``spin_until_future_complete``, and
+:attr:`PlantSimNode.on_step` is called with the index of each step taken.
 """
 
 from dataclasses import dataclass
 import sys
 import time
-from typing import Dict, List, Optional
+from typing import Callable, Dict, List, Optional
 
 import numpy as np
 from pgmpc_ros import interface
@@ -56,6 +60,7 @@ from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -163,6 +168,10 @@ class PlantSimNode(Node):
         self._got_command = False
         self._pending: Optional[np.ndarray] = None
         self._step_started = time.monotonic()
+        #: Done, with the number of steps, once the last step has been taken.
+        self.finished = Future()
+        #: Called with the index ``k`` of each step once the plant has taken it.
+        self.on_step: Optional[Callable[[int], None]] = None
 
         self._clock_pub = self.create_publisher(ClockMsg, interface.CLOCK, qos.CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, node_topic(interface.STATE),
@@ -272,12 +281,15 @@ class PlantSimNode(Node):
         self._states.append(np.asarray(self.ocp.f(x, u, w_k), dtype=float))
         self.k += 1
         self._cost_pub.publish(conv.cost_cdr(self.total_cost))
+        if self.on_step is not None:
+            self.on_step(self.k - 1)
         if self.k >= self.steps:
             self.done = True
             self._publish_step()
             self.get_logger().info(
                 f'done: steps={self.k} missed={self.missed} '
                 f'rejected={sum(self.rejected.values())} total_cost={self.total_cost!r}')
+            self.finished.set_result(self.k)
             return
         self._publish_step()
 
@@ -293,7 +305,7 @@ def main(args=None) -> int:
         return 2
     try:
         while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            rclpy.spin_until_future_complete(node, node.finished, timeout_sec=0.5)
         if node.done:
             node.flush()
     except (KeyboardInterrupt, ExternalShutdownException):
