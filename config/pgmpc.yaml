@@ -28,6 +28,7 @@
     lockstep: true
     command_timeout: 10.0     # wall seconds (lockstep: wait; free-running: step length)
     wait_for_controller: true
+    wait_for_subscribers: 0   # e.g. 2: start once the controller and a recorder matched
     command_tolerance: 1.0e-06
 
 /**/pgmpc_node:

@@ -19,6 +19,9 @@ The policy node stops answering mid-run (its thread stops spinning it) and answe
 later. pgmpc_node
 must not hang: each policy query times out after ``policy_timeout`` and, once one has timed
 out, the other queries of the same step fail at once; the core's chain falls back.
+
+An answer to a query that arrives before the asker's answer subscription has matched waits
+for the match instead of being lost.
 """
 
 from pgmpc_ros.core.pgmpc import SAFE
@@ -70,3 +73,40 @@ def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_context, t
     report('policy_node_dies', queries=policy.queries, timeouts=policy.timeouts,
            failed_fast=policy.failed_fast, faults=1, survived=1,
            steps_without_policy=BACK - DOWN, **figures)
+
+
+def test_an_answer_waits_for_its_subscription_to_match(ros_context):
+    """A query that arrives before the asker's answer subscription matched is not lost."""
+    import threading
+
+    import numpy as np
+    from pgmpc_ros import interface
+    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.nodes import conversions as conv, policy_node, qos
+    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    node = policy_node.PolicyNode(context=ros_context)
+    asker = Node('asker', context=ros_context)
+    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
+    answers = []
+    # The answer subscription comes 0.3 s after the query, while the policy node waits.
+    late = threading.Timer(0.3, lambda: asker.create_subscription(
+        JointState, interface.POLICY_ANSWER, answers.append, qos.POLICY_QOS))
+    executor = make_executor(ros_context, 'single')   # picks up the late subscription
+    for n in (node, asker):
+        executor.add_node(n)
+    x, w = np.array([1200.0, 6720.0]), np.array([3.5])
+    try:
+        assert spin_until(executor, lambda: query_pub.get_subscription_count() > 0, 5.0)
+        late.start()
+        query_pub.publish(conv.query_msg(x, w, (1800, 0), 'q1'))
+        assert spin_until(executor, lambda: answers, 10.0), 'the answer was lost'
+    finally:
+        late.cancel()
+        stop_executor(executor, [node, asker])
+        asker.destroy_node()
+        node.destroy_node()
+    assert node.answered == 1 and answers[0].header.frame_id == 'q1'
+    np.testing.assert_array_equal(conv.vector_of(answers[0]), RulePolicy(EnergyParams())(x, w))

@@ -57,8 +57,11 @@ def test_three_processes_complete_48_steps(ros_domain, tmp_path):
                                    *terminal),
     }
     time.sleep(2.0)  # let the others start; the plant waits for the controller anyway
+    # and for the recorder: step 0 is published once pgmpc_node and the recorder have
+    # matched the state topic (under load discovery took longer than the 2 s above, and
+    # the recorder missed states 0 to 2)
     plant = node_process('plant_sim_node', ros_domain, ('steps', STEPS), ('x0', x0),
-                         ('price_csv', prices),
+                         ('price_csv', prices), ('wait_for_subscribers', 2),
                          ('horizon', scenario.N + 1), ('command_timeout', 30.0))
     try:
         out, _ = plant.communicate(timeout=240)

@@ -136,6 +136,35 @@ def test_plant_waits_for_a_controller_before_counting(ros_context):
     plant.destroy_node()
 
 
+def test_plant_waits_for_subscribers_before_the_first_step(ros_context):
+    """With wait_for_subscribers the first subscribers get every step from step 0 on."""
+    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
+        steps=3, command_timeout=0.05, wait_for_controller=False, wait_for_subscribers=2))
+    executor = make_executor(ros_context)
+    executor.add_node(plant)
+    listeners, received = [], [[], []]
+    try:
+        for i in range(2):
+            spin_until(executor, lambda: False, 0.3)
+            # not started: no step published, no deadline counted
+            assert not plant.started and plant.k == 0 and plant.missed == 0
+            node = Node(f'listener_{i}', context=ros_context)
+            node.create_subscription(JointState, interface.STATE,
+                                     lambda msg, i=i: received[i].append(conv.step_of(msg, DT)),
+                                     qos.STATE_QOS)
+            listeners.append(node)
+            executor.add_node(node)
+        executor.spin_until_future_complete(plant.finished, timeout_sec=10.0)
+        assert spin_until(executor, lambda: all(len(r) == 4 for r in received), 5.0)
+    finally:
+        stop_executor(executor, [plant, *listeners])
+        for node in listeners:
+            node.destroy_node()
+    assert plant.started and plant.missed == 3
+    assert received == [[0, 1, 2, 3], [0, 1, 2, 3]]
+    plant.destroy_node()
+
+
 def test_plant_main_exits_zero_with_total_cost_last(ros_isolated, capfd):
     status = plant_sim_node.main(['plant_sim_node', '--ros-args', '-p', 'steps:=2',
                                   '-p', 'command_timeout:=0.05',

@@ -24,7 +24,11 @@ and moves on.
 
 Lockstep (default): a step ends when its command arrives, or after ``command_timeout``
 seconds of wall time (a missed step: grid-only). Before the first command it waits for a
-controller to appear on the command topic (``wait_for_controller``). Free-running
+controller to appear on the command topic (``wait_for_controller``). With
+``wait_for_subscribers`` it publishes the first step only once that many subscriptions
+have matched the state topic (e.g. the controller and a bag recorder started in another
+process): a subscription that matches after step 0 gets only the newest of the latched
+values, so a recorder matched late would miss the first steps. Free-running
 (``lockstep:=false``): every step lasts ``command_timeout`` seconds of wall time and the
 last valid command received for it is applied.
 
@@ -85,6 +89,10 @@ SPECS = model_specs(PLANT_MODEL) + [
               1e-3, 1e6),
     ParamSpec('wait_for_controller', True,
               'before the first command, wait for a publisher on the command topic'),
+    ParamSpec('wait_for_subscribers', 0,
+              'publish the first step only once this many subscriptions have matched the '
+              'state topic (e.g. 2: the controller and a recorder that must see step 0)',
+              0, 1000),
     ParamSpec('command_tolerance', FEASIBILITY_TOL,
               'largest constraint violation of an accepted command', 0.0, 1e3),
 ]
@@ -134,6 +142,7 @@ class PlantSimNode(Node):
         self.lockstep = bool(values['lockstep'])
         self.timeout_s = float(values['command_timeout'])
         self.wait_for_controller = bool(values['wait_for_controller'])
+        self.wait_for_subscribers = int(values['wait_for_subscribers'])
         self.horizon = int(values['horizon'])
         try:
             self.params = energy_params(values, self.dt_s)
@@ -165,6 +174,7 @@ class PlantSimNode(Node):
         self.stale = 0
         self.k = 0
         self.done = False
+        self.started = False
         self._got_command = False
         self._pending: Optional[np.ndarray] = None
         self._step_started = time.monotonic()
@@ -188,7 +198,15 @@ class PlantSimNode(Node):
             f'plant: {self.steps} steps of {self.dt_s:g} s, x0={x0.tolist()}, '
             f'{"lockstep" if self.lockstep else "free-running"}, '
             f'command_timeout={self.timeout_s:g} s')
-        self._publish_step()
+        self._start()
+
+    def _start(self) -> bool:
+        """Publish the first step once ``wait_for_subscribers`` have matched; return started."""
+        matched = self._state_pub.get_subscription_count()
+        if not self.started and matched >= self.wait_for_subscribers:
+            self.started = True
+            self._publish_step()
+        return self.started
 
     @property
     def total_cost(self) -> float:
@@ -228,7 +246,7 @@ class PlantSimNode(Node):
             self.stale += 1
             self.get_logger().warning(f'ignoring a command: {exc}', throttle_duration_sec=5.0)
             return
-        if self.done or stamp != self._stamp(self.k):
+        if self.done or not self.started or stamp != self._stamp(self.k):
             self.stale += 1
             step = interface.step_of_stamp(stamp[0], stamp[1], self.dt_s)
             self.get_logger().warning(
@@ -250,6 +268,13 @@ class PlantSimNode(Node):
 
     def _on_watchdog(self) -> None:
         if self.done:
+            return
+        if not self._start():
+            self.get_logger().info(
+                f'waiting for {self.wait_for_subscribers} subscriptions on '
+                f'{self._state_pub.topic_name} '
+                f'({self._state_pub.get_subscription_count()} matched)',
+                throttle_duration_sec=10.0)
             return
         now = time.monotonic()
         if (self.wait_for_controller and not self._got_command

@@ -18,7 +18,10 @@
 * ``mode: guide`` (default) answers queries: for each message on the query topic
   (``position = [x..., w...]``) it publishes ``pi(x, w)`` on the answer topic with the
   query's stamp and id (``header.frame_id``). ``pgmpc_node`` uses it with
-  ``policy_source: topic``.
+  ``policy_source: topic``. Discovery matches each direction on its own, so the first
+  query of a node that just started can arrive before that node's answer subscription has
+  matched; an answer published then would be lost (the topic is volatile), so it waits
+  for the match, at most :data:`ANSWER_MATCH_WAIT_S`.
 * ``mode: control`` drives the plant itself: for each step whose state and forecast it
   holds (matched by stamp) it publishes the command ``pi(x(k), p(k))`` stamped with the
   step, through the core's :class:`~pgmpc_ros.core.pgmpc.PolicyController` (the
@@ -29,6 +32,7 @@ from the model parameters), by default the rule policy.
 """
 
 import sys
+import time
 
 from pgmpc_ros import interface
 from pgmpc_ros.core.energy import energy_ocp
@@ -40,7 +44,8 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL)
-from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
+from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS, listened
+from pgmpc_ros.nodes.topic_policy import MATCH_POLL_S
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -48,6 +53,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 MODES = ('guide', 'control')
+#: Longest wait of an answer for a subscription on the answer topic to match, in seconds.
+ANSWER_MATCH_WAIT_S = 2.0
 
 SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('mode', 'guide', "'guide' (answer queries) or 'control' (drive the plant)"),
@@ -89,7 +96,11 @@ class PolicyNode(Node):
 
     def _on_query(self, msg: JointState) -> None:
         x, w = conv.query_of(msg, self.ocp.n_x)
-        self._answer_pub.publish(conv.answer_msg(self.policy(x, w), msg))
+        answer = conv.answer_msg(self.policy(x, w), msg)
+        deadline = time.monotonic() + ANSWER_MATCH_WAIT_S
+        while not listened(self._answer_pub) and time.monotonic() < deadline:
+            time.sleep(MATCH_POLL_S)
+        self._answer_pub.publish(answer)
         self.answered += 1
 
     def _on_state(self, msg) -> None:
