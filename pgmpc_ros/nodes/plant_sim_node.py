@@ -174,6 +174,7 @@ class PlantSimNode(Node):
         self.stale = 0
         self.k = 0
         self.done = False
+        #: Whether step 0 has been published (see ``wait_for_subscribers``).
         self.started = False
         self._got_command = False
         self._pending: Optional[np.ndarray] = None
