@@ -134,6 +134,12 @@ def test_quick_run_ros_loop_variants(quick_run):
         assert label in '\n'.join(text[:-1])
     for kind in ('ratio', 'cpu_ratio', 'min_ratio'):
         assert ros[kind] == ros[f'ros_{kind}']
+    # the overhead per step is ROS minus core wall time, in ms per step
+    diffs = np.subtract(ros['ros_wall_s'], ros['core_wall_s']) * 1e3 / ros['steps']
+    assert ros['overhead_ms'] == pytest.approx(float(np.median(diffs)))
+    fastest = (min(ros['ros_wall_s']) - min(ros['core_wall_s'])) * 1e3 / ros['steps']
+    assert ros['min_overhead_ms'] == pytest.approx(fastest)
+    assert f'ROS adds per step: {ros["overhead_ms"]:.3f} ms' in '\n'.join(text[:-1])
     # the verdict holds for each of the three ratios
     verdict = res['targets']['ros_over_core_at_most_1_25']
     assert verdict == (max(ros['ratio'], ros['cpu_ratio'], ros['min_ratio']) <= 1.25)

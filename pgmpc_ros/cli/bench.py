@@ -628,9 +628,11 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
         (the fastest repetition over the fastest core loop) and ``<v>_executor``;
         ``core_solve_ms`` and ``<v>_solve_ms``: the p50 of the solve call inside the loop,
         per repetition (the same call as path (a));
-        ``ratio``, ``cpu_ratio`` and ``min_ratio`` are the ``ros_`` ones; ``bit_equal`` (the
-        ROS states and inputs equal the core's exactly), ``missed`` and ``rejected``
-        (summed over the ROS runs).
+        ``ratio``, ``cpu_ratio`` and ``min_ratio`` are the ``ros_`` ones; ``overhead_ms``
+        and ``min_overhead_ms``: what the ROS loop adds per step, in ms of wall time (the
+        median over the repetitions of ROS minus core, and the fastest ROS run minus the
+        fastest core run); ``bit_equal`` (the ROS states and inputs equal the core's
+        exactly), ``missed`` and ``rejected`` (summed over the ROS runs).
 
     """
     try:
@@ -699,6 +701,10 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
         out[f'{variant}_cpu_ratio'] = _median_ratio(out[f'{variant}_cpu_s'], out['core_cpu_s'])
         out[f'{variant}_min_ratio'] = min(out[f'{variant}_wall_s']) / min(out['core_wall_s'])
         out[f'{variant}_executor'] = executors[variant]
+    walls = np.asarray(out['ros_wall_s']), np.asarray(out['core_wall_s'])
+    per_step_ms = 1e3 / steps
+    out['overhead_ms'] = float(np.median(walls[0] - walls[1])) * per_step_ms
+    out['min_overhead_ms'] = float(walls[0].min() - walls[1].min()) * per_step_ms
     out['ratio'], out['cpu_ratio'] = out['ros_ratio'], out['ros_cpu_ratio']
     out['min_ratio'] = out['ros_min_ratio']
     if not out['bit_equal']:
@@ -813,6 +819,10 @@ def format_ros(ros: dict) -> List[str]:
                 ros.get(f'{variant}_solve_ms', []))
     lines.append('solve p50: median over the repetitions of the p50 of the solve call inside '
                  'the loop (path (a))')
+    core_ms = np.asarray(ros['core_wall_s']) * 1e3 / ros['steps']
+    lines.append(f'ROS adds per step: {ros["overhead_ms"]:.3f} ms (median over the repetitions '
+                 f'of ROS - core) to a core step of {float(np.median(core_ms)):.3f} ms; '
+                 f'fastest runs: {ros["min_overhead_ms"]:.3f} ms to {core_ms.min():.3f} ms')
     lines.append("ROS states and inputs equal the core loop's bit for bit: "
                  f'{ros["bit_equal"]}; missed steps {ros["missed"]}, '
                  f'rejected commands {ros["rejected"]}')
