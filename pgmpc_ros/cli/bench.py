@@ -701,10 +701,9 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
         out[f'{variant}_cpu_ratio'] = _median_ratio(out[f'{variant}_cpu_s'], out['core_cpu_s'])
         out[f'{variant}_min_ratio'] = min(out[f'{variant}_wall_s']) / min(out['core_wall_s'])
         out[f'{variant}_executor'] = executors[variant]
-    walls = np.asarray(out['ros_wall_s']), np.asarray(out['core_wall_s'])
-    per_step_ms = 1e3 / steps
-    out['overhead_ms'] = float(np.median(walls[0] - walls[1])) * per_step_ms
-    out['min_overhead_ms'] = float(walls[0].min() - walls[1].min()) * per_step_ms
+    ros_wall, core_wall = np.asarray(out['ros_wall_s']), np.asarray(out['core_wall_s'])
+    out['overhead_ms'] = float(np.median(ros_wall - core_wall)) * 1e3 / steps
+    out['min_overhead_ms'] = float(ros_wall.min() - core_wall.min()) * 1e3 / steps
     out['ratio'], out['cpu_ratio'] = out['ros_ratio'], out['ros_cpu_ratio']
     out['min_ratio'] = out['ros_min_ratio']
     if not out['bit_equal']:

@@ -203,8 +203,8 @@ class PlantSimNode(Node):
 
     def _start(self) -> bool:
         """Publish the first step once ``wait_for_subscribers`` have matched; return started."""
-        matched = self._state_pub.get_subscription_count()
-        if not self.started and matched >= self.wait_for_subscribers:
+        if (not self.started
+                and self._state_pub.get_subscription_count() >= self.wait_for_subscribers):
             self.started = True
             self._publish_step()
         return self.started

@@ -45,7 +45,7 @@ from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS, listened
-from pgmpc_ros.nodes.topic_policy import MATCH_POLL_S
+from pgmpc_ros.nodes.topic_policy import wait_for_match
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -97,9 +97,8 @@ class PolicyNode(Node):
     def _on_query(self, msg: JointState) -> None:
         x, w = conv.query_of(msg, self.ocp.n_x)
         answer = conv.answer_msg(self.policy(x, w), msg)
-        deadline = time.monotonic() + ANSWER_MATCH_WAIT_S
-        while not listened(self._answer_pub) and time.monotonic() < deadline:
-            time.sleep(MATCH_POLL_S)
+        wait_for_match(lambda: listened(self._answer_pub),
+                       time.monotonic() + ANSWER_MATCH_WAIT_S)
         self._answer_pub.publish(answer)
         self.answered += 1
 

@@ -43,6 +43,13 @@ from sensor_msgs.msg import JointState
 MATCH_POLL_S = 0.005
 
 
+def wait_for_match(matched: Callable[[], bool], deadline: float) -> bool:
+    """Poll ``matched()`` until it is True or ``time.monotonic()`` reaches ``deadline``."""
+    while not matched() and time.monotonic() < deadline:
+        time.sleep(MATCH_POLL_S)
+    return matched()
+
+
 class PolicyUnavailable(RuntimeError):
     """No answer from the policy node within the timeout."""
 
@@ -108,9 +115,8 @@ class TopicPolicy:
         deadline = time.monotonic() + self.timeout_s
         # A query published before discovery matched it with the policy node is lost (the
         # topic is volatile): wait for the match, within the same timeout.
-        while (self._matched is not None and not self._matched()
-               and time.monotonic() < deadline):
-            time.sleep(MATCH_POLL_S)
+        if self._matched is not None:
+            wait_for_match(self._matched, deadline)
         self._publish(conv.query_msg(x, w, self.stamp, query_id))
         if not self._event.wait(max(0.0, deadline - time.monotonic())):
             with self._lock:
