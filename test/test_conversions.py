@@ -157,3 +157,14 @@ def test_diagnostic_encoder_re_encodes_only_what_changed_and_stays_exact():
                                    f'message {k}', values, hardware_id='hw')
         back = same_as_rclpy(data, msg, 'diagnostic_msgs/msg/DiagnosticArray')
         assert conv.diagnostic_values(back) == {key: conv._text(v) for key, v in values.items()}
+
+
+def test_diagnostic_encoder_rejects_values_that_do_not_match_the_keys():
+    encoder = conv.DiagnosticEncoder('n')
+    keys = ('a', 'b', 'c')
+    assert conv.diagnostic_values(deserialize_message(
+        encoder.encode((1, 0), DiagnosticStatus.OK, 'm', keys, [1, 2, 3]),
+        DiagnosticArray)) == {'a': '1', 'b': '2', 'c': '3'}
+    for values in ([1, 2], [1, 2, 3, 4], []):
+        with pytest.raises(ValueError, match=f'{len(values)} values for 3 keys'):
+            encoder.encode((1, 0), DiagnosticStatus.OK, 'm', keys, values)

@@ -28,7 +28,7 @@ from pgmpc_ros.core.runs import run
 from pgmpc_ros.core.scenario import default_scenario
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
-from pgmpc_ros.nodes.pgmpc_node import listened, PgmpcNode
+from pgmpc_ros.nodes.pgmpc_node import COUNTERS, listened, PgmpcNode
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 from pgmpc_ros.nodes.policy_node import PolicyNode
 from pgmpc_ros.nodes.spinning import (BackgroundSpinner, make_executor, spin_until,
@@ -144,6 +144,13 @@ def test_pgmpc_loop_equals_core(ros_context, policy_source):
     assert last['step'] == str(STEPS - 1)
     assert float(last['terminal_distance']) <= scenario.terminal.tau + 1e-6
     assert float(last['solve_ms']) > 0.0 and last['solve_status'].startswith('optimal')
+    # ... and every counter of the node after the step's values, each with its own value.
+    keys = [v.key for v in probe.diagnostics[-1].status[0].values]
+    assert keys[-len(COUNTERS):] == list(COUNTERS)
+    assert len(keys) == len(set(keys)) == 9 + len(COUNTERS)
+    assert last['input_accepted'] == str(2 * STEPS) and last['input_rejected'] == '0'
+    assert last['safety_passed'] == str(STEPS) and last['rejected_state_stale'] == '0'
+    assert float(last['tau']) == scenario.terminal.tau
 
 
 def test_mpc_controller_equals_core(ros_context):

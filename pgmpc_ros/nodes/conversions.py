@@ -354,8 +354,11 @@ class DiagnosticEncoder:
         Return the serialized ``DiagnosticArray`` (see :func:`diagnostics_cdr`).
 
         ``keys`` and ``values`` are the key/value pairs in order; pass the same ``keys``
-        tuple every step (a new layout re-encodes every pair).
+        tuple every step (a new layout re-encodes every pair). Raises ValueError when
+        ``values`` has not one value per key (a pair left out would be malformed CDR).
         """
+        if len(values) != len(keys):
+            raise ValueError(f'{len(values)} values for {len(keys)} keys')
         if keys != self._keys:
             self._keys = tuple(keys)
             self._key_chunks = [_cdr_string(str(key)) for key in self._keys]
