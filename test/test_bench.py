@@ -86,6 +86,17 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
     assert math.isfinite(res['horizons']['iteration_exponent'])
     assert math.isfinite(res['horizons']['exponent'])
     assert math.isfinite(res['horizons']['cpu_exponent'])
+    # the warm start against the cold solve on the same problems: the same optima
+    warm = res['warm_start']
+    assert [r['N'] for r in warm['rows']] == list(bench.QUICK['horizons'])
+    assert warm['steps'] == bench.QUICK['scale_steps']
+    for r in warm['rows']:
+        # every solve after the first continues the run and is warm-started
+        assert r['warm_solves'] == bench.QUICK['scale_steps'] - 1
+        assert 0 <= r['warm_fallbacks'] <= r['warm_solves']
+        assert r['objective_rel_diff'] <= 1e-6
+        assert all(positive(r[k]) for k in ('cold_iters_p50', 'warm_iters_p50', 'cold_p50_ms',
+                                             'warm_p50_ms', 'warm_over_cold'))
     full = res['full_horizon']
     assert full['steps'] == bench.QUICK['full_steps'] and positive(full['production_s'])
     assert full['max_violation'] <= 1e-6 and full['cost'] >= 0.0

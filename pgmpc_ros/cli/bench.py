@@ -478,6 +478,49 @@ def horizon_scaling(horizons: Sequence[int], steps: int, rounds: int = 1,
                                    else _fit_exponent(Ns, per_iter))}
 
 
+def warm_start(horizons: Sequence[int], steps: int,
+               tick: Callable[[str], None] = lambda text: None) -> dict:
+    """
+    Return the production solver's warm start against its cold solve, per horizon.
+
+    A PG-MPC loop of ``steps`` steps runs with the cold solver and records its problems;
+    they are then solved in order by a cold and by a warm-started solver (every solve that
+    continues the run warm, whatever ``N``), one problem by both before the next, so that
+    the machine's drift hits both alike. Each row has the median iterations and p50 of
+    both, the warm solver's total time over the cold one's, its solves solved again cold
+    and the largest relative difference of the optima. ``min_n`` is the horizon from
+    which the production solver warm-starts (``WARM_START_MIN_N``).
+    """
+    from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver, WARM_START_MIN_N
+    rows = []
+    for N in horizons:
+        scenario = tiled_scenario(steps, N)
+        controller = build_controller('pgmpc', scenario)
+        recorder = RecordingSolver(ClarabelSolver(scenario.ocp, scenario.terminal,
+                                                  warm_start_min_n=None))
+        controller.solver = recorder
+        simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
+        cold = ClarabelSolver(scenario.ocp, scenario.terminal, warm_start_min_n=None)
+        warm = ClarabelSolver(scenario.ocp, scenario.terminal, warm_start_min_n=1)
+        counters = [IterationCounter.attach(cold), IterationCounter.attach(warm)]
+        times: List[List[float]] = [[], []]
+        diff = 0.0
+        for x, w, x_f, warm_u, _ in recorder.calls:
+            plans = [solver.solve(x, w, x_f, warm_u) for solver in (cold, warm)]
+            for held, plan in zip(times, plans):
+                held.append(plan.solve_s)
+            diff = max(diff, _rel(plans[1].objective, plans[0].objective,
+                                  abs(plans[0].objective)))
+        rows.append({'N': int(N), 'cold_iters_p50': float(np.median(counters[0].iterations)),
+                     'warm_iters_p50': float(np.median(counters[1].iterations)),
+                     'cold_p50_ms': _p50_ms(times[0]), 'warm_p50_ms': _p50_ms(times[1]),
+                     'warm_over_cold': float(np.sum(times[1]) / np.sum(times[0])),
+                     'warm_solves': warm.warm_solves, 'warm_fallbacks': warm.warm_fallbacks,
+                     'objective_rel_diff': diff})
+    tick('warm start')
+    return {'rows': rows, 'steps': steps, 'min_n': WARM_START_MIN_N}
+
+
 def full_horizon(steps: int, ref_steps: int,
                  tick: Callable[[str], None] = lambda text: None) -> dict:
     """
@@ -713,7 +756,7 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
 
 def bench_units(rounds: int, sites: Sequence[int], with_ros: bool, reps: int) -> int:
     """Return how many times :func:`run_bench` calls ``progress`` (a bar's total)."""
-    return 5 + rounds + 3 + len(sites) + (reps if with_ros else 0)
+    return 5 + rounds + 4 + len(sites) + (reps if with_ros else 0)
 
 
 def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample: int,
@@ -754,6 +797,7 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
     lat = latency(steps, sample, notes, tick=progress)
     scaling = horizon_scaling(horizons, cfg['scale_steps'], cfg['scale_rounds'],
                               tick=progress)
+    warm = warm_start(horizons, cfg['scale_steps'], tick=progress)
     full = full_horizon(cfg['full_steps'], cfg['ref_steps'], tick=progress)
     fleets = []
     if with_ros and sites:
@@ -782,7 +826,8 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
                                        else bool(max(ros_ratios) <= 1.25)),
         'full_horizon_s': full['production_s'],
     }
-    return {'latency': lat, 'ratios': r, 'horizons': scaling, 'full_horizon': full,
+    return {'latency': lat, 'ratios': r, 'horizons': scaling, 'warm_start': warm,
+            'full_horizon': full,
             'fleet': fleets, 'ros': ros, 'targets': targets, 'notes': notes,
             'quick': quick}
 
@@ -862,6 +907,17 @@ def format_report(res: dict) -> str:
     lines.append(f'fitted exponent p50 ~ N^k: k = {_fmt(res["horizons"]["exponent"])} (wall), '
                  f'{_fmt(res["horizons"]["cpu_exponent"])} (thread CPU time), '
                  f'{_fmt(res["horizons"].get("iteration_exponent"))} (per iteration)')
+    warm = res['warm_start']
+    lines += ['', f'warm start against cold, the same {warm["steps"]}-step PG-MPC loop\'s '
+              f'problems (production: warm from N = {warm["min_n"]} on); x cold: total time',
+              f'{"N":>5} {"cold iterations":>16} {"warm iterations":>16} {"cold p50 [ms]":>14} '
+              f'{"warm p50 [ms]":>14} {"x cold":>7} {"solved again cold":>18} {"obj diff":>9}']
+    for row in warm['rows']:
+        lines.append(f'{row["N"]:5d} {row["cold_iters_p50"]:16.1f} {row["warm_iters_p50"]:16.1f} '
+                     f'{row["cold_p50_ms"]:14.2f} {row["warm_p50_ms"]:14.2f} '
+                     f'{row["warm_over_cold"]:7.2f} '
+                     f'{row["warm_fallbacks"]:>8d} of {row["warm_solves"]:<6d}'
+                     f' {row["objective_rel_diff"]:9.1e}')
     full = res['full_horizon']
     lines += ['', f'full-horizon optimum, {full["steps"]} steps (profile tiled): '
               f'{full["production_s"]:.2f} s (production), cost {full["cost"]:.1f}',

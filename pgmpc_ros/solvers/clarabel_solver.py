@@ -37,7 +37,11 @@ factorisation pattern. The formulation is leaner than the reference:
   ``|x(N) - x_f| <= tau + s`` (``t`` is the distance at the optimum since ``rho > 0``),
   without two cones active on the same vector. A hard constraint has no slack column, so
   its problem is exactly the one without the option; a change between hard and soft in
-  ``set_terminal`` rebuilds the solver.
+  ``set_terminal`` rebuilds the solver;
+* from ``N >= WARM_START_MIN_N`` on, a solve that continues a run (``warm_u``, the
+  candidate ``zeta``, given) is warm-started by scaling the bound rows with the previous
+  solution one step on (:func:`warm_row_weights`); a warm solve that does not end
+  ``Solved`` is solved again cold.
 """
 
 from dataclasses import dataclass
@@ -76,6 +80,17 @@ PRODUCTION_SETTINGS = {'iterative_refinement_enable': False}
 #: about 10% more time per solve. Explicit ``settings`` win.
 SOFT_SETTINGS = {'tol_feas': 1e-10, 'tol_gap_abs': 1e-10, 'tol_gap_rel': 1e-10}
 _PIVOT_TOL = 1e-9
+#: Horizons from which a continuing solve is warm-started (:func:`warm_row_weights`).
+#: Measured with the benchmark's closed loop, both paths on the same problems: cold 15
+#: iterations up to N = 96, 16 at 128, 18 at 160 and 20 at 384; warm 14 (N <= 96), 12.5
+#: (128), 8-9 (160 to 384). Below N = 128 the extra data update of ``A`` costs more than
+#: the iterations saved (time 1.06x of cold at N = 64 and 96, 0.91x at 128, 0.75x at 160
+#: to 192, 0.71x at 384).
+WARM_START_MIN_N = 128
+#: :func:`warm_row_weights`: slacks and multipliers below this count as this (scaled units).
+WARM_FLOOR = 3e-2
+#: :func:`warm_row_weights`: weights stay within this factor of their geometric mean.
+WARM_CAP = 1e3
 
 
 @dataclass(frozen=True)
@@ -207,6 +222,40 @@ def variable_scaling(ocp: EconomicOCP, elim: InputElimination):
     return np.ones(len(free)), d_x, d_t
 
 
+def warm_row_weights(previous, steps: int, floor: float = WARM_FLOOR,
+                     cap: float = WARM_CAP) -> np.ndarray:
+    """
+    Return weights ``r`` of the bound rows from the previous solution, one step on.
+
+    ``previous`` holds ``(s, z)``, the slacks and multipliers of the previous solve, for
+    each block of bound rows (inputs, states); a block is ``steps`` parts of equal size in
+    step order. The rows of step ``k + 1`` become those of step ``k``; the last step keeps
+    its rows. Then
+
+        ``r = sqrt(max(z, floor) / max(s, floor))``,
+
+    over all blocks, divided by its geometric mean and clipped to ``[1 / cap, cap]``.
+
+    Scaling the rows ``b_i - a_i^T z >= 0`` by ``r_i > 0`` changes neither the feasible set
+    nor the central path (the barrier ``-sum log(r_i s_i)`` moves by a constant). It
+    changes where Clarabel starts (its initial point is a least-squares fit of the scaled
+    rows) and how it measures steps: with these weights the previous solution's slack and
+    multiplier become ``sqrt(s_i z_i)`` in every row, its Nesterov-Todd scaling point. The
+    bounds active at the previous optimum weigh most, so the solve starts near the
+    previous plan shifted by one step, which is the candidate ``zeta`` up to its last step.
+    """
+    parts = []
+    for s, z in previous:
+        s = np.asarray(s, dtype=float).reshape(steps, -1)
+        z = np.asarray(z, dtype=float).reshape(steps, -1)
+        s = np.vstack([s[1:], s[-1:]])
+        z = np.vstack([z[1:], z[-1:]])
+        parts.append(np.sqrt(np.maximum(z, floor) / np.maximum(s, floor)).ravel())
+    r = np.concatenate(parts)
+    r /= np.exp(np.mean(np.log(r)))
+    return np.clip(r, 1.0 / cap, cap)
+
+
 class ClarabelSolver:
     """
     The horizon problem as one fixed conic program, updated in place each step.
@@ -221,11 +270,19 @@ class ClarabelSolver:
         Clarabel's ``time_limit`` in seconds (None: no limit).
     settings : dict, optional
         More Clarabel settings (attribute names of ``clarabel.DefaultSettings``).
+    warm_start_min_n : int or None
+        Horizon from which continuing solves are warm-started; None: never.
+
+    Attributes
+    ----------
+    warm_solves, warm_fallbacks : int
+        Solves that were warm-started, and those of them solved again cold.
 
     """
 
     def __init__(self, ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
-                 time_limit: Optional[float] = None, settings: Optional[dict] = None):
+                 time_limit: Optional[float] = None, settings: Optional[dict] = None,
+                 warm_start_min_n: Optional[int] = WARM_START_MIN_N):
         if ocp.linear is None:
             raise ValueError('the clarabel solver needs a problem with linear structure')
         self.ocp = ocp
@@ -233,6 +290,9 @@ class ClarabelSolver:
         self.elim = eliminate_inputs(ocp)
         self._extra = dict(settings or {})
         self._time_limit = time_limit
+        self._warm = warm_start_min_n is not None and ocp.N >= warm_start_min_n
+        self.warm_solves = 0
+        self.warm_fallbacks = 0
         self._build(self._extra, time_limit)
 
     # -- construction -------------------------------------------------------------------
@@ -279,6 +339,9 @@ class ClarabelSolver:
         b_parts += [np.tile(h_u, N), np.tile(h_x, N)]
         cones.append(clarabel.NonnegativeConeT(N * (G_u.shape[0] + G_x.shape[0])))
         rows = sum(blk.shape[0] for blk in blocks)
+        # The bound rows of the inputs, then of the states, in step order (warm starts).
+        self._bound_rows = ((n_eq, n_eq + N * G_u.shape[0]),
+                            (n_eq + N * G_u.shape[0], rows))
         A_c = sparse.vstack(blocks, format='csr')
         d_v, d_x, d_t = variable_scaling(ocp, elim)
         self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N), np.full(n_extra, d_t)])
@@ -334,9 +397,12 @@ class ClarabelSolver:
         for key, value in {**PRODUCTION_SETTINGS, **soft_settings, **extra}.items():
             setattr(settings, key, value)
         P = sparse.csc_matrix((n_z, n_z))
-        A_c = A_c @ sparse.diags(self._D)
-        self._solver = clarabel.DefaultSolver(P, self._q, A_c.tocsc(), self._b, cones,
-                                              settings)
+        A_c = (A_c @ sparse.diags(self._D)).tocsc()
+        A_c.sort_indices()
+        self._A = A_c
+        self._A_scaled = False    # whether the solver holds A with warm row weights
+        self._previous = None     # (s, z) of the bound rows of the last solve, if solved
+        self._solver = clarabel.DefaultSolver(P, self._q, A_c, self._b, cones, settings)
         if not self._solver.is_data_update_allowed():
             raise RuntimeError('clarabel does not allow data updates with these settings')
         self.n_variables, self.n_constraints = n_z, A_c.shape[0]
@@ -368,8 +434,11 @@ class ClarabelSolver:
         """
         Solve for state ``x``, data ``w(k..k+N-1)`` and centre ``x_f`` (see HorizonSolver).
 
-        Clarabel is an interior-point method without warm start, so ``warm_u`` is ignored.
-        ``Plan.solve_s`` is the wall time of ``update`` plus ``solve``.
+        ``warm_u`` (the candidate ``zeta``) marks a solve that continues a run: from
+        ``N >= WARM_START_MIN_N`` on it is then warm-started from the previous solve (see
+        :func:`warm_row_weights`; its values are not used beyond that). ``Plan.solve_s`` is
+        the wall time of the weights, ``update`` and ``solve`` (both solves of a warm
+        start solved again cold).
         """
         ocp, elim = self.ocp, self.elim
         N, n_x, n_v = ocp.N, ocp.n_x, self._n_v
@@ -390,13 +459,26 @@ class ClarabelSolver:
             if not self._soft:
                 b[self._tau_row + 1:self._tau_row + 1 + self._n_t] = -centre
         start = time.perf_counter()
-        self._solver.update(q=q * self._D, b=(self._b_rows, b[self._b_rows].tolist()))
-        solution = self._solver.solve()
-        elapsed = time.perf_counter() - start
+        previous, self._previous = self._previous, None
+        weights = None
+        if self._warm and warm_u is not None and previous is not None:
+            weights = np.ones(b.shape[0])
+            lo, hi = self._bound_rows[0][0], self._bound_rows[-1][1]
+            weights[lo:hi] = warm_row_weights(previous, N)
+            self.warm_solves += 1
+        solution = self._solve_scaled(q * self._D, b, weights)
+        if weights is not None and str(solution.status).split('.')[-1] != 'Solved':
+            self.warm_fallbacks += 1
+            weights = None
+            solution = self._solve_scaled(q * self._D, b, None)
         status = STATUS_WORDS.get(str(solution.status).split('.')[-1],
                                   str(solution.status).lower())
+        if self._warm and status in _OK:
+            self._previous = self._bound_solution(solution, weights)
+        elapsed = time.perf_counter() - start
         z = np.asarray(solution.x, dtype=float)
         if status not in _OK or z.shape[0] != q.shape[0] or not np.all(np.isfinite(z)):
+            self._previous = None
             return failed_plan(status, N, n_x, ocp.n_u, elapsed)
         z = z * self._D
         v = z[:self._x_off].reshape(N, n_v)
@@ -408,3 +490,28 @@ class ClarabelSolver:
         slack = max(0.0, float(z[self._s_col])) if self._soft else 0.0
         return Plan(ok=True, status=status, u=u, x=xs, objective=objective, solve_s=elapsed,
                     terminal_slack=slack)
+
+    def _bound_solution(self, solution, weights: Optional[np.ndarray]) -> tuple:
+        """Return ``(s, z)`` of each block of bound rows, unscaled: ``s / r`` and ``z r``."""
+        lo, hi = self._bound_rows[0][0], self._bound_rows[-1][1]
+        s = np.array(solution.s[lo:hi])
+        z = np.array(solution.z[lo:hi])
+        if weights is not None:
+            s /= weights[lo:hi]
+            z *= weights[lo:hi]
+        return tuple((s[a - lo:c - lo], z[a - lo:c - lo]) for a, c in self._bound_rows)
+
+    def _solve_scaled(self, q: np.ndarray, b: np.ndarray, weights: Optional[np.ndarray]):
+        """Update ``q``, ``b`` (and ``A`` with row ``weights``, None: unscaled); solve."""
+        # A goes in as the values of its fixed pattern (a list: cheapest for the binding).
+        if weights is None:
+            if self._A_scaled:
+                self._solver.update(q=q, b=b.tolist(), A=self._A.data.tolist())
+                self._A_scaled = False
+            else:
+                self._solver.update(q=q, b=(self._b_rows, b[self._b_rows].tolist()))
+        else:
+            self._solver.update(q=q, b=(b * weights).tolist(),
+                                A=(self._A.data * weights[self._A.indices]).tolist())
+            self._A_scaled = True
+        return self._solver.solve()
