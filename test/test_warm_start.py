@@ -142,27 +142,31 @@ def test_no_warm_start_below_the_threshold_or_without_the_candidate():
     assert solver.warm_solves == 0
 
 
+class ReportsOnScaledRows:
+    """A ClarabelSolver's Clarabel solver, but a solve on scaled rows reports ``word``."""
+
+    def __init__(self, owner: ClarabelSolver, word: str):
+        self.owner, self.inner, self.word = owner, owner._solver, word
+        self.time_limits = []
+
+    def update(self, **data):
+        if 'settings' in data:
+            self.time_limits.append(data['settings'].time_limit)
+        self.inner.update(**data)
+
+    def solve(self):
+        solution = self.inner.solve()
+        if not self.owner._A_scaled:
+            return solution
+        return types.SimpleNamespace(status=self.word, x=solution.x, s=solution.s,
+                                     z=solution.z, obj_val=solution.obj_val)
+
+
 def test_a_warm_solve_that_does_not_end_solved_is_solved_again_cold():
     scenario, calls = pgmpc_problems(WARM_START_MIN_N, 5)
     cold = ClarabelSolver(scenario.ocp, scenario.terminal, warm_start_min_n=None)
     warm = ClarabelSolver(scenario.ocp, scenario.terminal)
-    inner = warm._solver
-
-    class FailsScaled:
-        """Clarabel, but a solve on scaled rows reports that it ran out of iterations."""
-
-        def update(self, **data):
-            inner.update(**data)
-
-        def solve(self):
-            solution = inner.solve()
-            if not warm._A_scaled:
-                return solution
-            return types.SimpleNamespace(status='MaxIterations', x=solution.x,
-                                         s=solution.s, z=solution.z,
-                                         obj_val=solution.obj_val)
-
-    warm._solver = FailsScaled()
+    warm._solver = ReportsOnScaledRows(warm, 'MaxIterations')
     for x, w, x_f, warm_u in calls:
         a, b = cold.solve(x, w, x_f, warm_u), warm.solve(x, w, x_f, warm_u)
         assert b.ok and b.status == 'optimal'
@@ -171,6 +175,37 @@ def test_a_warm_solve_that_does_not_end_solved_is_solved_again_cold():
         np.testing.assert_allclose(b.u, a.u, rtol=1e-9, atol=1e-9)
         assert b.objective == pytest.approx(a.objective, rel=1e-12)
     assert warm.warm_solves == warm.warm_fallbacks == len(calls) - 1 > 0
+    # without a time limit the settings are never touched
+    assert warm._solver.time_limits == []
+
+
+def test_the_cold_solve_again_gets_the_time_the_warm_one_left():
+    scenario, calls = pgmpc_problems(WARM_START_MIN_N, 3)
+    solver = ClarabelSolver(scenario.ocp, scenario.terminal, time_limit=30.0)
+    solver._solver = ReportsOnScaledRows(solver, 'InsufficientProgress')
+    for x, w, x_f, warm_u in calls:
+        assert solver.solve(x, w, x_f, warm_u).ok
+    assert solver.warm_fallbacks == 2
+    # per cold solve again: the time left (under the limit), then the limit restored
+    limits = solver._solver.time_limits
+    assert len(limits) == 4 and limits[1] == limits[3] == 30.0
+    assert 0.0 < limits[0] < 30.0 and 0.0 < limits[2] < 30.0
+
+
+def test_a_warm_solve_out_of_time_is_not_solved_again():
+    scenario, calls = pgmpc_problems(WARM_START_MIN_N, 3)
+    solver = ClarabelSolver(scenario.ocp, scenario.terminal, time_limit=30.0)
+    solver._solver = ReportsOnScaledRows(solver, 'MaxTime')
+    x, w, x_f, _ = calls[0]
+    assert solver.solve(x, w, x_f).ok
+    x, w, x_f, warm_u = calls[1]
+    plan = solver.solve(x, w, x_f, warm_u)
+    assert not plan.ok and plan.status == 'time_limit'
+    assert solver.warm_solves == 1 and solver.warm_fallbacks == 0
+    assert solver._solver.time_limits == []
+    # the failed solve left nothing to start from: the next one is cold, and solved
+    x, w, x_f, warm_u = calls[2]
+    assert solver.solve(x, w, x_f, warm_u).ok and solver.warm_solves == 1
 
 
 def test_a_failed_solve_forgets_the_previous_solution():

@@ -81,12 +81,12 @@ PRODUCTION_SETTINGS = {'iterative_refinement_enable': False}
 SOFT_SETTINGS = {'tol_feas': 1e-10, 'tol_gap_abs': 1e-10, 'tol_gap_rel': 1e-10}
 _PIVOT_TOL = 1e-9
 #: Horizons from which a continuing solve is warm-started (:func:`warm_row_weights`).
-#: Measured with the benchmark's closed loop, both paths on the same problems: cold 15
-#: iterations up to N = 96, 16 at 128, 18 at 160 and 20 at 384; warm 14 (N <= 96), 12.5
-#: (128), 8-9 (160 to 384). Below N = 128 the extra data update of ``A`` costs more than
-#: the iterations saved (time 1.06x of cold at N = 64 and 96, 0.91x at 128, 0.75x at 160
-#: to 192, 0.71x at 384).
-WARM_START_MIN_N = 128
+#: Measured by ``pgmpc_bench --horizons 64,96,128,160,192`` (its warm-start table: both on
+#: the same problems): warm saves iterations at every N (15 -> 13 at N = 64 and 96, 17 ->
+#: 14 at 128, 19 -> 12 at 160, 18 -> 9 at 192), but up to N = 128 the data update of ``A``
+#: it needs costs as much or more (1.11x, 1.03x and 1.03x the cold time at 64, 96 and
+#: 128); from 160 on it pays (0.78x; 0.74x at 192).
+WARM_START_MIN_N = 160
 #: :func:`warm_row_weights`: slacks and multipliers below this count as this (scaled units).
 WARM_FLOOR = 3e-2
 #: :func:`warm_row_weights`: weights stay within this factor of their geometric mean.
@@ -399,9 +399,10 @@ class ClarabelSolver:
         P = sparse.csc_matrix((n_z, n_z))
         A_c = (A_c @ sparse.diags(self._D)).tocsc()
         A_c.sort_indices()
-        self._A = A_c
+        self._A = A_c if self._warm else None     # unscaled values, for warm starts only
         self._A_scaled = False    # whether the solver holds A with warm row weights
         self._previous = None     # (s, z) of the bound rows of the last solve, if solved
+        self._settings = settings
         self._solver = clarabel.DefaultSolver(P, self._q, A_c, self._b, cones, settings)
         if not self._solver.is_data_update_allowed():
             raise RuntimeError('clarabel does not allow data updates with these settings')
@@ -438,7 +439,9 @@ class ClarabelSolver:
         ``N >= WARM_START_MIN_N`` on it is then warm-started from the previous solve (see
         :func:`warm_row_weights`; its values are not used beyond that). ``Plan.solve_s`` is
         the wall time of the weights, ``update`` and ``solve`` (both solves of a warm
-        start solved again cold).
+        start solved again cold). A warm solve that does not end ``Solved`` is solved again
+        cold, unless it ran out of time (with a time limit, the cold solve gets the time
+        that is left).
         """
         ocp, elim = self.ocp, self.elim
         N, n_x, n_v = ocp.N, ocp.n_x, self._n_v
@@ -467,10 +470,12 @@ class ClarabelSolver:
             weights[lo:hi] = warm_row_weights(previous, N)
             self.warm_solves += 1
         solution = self._solve_scaled(q * self._D, b, weights)
-        if weights is not None and str(solution.status).split('.')[-1] != 'Solved':
-            self.warm_fallbacks += 1
-            weights = None
-            solution = self._solve_scaled(q * self._D, b, None)
+        word = str(solution.status).split('.')[-1]
+        if weights is not None and word not in ('Solved', 'MaxTime'):
+            again = self._solve_again_cold(q * self._D, b, start)
+            if again is not None:
+                self.warm_fallbacks += 1
+                weights, solution = None, again
         status = STATUS_WORDS.get(str(solution.status).split('.')[-1],
                                   str(solution.status).lower())
         if self._warm and status in _OK:
@@ -500,6 +505,26 @@ class ClarabelSolver:
             s /= weights[lo:hi]
             z *= weights[lo:hi]
         return tuple((s[a - lo:c - lo], z[a - lo:c - lo]) for a, c in self._bound_rows)
+
+    def _solve_again_cold(self, q: np.ndarray, b: np.ndarray, start: float):
+        """
+        Solve cold after a warm solve that did not end ``Solved``, within the time left.
+
+        Returns None when the time limit is used up. With a time limit the cold solve gets
+        what the warm one left of it (a settings update, undone afterwards).
+        """
+        if self._time_limit is None:
+            return self._solve_scaled(q, b, None)
+        left = self._time_limit - (time.perf_counter() - start)
+        if left <= 0.0:
+            return None
+        self._settings.time_limit = left
+        self._solver.update(settings=self._settings)
+        try:
+            return self._solve_scaled(q, b, None)
+        finally:
+            self._settings.time_limit = float(self._time_limit)
+            self._solver.update(settings=self._settings)
 
     def _solve_scaled(self, q: np.ndarray, b: np.ndarray, weights: Optional[np.ndarray]):
         """Update ``q``, ``b`` (and ``A`` with row ``weights``, None: unscaled); solve."""
