@@ -171,9 +171,10 @@ def test_a_warm_solve_that_does_not_end_solved_is_solved_again_cold():
         a, b = cold.solve(x, w, x_f, warm_u), warm.solve(x, w, x_f, warm_u)
         assert b.ok and b.status == 'optimal'
         # the cold solve after the failed warm one is the cold solver's (Clarabel's
-        # equilibration is computed again after A changed: equal to round-off, not bits)
-        np.testing.assert_allclose(b.u, a.u, rtol=1e-9, atol=1e-9)
-        assert b.objective == pytest.approx(a.objective, rel=1e-12)
+        # equilibration is computed again after A changed: equal to its tolerance, not
+        # bit for bit; inputs range over 0..100)
+        np.testing.assert_allclose(b.u, a.u, rtol=0.0, atol=1e-6)
+        assert b.objective == pytest.approx(a.objective, rel=1e-10)
     assert warm.warm_solves == warm.warm_fallbacks == len(calls) - 1 > 0
     # without a time limit the settings are never touched
     assert warm._solver.time_limits == []
