@@ -95,8 +95,9 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
         assert r['warm_solves'] == bench.QUICK['scale_steps'] - 1
         assert 0 <= r['warm_fallbacks'] <= r['warm_solves']
         assert r['objective_rel_diff'] <= 1e-6
-        assert all(positive(r[k]) for k in ('cold_iters_p50', 'warm_iters_p50', 'cold_p50_ms',
-                                             'warm_p50_ms', 'warm_over_cold'))
+        keys = ('cold_iters_p50', 'warm_iters_p50', 'cold_p50_ms', 'warm_p50_ms',
+                'warm_over_cold')
+        assert all(positive(r[k]) for k in keys), r
     full = res['full_horizon']
     assert full['steps'] == bench.QUICK['full_steps'] and positive(full['production_s'])
     assert full['max_violation'] <= 1e-6 and full['cost'] >= 0.0
