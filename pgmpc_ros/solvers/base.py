@@ -89,8 +89,11 @@ class HorizonSolver(Protocol):
         x_f : numpy.ndarray, optional
             Terminal-region centre; ignored by a solver built without terminal ingredients.
         warm_u : numpy.ndarray, optional
-            Initial guess ``(N, n_u)``, e.g. the candidate ``zeta``; solvers that cannot
-            use one ignore it.
+            Initial guess ``(N, n_u)``: the controllers pass the candidate ``zeta`` when
+            the solve continues the run (None after a fresh start or a re-centring).
+            CasADi starts from it; the production solver (from ``WARM_START_MIN_N`` on)
+            takes it as the sign to start from its own previous solution; solvers that
+            cannot use it ignore it.
 
         Returns
         -------
