@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-``pgmpc_bench``: per-step solve latency of the solver paths, scaling, fleet and ROS loop.
+``pgmpc_bench``: solve latency of the solver paths, scaling, warm start, fleet, ROS loop.
 
 Example::
 
@@ -488,8 +488,9 @@ def warm_start(horizons: Sequence[int], steps: int,
     continues the run warm, whatever ``N``), one problem by both before the next, so that
     the machine's drift hits both alike. Each row has the median iterations and p50 of
     both, the warm solver's total time over the cold one's, its solves solved again cold
-    and the largest relative difference of the optima. ``min_n`` is the horizon from
-    which the production solver warm-starts (``WARM_START_MIN_N``).
+    and the largest relative difference of the optima (inf if either failed a problem).
+    ``min_n`` is the horizon from which the production solver warm-starts
+    (``WARM_START_MIN_N``).
     """
     from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver, WARM_START_MIN_N
     rows = []
@@ -509,8 +510,8 @@ def warm_start(horizons: Sequence[int], steps: int,
             plans = [solver.solve(x, w, x_f, warm_u) for solver in (cold, warm)]
             for held, plan in zip(times, plans):
                 held.append(plan.solve_s)
-            diff = max(diff, _rel(plans[1].objective, plans[0].objective,
-                                  abs(plans[0].objective)))
+            diff = max(diff, _rel(plans[1].objective, plans[0].objective, 1.0)
+                       if plans[0].ok and plans[1].ok else float('inf'))
         rows.append({'N': int(N), 'cold_iters_p50': float(np.median(counters[0].iterations)),
                      'warm_iters_p50': float(np.median(counters[1].iterations)),
                      'cold_p50_ms': _p50_ms(times[0]), 'warm_p50_ms': _p50_ms(times[1]),
@@ -787,8 +788,8 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
     Returns
     -------
     dict
-        ``latency``, ``ratios``, ``horizons``, ``full_horizon``, ``fleet``, ``ros``,
-        ``targets``, ``notes``, ``quick``.
+        ``latency``, ``ratios``, ``horizons``, ``warm_start``, ``full_horizon``, ``fleet``,
+        ``ros``, ``targets``, ``notes``, ``quick``.
 
     """
     cfg = QUICK if quick else FULL
@@ -827,9 +828,8 @@ def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample:
         'full_horizon_s': full['production_s'],
     }
     return {'latency': lat, 'ratios': r, 'horizons': scaling, 'warm_start': warm,
-            'full_horizon': full,
-            'fleet': fleets, 'ros': ros, 'targets': targets, 'notes': notes,
-            'quick': quick}
+            'full_horizon': full, 'fleet': fleets, 'ros': ros, 'targets': targets,
+            'notes': notes, 'quick': quick}
 
 
 def _fmt(value, spec='.2f') -> str:
