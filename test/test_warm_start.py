@@ -86,8 +86,9 @@ def test_warm_row_weights_shift_one_step_and_stay_bounded():
     shifted = np.concatenate([raw_u[[1, 2, 2]].ravel(), raw_x[[1, 2, 2]].ravel()])
     np.testing.assert_allclose(r, shifted / np.exp(np.mean(np.log(shifted))))
     assert np.mean(np.log(r)) == pytest.approx(0.0, abs=1e-12)
-    # slacks and multipliers below the floor count as the floor
-    assert r[3] == pytest.approx(1.0 * r[2] / (np.sqrt(1.0 / 9.0)))
+    # slacks and multipliers below the floor count as the floor: the new step 1 has
+    # sqrt(1 / 9) and sqrt(1e-3 / 1e-3) = 1 before the normalisation
+    assert r[3] / r[2] == pytest.approx(3.0)
     # a tight cap bounds every weight
     capped = warm_row_weights(((s_u, z_u), (s_x, z_x)), steps, floor=1e-3, cap=1.5)
     assert np.all(capped <= 1.5) and np.all(capped >= 1.0 / 1.5)
