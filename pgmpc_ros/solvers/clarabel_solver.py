@@ -491,6 +491,7 @@ class ClarabelSolver:
         xs = np.vstack([x[None, :], z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)])
         objective = float(solution.obj_val) + float(self._disc @ (w @ self._G_uc))
         if not np.isfinite(objective):
+            self._previous = None
             return failed_plan(status, N, n_x, ocp.n_u, elapsed)
         slack = max(0.0, float(z[self._s_col])) if self._soft else 0.0
         return Plan(ok=True, status=status, u=u, x=xs, objective=objective, solve_s=elapsed,
