@@ -54,6 +54,9 @@ def test_quick_run_has_every_row(quick_run):
         assert all(positive(row[k]) for k in ('p50_ms', 'p95_ms', 'max_ms'))
         assert row['p50_ms'] <= row['p95_ms'] <= row['max_ms']
     assert paths['a']['n'] == res['latency']['steps'] == 48
+    # (a) is timed on a replay of the loop's calls: the same plans as in the loop
+    assert res['latency']['a_replay_equal'] is True
+    assert positive(res['latency']['a_loop_p50_ms'])
     assert res['latency']['fallback_steps'] == 0
     for key in ('d', 'e'):
         assert 'skipped' in paths[key] or positive(paths[key]['p50_ms'])

@@ -300,7 +300,15 @@ def _rel(a: float, b: float, scale: float) -> float:
 
 def latency(steps: int, sample: int, notes: List[str],
             tick: Callable[[str], None] = lambda text: None) -> dict:
-    """Time paths (a) to (f) on the problems of one PG-MPC closed loop, N = 48."""
+    """
+    Time paths (a) to (f) on the problems of one PG-MPC closed loop, N = 48.
+
+    The loop runs with the production solver and records its problems. (a) and (c) are
+    then timed problem by problem, one right after the other, so that the machine's drift
+    (up to +-30 % within a minute on a shared machine) hits both alike: (a) replays the
+    loop's calls in order on a fresh production solver (the same calls, so the same plans:
+    ``a_replay_equal``), (c) solves each with the DPP reference.
+    """
     scenario = tiled_scenario(steps, 48)
     ocp, terminal = scenario.ocp, scenario.terminal
     controller = build_controller('pgmpc', scenario)
@@ -309,20 +317,29 @@ def latency(steps: int, sample: int, notes: List[str],
     loop = simulate(ocp, controller, scenario.x0, scenario.w, scenario.steps)
     calls = [c for c in recorder.calls if c[4].ok]
     scale = scenario.params.e_ref * float(np.mean(scenario.prices)) * ocp.N
-    out = {'a': dict(percentiles(loop.solve_s), cpu_p50_ms=_p50_ms(recorder.cpu_s))}
     agree = {}
     tick('(a) production closed loop')
-    # (c) and (f): the DPP reference on every problem of the loop.
+    # (a), (c) and (f): the production solver again and the DPP reference, by turns.
+    production = make_solver(ocp, terminal, 'production')
     ref = make_solver(ocp, terminal, 'cvxpy')
-    c_s, c_cpu, f_s, diffs = [], [], [], []
-    for x, w, x_f, _, plan in calls:
+    a_s, a_cpu, c_s, c_cpu, f_s, diffs = [], [], [], [], [], []
+    replay_equal = True
+    for x, w, x_f, warm_u, plan in recorder.calls:
+        start = time.thread_time()
+        again = production.solve(x, w, x_f, warm_u)
+        a_cpu.append(time.thread_time() - start)
+        a_s.append(again.solve_s)
+        replay_equal &= again.ok == plan.ok and (not plan.ok or np.array_equal(again.u, plan.u))
+        if not plan.ok:
+            continue
         start = time.thread_time()
         ref_plan = ref.solve(x, w, x_f)
         c_cpu.append(time.thread_time() - start)
         c_s.append(ref_plan.solve_s)
         f_s.append(ref._problem.solver_stats.solve_time)
         diffs.append(_rel(plan.objective, ref_plan.objective, scale))
-    out['c'] = dict(percentiles(c_s), cpu_p50_ms=_p50_ms(c_cpu))
+    out = {'a': dict(percentiles(a_s), cpu_p50_ms=_p50_ms(a_cpu)),
+           'c': dict(percentiles(c_s), cpu_p50_ms=_p50_ms(c_cpu))}
     out['f'] = percentiles(f_s)
     agree['c'] = max(diffs)
     tick('(c), (f) cvxpy DPP')
@@ -371,7 +388,8 @@ def latency(steps: int, sample: int, notes: List[str],
         if 'skipped' in out[key]:
             notes.append(f'({key}) skipped: {out[key]["skipped"]}')
     return {'paths': out, 'objective_rel_diff_vs_a': agree, 'core_loop_wall_s': loop.wall_s,
-            'core_loop_cost': loop.total_cost,
+            'core_loop_cost': loop.total_cost, 'a_replay_equal': bool(replay_equal),
+            'a_loop_p50_ms': _p50_ms(loop.solve_s),
             'fallback_steps': int(np.count_nonzero(loop.levels != 0)),
             'steps': steps, 'N': ocp.N, 'problems': len(calls)}
 
@@ -879,6 +897,9 @@ def format_report(res: dict) -> str:
     lines = [f'per-step solve latency, default scenario, N = {lat["N"]}, '
              f'{lat["problems"]} closed-loop problems (PG-MPC total {lat["core_loop_cost"]:.1f}, '
              f'{lat["fallback_steps"]} steps not solved first time)',
+             "(a) and (c) timed by turns on each problem, (a) replaying the loop's solve "
+             f'calls (the same plans: {lat["a_replay_equal"]}; (a) in the loop itself: p50 '
+             f'{lat["a_loop_p50_ms"]:.2f} ms)',
              f'{"path":<48} {"p50 [ms]":>9} {"p95 [ms]":>9} {"max [ms]":>9} {"n":>5} '
              f'{"x (a)":>7} {"obj diff":>9} {"cpu p50":>8}']
     lines.append('-' * len(lines[-1]))
