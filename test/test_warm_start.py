@@ -17,58 +17,26 @@
 import types
 
 import numpy as np
-from pgmpc_ros.core.closed_loop import simulate
+from pgmpc_ros.cli.bench import IterationCounter, pgmpc_loop
 from pgmpc_ros.core.pgmpc import plan_violation
 from pgmpc_ros.core.problem import TerminalIngredients
-from pgmpc_ros.core.runs import build_controller
 from pgmpc_ros.core.scenario import default_scenario
 from pgmpc_ros.solvers.clarabel_solver import (ClarabelSolver, warm_row_weights,
                                                WARM_START_MIN_N)
 import pytest
 
 
-class Recorder:
-    """A solver that passes calls on and keeps ``(x, w, x_f, warm_u)`` of each."""
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.calls = []
-
-    def solve(self, x, w, x_f=None, warm_u=None):
-        self.calls.append((np.array(x), np.array(w), np.array(x_f),
-                           None if warm_u is None else np.array(warm_u)))
-        return self.inner.solve(x, w, x_f, warm_u)
-
-    def set_terminal(self, terminal):
-        self.inner.set_terminal(terminal)
-
-
-class Iterations:
-    """Stands in for a ClarabelSolver's Clarabel solver and keeps each solve's iterations."""
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.iterations = []
-
-    def solve(self):
-        solution = self.inner.solve()
-        self.iterations.append(solution.iterations)
-        return solution
-
-    def update(self, **data):
-        self.inner.update(**data)
-
-
 def pgmpc_problems(N: int, steps: int, terminal=None):
-    """Return the scenario and the problems a cold PG-MPC loop of ``steps`` steps solved."""
+    """
+    Return the scenario and the problems a cold PG-MPC loop of ``steps`` steps solved.
+
+    Each problem is ``(x, w, x_f, warm_u, plan)`` (``bench.RecordingSolver``).
+    """
     scenario = default_scenario().replace(N=N, steps=steps)
     if terminal is not None:
         scenario = scenario.replace(terminal=terminal)
-    controller = build_controller('pgmpc', scenario)
-    recorder = Recorder(ClarabelSolver(scenario.ocp, scenario.terminal,
-                                       warm_start_min_n=None))
-    controller.solver = recorder
-    simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
+    _, recorder = pgmpc_loop(scenario, ClarabelSolver(scenario.ocp, scenario.terminal,
+                                                      warm_start_min_n=None))
     return scenario, recorder.calls
 
 
@@ -104,12 +72,9 @@ def test_warm_start_gives_the_cold_optimum_in_fewer_iterations(terminal):
     cold = ClarabelSolver(ocp, scenario.terminal, warm_start_min_n=None)
     warm = ClarabelSolver(ocp, scenario.terminal)           # N >= WARM_START_MIN_N
     assert N >= WARM_START_MIN_N
-    counts = []
-    for solver in (cold, warm):
-        solver._solver = Iterations(solver._solver)
-        counts.append(solver._solver.iterations)
+    counts = [IterationCounter.attach(solver).iterations for solver in (cold, warm)]
     continuing = 0
-    for x, w, x_f, warm_u in calls:
+    for x, w, x_f, warm_u, _ in calls:
         a, b = cold.solve(x, w, x_f, warm_u), warm.solve(x, w, x_f, warm_u)
         continuing += warm_u is not None
         assert a.ok and b.ok and b.status == 'optimal'
@@ -131,14 +96,14 @@ def test_no_warm_start_below_the_threshold_or_without_the_candidate():
     assert 48 < WARM_START_MIN_N
     default = ClarabelSolver(scenario.ocp, scenario.terminal)
     never = ClarabelSolver(scenario.ocp, scenario.terminal, warm_start_min_n=None)
-    for x, w, x_f, warm_u in calls:
+    for x, w, x_f, warm_u, _ in calls:
         a, b = default.solve(x, w, x_f, warm_u), never.solve(x, w, x_f, warm_u)
         assert np.array_equal(a.u, b.u) and a.objective == b.objective
     assert default.warm_solves == 0
     # at a long horizon, a solve without the candidate (a fresh start) is cold
     scenario, calls = pgmpc_problems(WARM_START_MIN_N, 3)
     solver = ClarabelSolver(scenario.ocp, scenario.terminal)
-    for x, w, x_f, _ in calls:
+    for x, w, x_f, _, _ in calls:
         assert solver.solve(x, w, x_f).ok
     assert solver.warm_solves == 0
 
@@ -168,7 +133,7 @@ def test_a_warm_solve_that_does_not_end_solved_is_solved_again_cold():
     cold = ClarabelSolver(scenario.ocp, scenario.terminal, warm_start_min_n=None)
     warm = ClarabelSolver(scenario.ocp, scenario.terminal)
     warm._solver = ReportsOnScaledRows(warm, 'MaxIterations')
-    for x, w, x_f, warm_u in calls:
+    for x, w, x_f, warm_u, _ in calls:
         a, b = cold.solve(x, w, x_f, warm_u), warm.solve(x, w, x_f, warm_u)
         assert b.ok and b.status == 'optimal'
         # the cold solve after the failed warm one is the cold solver's (Clarabel's
@@ -185,7 +150,7 @@ def test_the_cold_solve_again_gets_the_time_the_warm_one_left():
     scenario, calls = pgmpc_problems(WARM_START_MIN_N, 3)
     solver = ClarabelSolver(scenario.ocp, scenario.terminal, time_limit=30.0)
     solver._solver = ReportsOnScaledRows(solver, 'InsufficientProgress')
-    for x, w, x_f, warm_u in calls:
+    for x, w, x_f, warm_u, _ in calls:
         assert solver.solve(x, w, x_f, warm_u).ok
     assert solver.warm_fallbacks == 2
     # per cold solve again: the time left (under the limit), then the limit restored
@@ -198,28 +163,28 @@ def test_a_warm_solve_out_of_time_is_not_solved_again():
     scenario, calls = pgmpc_problems(WARM_START_MIN_N, 3)
     solver = ClarabelSolver(scenario.ocp, scenario.terminal, time_limit=30.0)
     solver._solver = ReportsOnScaledRows(solver, 'MaxTime')
-    x, w, x_f, _ = calls[0]
+    x, w, x_f, _, _ = calls[0]
     assert solver.solve(x, w, x_f).ok
-    x, w, x_f, warm_u = calls[1]
+    x, w, x_f, warm_u, _ = calls[1]
     plan = solver.solve(x, w, x_f, warm_u)
     assert not plan.ok and plan.status == 'time_limit'
     assert solver.warm_solves == 1 and solver.warm_fallbacks == 0
     assert solver._solver.time_limits == []
     # the failed solve left nothing to start from: the next one is cold, and solved
-    x, w, x_f, warm_u = calls[2]
+    x, w, x_f, warm_u, _ = calls[2]
     assert solver.solve(x, w, x_f, warm_u).ok and solver.warm_solves == 1
 
 
 def test_a_failed_solve_forgets_the_previous_solution():
     scenario, calls = pgmpc_problems(WARM_START_MIN_N, 3)
     solver = ClarabelSolver(scenario.ocp, scenario.terminal)
-    x, w, x_f, _ = calls[0]
+    x, w, x_f, _, _ = calls[0]
     assert solver.solve(x, w, x_f).ok and solver._previous is not None
     # x2 can rise by at most N * 95: a centre far above the capacity is out of reach
     unreachable = np.array([x_f[0], 1e6])
     plan = solver.solve(x, w, unreachable, warm_u=calls[1][3])
     assert not plan.ok and solver._previous is None
     # the next continuing solve has nothing to start from: it is cold, and right
-    x, w, x_f, warm_u = calls[1]
+    x, w, x_f, warm_u, _ = calls[1]
     solves = solver.warm_solves
     assert solver.solve(x, w, x_f, warm_u).ok and solver.warm_solves == solves

@@ -155,6 +155,21 @@ class RecordingSolver:
         self.inner.set_terminal(terminal)
 
 
+def pgmpc_loop(scenario: Scenario, solver=None):
+    """
+    Run a PG-MPC closed loop on ``scenario`` through a :class:`RecordingSolver`.
+
+    The recorder wraps ``solver`` (default: the one ``build_controller`` gives, the
+    production solver). Returns ``(loop, recorder)``: the closed-loop result and the
+    recorder with every solve call of the loop.
+    """
+    controller = build_controller('pgmpc', scenario)
+    recorder = RecordingSolver(controller.solver if solver is None else solver)
+    controller.solver = recorder
+    loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
+    return loop, recorder
+
+
 def solve_rebuilt(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray,
                   w: np.ndarray, x_f: np.ndarray):
     """
@@ -311,10 +326,7 @@ def latency(steps: int, sample: int, notes: List[str],
     """
     scenario = tiled_scenario(steps, 48)
     ocp, terminal = scenario.ocp, scenario.terminal
-    controller = build_controller('pgmpc', scenario)
-    recorder = RecordingSolver(controller.solver)
-    controller.solver = recorder
-    loop = simulate(ocp, controller, scenario.x0, scenario.w, scenario.steps)
+    loop, recorder = pgmpc_loop(scenario)
     calls = [c for c in recorder.calls if c[4].ok]
     scale = scenario.params.e_ref * float(np.mean(scenario.prices)) * ocp.N
     agree = {}
@@ -444,11 +456,9 @@ class IterationCounter:
 def _scaling_run(N: int, steps: int) -> dict:
     """Return one PG-MPC loop's row of :func:`horizon_scaling` at horizon ``N``."""
     scenario = tiled_scenario(steps, N)
-    controller = build_controller('pgmpc', scenario)
-    recorder = RecordingSolver(controller.solver)
-    controller.solver = recorder
-    counter = IterationCounter.attach(recorder.inner)
-    loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
+    solver = make_solver(scenario.ocp, scenario.terminal, 'production')
+    counter = IterationCounter.attach(solver)
+    loop, recorder = pgmpc_loop(scenario, solver)
     row = {'N': int(N), **percentiles(loop.solve_s),
            'cpu_p50_ms': _p50_ms(recorder.cpu_s), 'iters_p50': None, 'iter_us_p50': None}
     if counter is not None and counter.iterations and min(counter.iterations) > 0:
@@ -514,11 +524,8 @@ def warm_start(horizons: Sequence[int], steps: int,
     rows = []
     for N in horizons:
         scenario = tiled_scenario(steps, N)
-        controller = build_controller('pgmpc', scenario)
-        recorder = RecordingSolver(ClarabelSolver(scenario.ocp, scenario.terminal,
-                                                  warm_start_min_n=None))
-        controller.solver = recorder
-        simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
+        _, recorder = pgmpc_loop(scenario, ClarabelSolver(scenario.ocp, scenario.terminal,
+                                                          warm_start_min_n=None))
         cold = ClarabelSolver(scenario.ocp, scenario.terminal, warm_start_min_n=None)
         warm = ClarabelSolver(scenario.ocp, scenario.terminal, warm_start_min_n=1)
         counters = [IterationCounter.attach(cold), IterationCounter.attach(warm)]

@@ -339,9 +339,10 @@ class ClarabelSolver:
         b_parts += [np.tile(h_u, N), np.tile(h_x, N)]
         cones.append(clarabel.NonnegativeConeT(N * (G_u.shape[0] + G_x.shape[0])))
         rows = sum(blk.shape[0] for blk in blocks)
-        # The bound rows of the inputs, then of the states, in step order (warm starts).
-        self._bound_rows = ((n_eq, n_eq + N * G_u.shape[0]),
-                            (n_eq + N * G_u.shape[0], rows))
+        # The bound rows of the inputs, then of the states, in step order (warm starts):
+        # one span, and the blocks in it.
+        self._bound_span = slice(n_eq, rows)
+        self._bound_blocks = (slice(0, N * G_u.shape[0]), slice(N * G_u.shape[0], rows - n_eq))
         A_c = sparse.vstack(blocks, format='csr')
         d_v, d_x, d_t = variable_scaling(ocp, elim)
         self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N), np.full(n_extra, d_t)])
@@ -466,18 +467,18 @@ class ClarabelSolver:
         weights = None
         if self._warm and warm_u is not None and previous is not None:
             weights = np.ones(b.shape[0])
-            lo, hi = self._bound_rows[0][0], self._bound_rows[-1][1]
-            weights[lo:hi] = warm_row_weights(previous, N)
+            weights[self._bound_span] = warm_row_weights(previous, N)
             self.warm_solves += 1
-        solution = self._solve_scaled(q * self._D, b, weights)
+        q_scaled = q * self._D
+        solution = self._solve_scaled(q_scaled, b, weights)
         word = str(solution.status).split('.')[-1]
         if weights is not None and word not in ('Solved', 'MaxTime'):
-            again = self._solve_again_cold(q * self._D, b, start)
+            again = self._solve_again_cold(q_scaled, b, start)
             if again is not None:
                 self.warm_fallbacks += 1
                 weights, solution = None, again
-        status = STATUS_WORDS.get(str(solution.status).split('.')[-1],
-                                  str(solution.status).lower())
+                word = str(solution.status).split('.')[-1]
+        status = STATUS_WORDS.get(word, str(solution.status).lower())
         if self._warm and status in _OK:
             self._previous = self._bound_solution(solution, weights)
         elapsed = time.perf_counter() - start
@@ -499,13 +500,13 @@ class ClarabelSolver:
 
     def _bound_solution(self, solution, weights: Optional[np.ndarray]) -> tuple:
         """Return ``(s, z)`` of each block of bound rows, unscaled: ``s / r`` and ``z r``."""
-        lo, hi = self._bound_rows[0][0], self._bound_rows[-1][1]
-        s = np.array(solution.s[lo:hi])
-        z = np.array(solution.z[lo:hi])
+        span = self._bound_span
+        s = np.array(solution.s[span])
+        z = np.array(solution.z[span])
         if weights is not None:
-            s /= weights[lo:hi]
-            z *= weights[lo:hi]
-        return tuple((s[a - lo:c - lo], z[a - lo:c - lo]) for a, c in self._bound_rows)
+            s /= weights[span]
+            z *= weights[span]
+        return tuple((s[block], z[block]) for block in self._bound_blocks)
 
     def _solve_again_cold(self, q: np.ndarray, b: np.ndarray, start: float):
         """
