@@ -20,8 +20,9 @@ later. pgmpc_node
 must not hang: each policy query times out after ``policy_timeout`` and, once one has timed
 out, the other queries of the same step fail at once; the core's chain falls back.
 
-An answer to a query that arrives before the asker's answer subscription has matched waits
-for the match instead of being lost.
+An answer to a query that arrives before the asker's answer subscription has matched is
+not lost (the answer topic keeps it), a node that only publishes queries does not stall the
+policy node, and an asker takes only the answers to its own queries.
 """
 
 from pgmpc_ros.core.pgmpc import SAFE
@@ -75,38 +76,103 @@ def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_context, t
            steps_without_policy=BACK - DOWN, **figures)
 
 
-def test_an_answer_waits_for_its_subscription_to_match(ros_context):
-    """A query that arrives before the asker's answer subscription matched is not lost."""
-    import threading
+def _ask(ros_context, queries, late_s):
+    """
+    Send ``queries`` to a policy node, subscribe to the answers ``late_s`` s after the last.
 
-    import numpy as np
+    Returns the policy node, the answers received and the wall seconds the policy node
+    took to answer every query (measured from the first query).
+    """
+    import time
+
     from pgmpc_ros import interface
-    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
-    from pgmpc_ros.nodes import conversions as conv, policy_node, qos
+    from pgmpc_ros.nodes import policy_node, qos
     from pgmpc_ros.nodes.spinning import make_executor, stop_executor
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
     node = policy_node.PolicyNode(context=ros_context)
     asker = Node('asker', context=ros_context)
-    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
+    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY,
+                                       qos.POLICY_QUERY_QOS)
     answers = []
-    # The answer subscription comes 0.3 s after the query, while the policy node waits.
-    late = threading.Timer(0.3, lambda: asker.create_subscription(
-        JointState, interface.POLICY_ANSWER, answers.append, qos.POLICY_QOS))
     executor = make_executor(ros_context, 'single')   # picks up the late subscription
     for n in (node, asker):
         executor.add_node(n)
-    x, w = np.array([1200.0, 6720.0]), np.array([3.5])
     try:
         assert spin_until(executor, lambda: query_pub.get_subscription_count() > 0, 5.0)
-        late.start()
-        query_pub.publish(conv.query_msg(x, w, (1800, 0), 'q1'))
-        assert spin_until(executor, lambda: answers, 10.0), 'the answer was lost'
+        start = time.monotonic()
+        for query in queries:
+            query_pub.publish(query)
+        assert spin_until(executor, lambda: node.answered == len(queries), 10.0)
+        answered_s = time.monotonic() - start
+        assert node._answer_pub.get_subscription_count() == 0
+        time.sleep(late_s)
+        asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
+                                  qos.POLICY_ANSWER_QOS)
+        assert spin_until(executor, lambda: len(answers) >= len(queries), 10.0), \
+            f'{len(answers)} of {len(queries)} answers arrived'
     finally:
-        late.cancel()
         stop_executor(executor, [node, asker])
         asker.destroy_node()
         node.destroy_node()
-    assert node.answered == 1 and answers[0].header.frame_id == 'q1'
+    return node, answers, answered_s
+
+
+def test_an_answer_reaches_a_subscription_that_matches_after_it(ros_context):
+    """A query answered before the asker's answer subscription matched is not lost."""
+    import numpy as np
+    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.nodes import conversions as conv
+
+    x, w = np.array([1200.0, 6720.0]), np.array([3.5])
+    node, answers, _ = _ask(ros_context, [conv.query_msg(x, w, (1800, 0), 'a-q1')], 0.3)
+    assert node.answered == 1 and [a.header.frame_id for a in answers] == ['a-q1']
     np.testing.assert_array_equal(conv.vector_of(answers[0]), RulePolicy(EnergyParams())(x, w))
+
+
+def test_queries_nobody_listens_for_do_not_stall_the_policy_node(ros_context):
+    """Queries without any answer subscription are answered at once, and kept for later."""
+    import numpy as np
+    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.nodes import conversions as conv
+
+    policy = RulePolicy(EnergyParams())
+    xs = [np.array([1200.0, 6720.0]), np.array([0.0, 100.0]), np.array([2400.0, 0.0])]
+    w = np.array([3.5])
+    queries = [conv.query_msg(x, w, (1800 * k, 0), f'b-q{k}') for k, x in enumerate(xs)]
+    node, answers, answered_s = _ask(ros_context, queries, 0.0)
+    # Before the answers were kept, each query waited up to 2 s for an answer subscription.
+    assert answered_s < 1.5, f'{len(queries)} queries took {answered_s:.2f} s'
+    assert [a.header.frame_id for a in answers] == [q.header.frame_id for q in queries]
+    for x, answer in zip(xs, answers):
+        np.testing.assert_array_equal(conv.vector_of(answer), policy(x, w))
+
+
+def test_an_asker_takes_only_the_answers_to_its_own_queries():
+    """Two TopicPolicy objects sharing a policy node: each one's answers are its own."""
+    import threading
+
+    import numpy as np
+    from pgmpc_ros.nodes import conversions as conv
+    from pgmpc_ros.nodes.topic_policy import TopicPolicy
+
+    sent_a, sent_b, results = [], [], {}
+    a, b = TopicPolicy(sent_a.append, 10.0), TopicPolicy(sent_b.append, 10.0)
+    x, w = np.array([1.0, 2.0]), np.array([3.0])
+    threads = [threading.Thread(target=lambda p=p, n=n: results.__setitem__(n, p(x, w)))
+               for p, n in ((a, 'a'), (b, 'b'))]
+    for thread in threads:
+        thread.start()
+    deadline = threading.Event()
+    while not (sent_a and sent_b) and not deadline.wait(0.01):
+        pass
+    assert sent_a[0].header.frame_id != sent_b[0].header.frame_id
+    # Both askers see both answers (one answer topic); b's answer comes first.
+    for answer in (conv.answer_msg(np.array([2.0]), sent_b[0]),
+                   conv.answer_msg(np.array([1.0]), sent_a[0])):
+        a.on_answer(answer)
+        b.on_answer(answer)
+    for thread in threads:
+        thread.join(10.0)
+    assert results['a'].tolist() == [1.0] and results['b'].tolist() == [2.0]

@@ -18,10 +18,11 @@
 * ``mode: guide`` (default) answers queries: for each message on the query topic
   (``position = [x..., w...]``) it publishes ``pi(x, w)`` on the answer topic with the
   query's stamp and id (``header.frame_id``). ``pgmpc_node`` uses it with
-  ``policy_source: topic``. Discovery matches each direction on its own, so the first
-  query of a node that just started can arrive before that node's answer subscription has
-  matched; an answer published then would be lost (the topic is volatile), so it waits
-  for the match, at most :data:`ANSWER_MATCH_WAIT_S`.
+  ``policy_source: topic``. It never waits: discovery matches each direction on its own,
+  so the first query of a node that just started can arrive before that node's answer
+  subscription has matched, and the answer topic keeps the last answers for it
+  (:data:`~pgmpc_ros.nodes.qos.POLICY_ANSWER_QOS`). A node that publishes queries and
+  never listens for answers costs one evaluation of ``pi`` per query, nothing more.
 * ``mode: control`` drives the plant itself: for each step whose state and forecast it
   holds (matched by stamp) it publishes the command ``pi(x(k), p(k))`` stamped with the
   step, through the core's :class:`~pgmpc_ros.core.pgmpc.PolicyController` (the
@@ -32,7 +33,6 @@ from the model parameters), by default the rule policy.
 """
 
 import sys
-import time
 
 from pgmpc_ros import interface
 from pgmpc_ros.core.energy import energy_ocp
@@ -44,8 +44,7 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL)
-from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS, listened
-from pgmpc_ros.nodes.topic_policy import wait_for_match
+from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -53,8 +52,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 MODES = ('guide', 'control')
-#: Longest wait of an answer for a subscription on the answer topic to match, in seconds.
-ANSWER_MATCH_WAIT_S = 2.0
 
 SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('mode', 'guide', "'guide' (answer queries) or 'control' (drive the plant)"),
@@ -80,9 +77,9 @@ class PolicyNode(Node):
         self.commands = 0
         if self.mode == 'guide':
             self._answer_pub = self.create_publisher(
-                JointState, node_topic(interface.POLICY_ANSWER), qos.POLICY_QOS)
+                JointState, node_topic(interface.POLICY_ANSWER), qos.POLICY_ANSWER_QOS)
             self.create_subscription(JointState, node_topic(interface.POLICY_QUERY),
-                                     self._on_query, qos.POLICY_QOS)
+                                     self._on_query, qos.POLICY_QUERY_QOS)
         else:
             self.controller = PolicyController(self.policy)
             self._pairs = StepPairs()
@@ -96,10 +93,7 @@ class PolicyNode(Node):
 
     def _on_query(self, msg: JointState) -> None:
         x, w = conv.query_of(msg, self.ocp.n_x)
-        answer = conv.answer_msg(self.policy(x, w), msg)
-        wait_for_match(lambda: listened(self._answer_pub),
-                       time.monotonic() + ANSWER_MATCH_WAIT_S)
-        self._answer_pub.publish(answer)
+        self._answer_pub.publish(conv.answer_msg(self.policy(x, w), msg))
         self.answered += 1
 
     def _on_state(self, msg) -> None:

@@ -17,8 +17,12 @@ A guiding policy ``pi(x, w)`` answered by ``policy_node`` over topics.
 
 :class:`TopicPolicy` is a plain callable, so the core's :class:`PolicyGuidedMPC` uses it
 like any other policy. Each call publishes a query (``[x..., w...]``, stamped with the step
-that asks, a fresh id in ``header.frame_id``) and blocks until the answer with that id
-arrives or the timeout passes (:class:`PolicyUnavailable`).
+that asks, an id in ``header.frame_id``) and blocks until the answer with that id arrives
+or the timeout passes (:class:`PolicyUnavailable`). The ids are ``<token>-q<n>``, with a
+random token per :class:`TopicPolicy`: several controllers may ask one policy node, and the
+answer topic keeps the last answers for late subscriptions
+(:data:`~pgmpc_ros.nodes.qos.POLICY_ANSWER_QOS`), so every asker sees the answers to the
+others and must take only its own.
 
 Blocking needs the answer to be delivered by another thread: pgmpc_node publishes the
 queries and subscribes to the answers on a helper node spun by a thread of its own
@@ -31,6 +35,7 @@ same step fails at once, so one step waits at most one ``timeout_s``. The caller
 start of each step with :meth:`TopicPolicy.begin_step`; the next step tries again.
 """
 
+import secrets
 import threading
 import time
 from typing import Callable, Optional, Tuple
@@ -70,6 +75,8 @@ class TopicPolicy:
 
     Attributes
     ----------
+    token : str
+        The random prefix of this policy's query ids (8 hex digits).
     stamp : tuple of int
         ``(sec, nanosec)`` put on the queries; the caller sets it to the step that asks.
     queries : int
@@ -86,6 +93,7 @@ class TopicPolicy:
         self._publish = publish
         self._matched = matched
         self.timeout_s = float(timeout_s)
+        self.token = secrets.token_hex(4)
         self.stamp: Tuple[int, int] = (0, 0)
         self.queries = 0
         self.timeouts = 0
@@ -109,7 +117,7 @@ class TopicPolicy:
                 self.failed_fast += 1
                 raise PolicyUnavailable('the policy node did not answer in this step')
             self.queries += 1
-            query_id = f'q{self.queries}'
+            query_id = f'{self.token}-q{self.queries}'
             self._waiting, self._answer = query_id, None
             self._event.clear()
         deadline = time.monotonic() + self.timeout_s
