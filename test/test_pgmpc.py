@@ -118,3 +118,37 @@ def test_step_needs_the_whole_window():
     controller = PolicyGuidedMPC(OCP, PI, CvxpySolver(OCP, TERMINAL), TERMINAL)
     with pytest.raises(ValueError, match='rows of step data'):
         controller.step(np.array([0.0, 0.0]), prices(N))
+
+
+def _recursion(f, x, u, w):
+    """Return ``phi_hat`` by the definition: ``x(j + 1) = f(x(j), u(j), w(j))``."""
+    states = [np.asarray(x, dtype=float)]
+    for j in range(len(u)):
+        states.append(np.asarray(f(states[-1], u[j], w[j]), dtype=float))
+    return np.array(states)
+
+
+def test_predict_is_the_recursion_through_f():
+    """With A = I, with another A, and without a linear structure (through f itself)."""
+    from dataclasses import replace
+
+    from pgmpc_ros.core.problem import LinearStructure
+    from pgmpc_ros.core.soc_battery import soc_battery_ocp
+
+    rng = np.random.default_rng(21)
+    A = np.array([[0.98, 0.01], [0.0, 0.97]])
+    B = OCP.linear.B
+    leaky = replace(OCP, f=lambda x, u, w: A @ x + B @ u,
+                    linear=LinearStructure(A=A, B=B, G=OCP.linear.G))
+    nonlinear = soc_battery_ocp(N=N)
+    assert OCP.linear.integrator and not leaky.linear.integrator and nonlinear.linear is None
+    for ocp in (OCP, leaky, nonlinear):
+        for _ in range(20):
+            x = rng.uniform(0.0, 2400.0, 2)
+            u = rng.uniform(0.0, 100.0, (N, 5))
+            w = rng.uniform(0.0, 5.0, (N + 1, 1))
+            states = predict(ocp, x, u, w)
+            assert states.shape == (N + 1, 2) and np.array_equal(states[0], x)
+            np.testing.assert_allclose(states, _recursion(ocp.f, x, u, w), rtol=1e-12,
+                                       atol=1e-9)
+        assert predict(ocp, x, u[:0], w).tolist() == [x.tolist()]

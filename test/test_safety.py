@@ -267,3 +267,34 @@ def test_the_fast_path_gives_what_the_full_path_gives(u2, u3, u4, u5, x1, x2):
         COUNTS['fast path'] += 1
         np.testing.assert_array_equal(fast[0], full[0])
         assert fast[1] == full[1]
+
+
+def _rows_reference(ocp, rows, lb, ub, E=None, e=None):
+    """Return the largest violation over ``rows`` as first written: inf unless all finite."""
+    if rows.size == 0:
+        return 0.0
+    if not np.all(np.isfinite(rows)):
+        return float('inf')
+    worst = max(0.0, float(np.max(lb - rows)), float(np.max(rows - ub)))
+    if E is not None and E.shape[0]:
+        worst = max(worst, float(np.max(np.abs(rows @ E.T - e))))
+    return worst
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.lists(garbage_number, min_size=5, max_size=5), max_size=6),
+       st.lists(st.lists(garbage_number, min_size=3, max_size=3), max_size=6))
+def test_violations_of_many_rows_are_the_rows_checked_one_by_one(u_rows, x_rows):
+    """Rows with NaN or inf give inf, also against an infinite bound; no rows give 0."""
+    from pgmpc_ros.core.problem import inputs_violation, states_violation
+    ocp = EconomicOCP(
+        n_x=3, n_u=5, n_w=1, f=None, l=None, x_lb=[0.0, -np.inf, -5.0],
+        x_ub=[2400.0, np.inf, 5.0], u_lb=np.zeros(5), u_ub=[100.0, np.inf, 100.0, 40.0, 40.0],
+        E=OCP.E, e=OCP.e, gamma=1.0, N=1, terminal_idx=(0,))
+    U = np.array(u_rows, dtype=float).reshape(-1, 5)
+    X = np.array(x_rows, dtype=float).reshape(-1, 3)
+    assert inputs_violation(ocp, U) == _rows_reference(ocp, U, ocp.u_lb, ocp.u_ub, ocp.E,
+                                                       ocp.e)
+    assert states_violation(ocp, X) == _rows_reference(ocp, X, ocp.x_lb, ocp.x_ub)
+    if U.size:
+        assert inputs_violation(ocp, U[:, :4]) == float('inf')     # wrong shape

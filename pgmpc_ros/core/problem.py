@@ -105,6 +105,8 @@ class LinearStructure:
         Input matrix, shape ``(n_x, n_u)``.
     G : numpy.ndarray
         Cost map, shape ``(n_w, n_u)``: the stage cost is ``w^T G u``.
+    integrator : bool
+        Derived: ``A`` is the identity, so ``x(j) = x(0) + sum_{i<j} B u(i)``.
 
     """
 
@@ -117,6 +119,10 @@ class LinearStructure:
             arr = np.atleast_2d(np.array(getattr(self, name), dtype=float))
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+        # not a field: whether x+ = x + B u (the states integrate the inputs)
+        object.__setattr__(self, 'integrator', bool(
+            self.A.shape[0] == self.A.shape[1]
+            and np.array_equal(self.A, np.eye(self.A.shape[0]))))
 
 
 @dataclass(frozen=True)
@@ -300,11 +306,11 @@ def inputs_violation(ocp: EconomicOCP, inputs: np.ndarray) -> float:
     U = np.asarray(inputs, dtype=float)
     if U.size == 0:
         return 0.0
-    if U.ndim != 2 or U.shape[1] != ocp.n_u or not np.all(np.isfinite(U)):
+    if U.ndim != 2 or U.shape[1] != ocp.n_u or not np.isfinite(U).all():
         return float('inf')
-    worst = max(0.0, float(np.max(ocp.u_lb - U)), float(np.max(U - ocp.u_ub)))
+    worst = max(0.0, float(np.maximum(ocp.u_lb - U, U - ocp.u_ub).max()))
     if ocp.E.shape[0]:
-        worst = max(worst, float(np.max(np.abs(U @ ocp.E.T - ocp.e))))
+        worst = max(worst, float(np.abs(U @ ocp.E.T - ocp.e).max()))
     return worst
 
 
@@ -318,9 +324,9 @@ def states_violation(ocp: EconomicOCP, states: np.ndarray) -> float:
     X = np.asarray(states, dtype=float)
     if X.size == 0:
         return 0.0
-    if X.ndim != 2 or X.shape[1] != ocp.n_x or not np.all(np.isfinite(X)):
+    if X.ndim != 2 or X.shape[1] != ocp.n_x or not np.isfinite(X).all():
         return float('inf')
-    return max(0.0, float(np.max(ocp.x_lb - X)), float(np.max(X - ocp.x_ub)))
+    return max(0.0, float(np.maximum(ocp.x_lb - X, X - ocp.x_ub).max()))
 
 
 def snap_input(ocp: EconomicOCP, u: Sequence[float]) -> np.ndarray:
