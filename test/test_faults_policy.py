@@ -20,9 +20,9 @@ later. pgmpc_node
 must not hang: each policy query times out after ``policy_timeout`` and, once one has timed
 out, the other queries of the same step fail at once; the core's chain falls back.
 
-An answer to a query that arrives before the asker's answer subscription has matched is
-not lost (the answer topic keeps it), a node that only publishes queries does not stall the
-policy node, and an asker takes only the answers to its own queries.
+Queries and answers published before the other side has matched are not lost (both topics
+keep their last messages), a node that only publishes queries does not stall the policy
+node, and an asker takes only the answers to its own queries.
 """
 
 from pgmpc_ros.core.pgmpc import SAFE
@@ -94,7 +94,7 @@ def _ask(ros_context, queries, late_s):
     node = policy_node.PolicyNode(context=ros_context)
     asker = Node('asker', context=ros_context)
     query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY,
-                                       qos.POLICY_QUERY_QOS)
+                                       qos.POLICY_QOS)
     answers = []
     executor = make_executor(ros_context, 'single')   # picks up the late subscription
     for n in (node, asker):
@@ -109,7 +109,7 @@ def _ask(ros_context, queries, late_s):
         assert node._answer_pub.get_subscription_count() == 0
         time.sleep(late_s)
         asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
-                                  qos.POLICY_ANSWER_QOS)
+                                  qos.POLICY_QOS)
         assert spin_until(executor, lambda: len(answers) >= len(queries), 10.0), \
             f'{len(answers)} of {len(queries)} answers arrived'
     finally:
@@ -128,6 +128,41 @@ def test_an_answer_reaches_a_subscription_that_matches_after_it(ros_context):
     x, w = np.array([1200.0, 6720.0]), np.array([3.5])
     node, answers, _ = _ask(ros_context, [conv.query_msg(x, w, (1800, 0), 'a-q1')], 0.3)
     assert node.answered == 1 and [a.header.frame_id for a in answers] == ['a-q1']
+    np.testing.assert_array_equal(conv.vector_of(answers[0]), RulePolicy(EnergyParams())(x, w))
+
+
+def test_a_policy_node_that_starts_late_answers_the_waiting_query(ros_context):
+    """A query published while no policy node runs is answered by the one that starts."""
+    import numpy as np
+    from pgmpc_ros import interface
+    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.nodes import conversions as conv, policy_node, qos
+    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    asker = Node('asker', context=ros_context)
+    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
+    answers = []
+    asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
+                              qos.POLICY_QOS)
+    executor = make_executor(ros_context, 'single')
+    executor.add_node(asker)
+    nodes = [asker]
+    x, w = np.array([600.0, 30000.0]), np.array([0.5])
+    try:
+        assert query_pub.get_subscription_count() == 0
+        query_pub.publish(conv.query_msg(x, w, (3600, 0), 'c-q1'))
+        executor.spin_once(timeout_sec=0.2)
+        node = policy_node.PolicyNode(context=ros_context)
+        nodes.append(node)
+        executor.add_node(node)
+        assert spin_until(executor, lambda: answers, 10.0), 'the query was lost'
+    finally:
+        stop_executor(executor, nodes)
+        for n in nodes:
+            n.destroy_node()
+    assert node.answered == 1 and [a.header.frame_id for a in answers] == ['c-q1']
     np.testing.assert_array_equal(conv.vector_of(answers[0]), RulePolicy(EnergyParams())(x, w))
 
 

@@ -33,7 +33,6 @@ from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 from pgmpc_ros.nodes.policy_node import PolicyNode
 from pgmpc_ros.nodes.spinning import (BackgroundSpinner, make_executor, spin_until,
                                       stop_executor)
-from pgmpc_ros.nodes.topic_policy import wait_for_match
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -190,7 +189,9 @@ def test_streams_are_built_only_while_someone_listens(ros_context):
         nodes.append(probe)
         # not spinning, the loop stands still until all three streams have matched
         streams = (pgmpc._plan_pub, pgmpc._x_f_pub, pgmpc._diag_pub)
-        wait_for_match(lambda: all(map(listened, streams)), time.monotonic() + 10.0)
+        deadline = time.monotonic() + 10.0
+        while not all(map(listened, streams)) and time.monotonic() < deadline:
+            time.sleep(0.005)
         matched_at = plant.k
         executor.add_node(probe)
         assert spin_until(executor, lambda: plant.done, timeout_s=60.0)

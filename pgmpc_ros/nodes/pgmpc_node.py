@@ -276,11 +276,10 @@ class PgmpcNode(Node):
         client = Node(f'{self.get_name()}_policy_client', namespace=self.get_namespace(),
                       context=self.context)
         query_pub = client.create_publisher(JointState, node_topic(interface.POLICY_QUERY),
-                                            qos.POLICY_QUERY_QOS)
-        policy = TopicPolicy(query_pub.publish, timeout_s,
-                             matched=lambda: listened(query_pub))
+                                            qos.POLICY_QOS)
+        policy = TopicPolicy(query_pub.publish, timeout_s)
         client.create_subscription(JointState, node_topic(interface.POLICY_ANSWER),
-                                   policy.on_answer, qos.POLICY_ANSWER_QOS)
+                                   policy.on_answer, qos.POLICY_QOS)
         self._policy_client, self.topic_policy = client, policy
         self._policy_spinner = BackgroundSpinner(self.context, [client],
                                                  name='pgmpc_policy_client')

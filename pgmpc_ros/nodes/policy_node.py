@@ -21,7 +21,7 @@
   ``policy_source: topic``. It never waits: discovery matches each direction on its own,
   so the first query of a node that just started can arrive before that node's answer
   subscription has matched, and the answer topic keeps the last answers for it
-  (:data:`~pgmpc_ros.nodes.qos.POLICY_ANSWER_QOS`). A node that publishes queries and
+  (:data:`~pgmpc_ros.nodes.qos.POLICY_QOS`). A node that publishes queries and
   never listens for answers costs one evaluation of ``pi`` per query, nothing more.
 * ``mode: control`` drives the plant itself: for each step whose state and forecast it
   holds (matched by stamp) it publishes the command ``pi(x(k), p(k))`` stamped with the
@@ -77,9 +77,9 @@ class PolicyNode(Node):
         self.commands = 0
         if self.mode == 'guide':
             self._answer_pub = self.create_publisher(
-                JointState, node_topic(interface.POLICY_ANSWER), qos.POLICY_ANSWER_QOS)
+                JointState, node_topic(interface.POLICY_ANSWER), qos.POLICY_QOS)
             self.create_subscription(JointState, node_topic(interface.POLICY_QUERY),
-                                     self._on_query, qos.POLICY_QUERY_QOS)
+                                     self._on_query, qos.POLICY_QOS)
         else:
             self.controller = PolicyController(self.policy)
             self._pairs = StepPairs()

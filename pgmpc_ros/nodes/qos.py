@@ -21,12 +21,13 @@ QoS profiles of the package's topics, one named constant per kind of traffic.
 * State, price forecast and command carry the current value of a step: reliable and
   transient local with depth 1 ("latched"), so a node that starts or matches late still gets
   the value of the current step, and stale values are recognised by their stamp.
-* Plan, centre, diagnostics and policy queries are a stream: reliable, volatile, depth 10.
-* Policy answers are reliable and transient local with a deep history
-  (:data:`POLICY_ANSWER_DEPTH`): an answer subscription that matches after its query was
-  answered (discovery matches each direction on its own) still gets the answer, and
-  ``policy_node`` never waits for a match. The asker keeps only the answer with its query's
-  id.
+* Plan, centre and diagnostics are a stream: reliable, volatile, depth 10.
+* Policy queries and answers are reliable and transient local with a deep history
+  (:data:`POLICY_DEPTH`): discovery matches each direction on its own, so a query or an
+  answer can be published before the other side has matched; it is kept and delivered when
+  it does (a policy node that starts late answers the queries still waiting, an asker that
+  matches late gets its answer). Neither side waits for a match. Each asker keeps only the
+  answers with its own query ids.
 * The accumulated cost is latched like the state.
 """
 
@@ -56,14 +57,12 @@ COST_QOS = LATCHED_QOS
 PLAN_QOS = STREAM_QOS
 X_F_QOS = STREAM_QOS
 DIAGNOSTICS_QOS = STREAM_QOS
-#: Policy queries: reliable, volatile, depth 10 (the asker waits for the match first).
-POLICY_QUERY_QOS = STREAM_QOS
-#: How many answers the policy node keeps for answer subscriptions that match late.
-POLICY_ANSWER_DEPTH = 100
-#: Policy answers: reliable, transient local, the last :data:`POLICY_ANSWER_DEPTH` answers.
-POLICY_ANSWER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=POLICY_ANSWER_DEPTH,
-                               reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: How many policy queries and answers are kept for subscriptions that match late.
+POLICY_DEPTH = 100
+#: Policy queries and answers: reliable, transient local, the last :data:`POLICY_DEPTH`.
+POLICY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=POLICY_DEPTH,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: The QoS each topic of :mod:`pgmpc_ros.interface` is published with.
 TOPIC_QOS = {
@@ -74,7 +73,7 @@ TOPIC_QOS = {
     interface.PLAN: PLAN_QOS,
     interface.X_F: X_F_QOS,
     interface.DIAGNOSTICS: DIAGNOSTICS_QOS,
-    interface.POLICY_QUERY: POLICY_QUERY_QOS,
-    interface.POLICY_ANSWER: POLICY_ANSWER_QOS,
+    interface.POLICY_QUERY: POLICY_QOS,
+    interface.POLICY_ANSWER: POLICY_QOS,
     interface.PLANT_COST: COST_QOS,
 }

@@ -21,8 +21,9 @@ that asks, an id in ``header.frame_id``) and blocks until the answer with that i
 or the timeout passes (:class:`PolicyUnavailable`). The ids are ``<token>-q<n>``, with a
 random token per :class:`TopicPolicy`: several controllers may ask one policy node, and the
 answer topic keeps the last answers for late subscriptions
-(:data:`~pgmpc_ros.nodes.qos.POLICY_ANSWER_QOS`), so every asker sees the answers to the
-others and must take only its own.
+(:data:`~pgmpc_ros.nodes.qos.POLICY_QOS`), so every asker sees the answers to the others
+and must take only its own. The query topic keeps the last queries the same way, so a query
+is not waited with until the policy node has matched: it gets the query when it does.
 
 Blocking needs the answer to be delivered by another thread: pgmpc_node publishes the
 queries and subscribes to the answers on a helper node spun by a thread of its own
@@ -37,22 +38,11 @@ start of each step with :meth:`TopicPolicy.begin_step`; the next step tries agai
 
 import secrets
 import threading
-import time
 from typing import Callable, Optional, Tuple
 
 import numpy as np
 from pgmpc_ros.nodes import conversions as conv
 from sensor_msgs.msg import JointState
-
-#: Seconds between looks whether the query publisher has matched the policy node.
-MATCH_POLL_S = 0.005
-
-
-def wait_for_match(matched: Callable[[], bool], deadline: float) -> bool:
-    """Poll ``matched()`` until it is True or ``time.monotonic()`` reaches ``deadline``."""
-    while not matched() and time.monotonic() < deadline:
-        time.sleep(MATCH_POLL_S)
-    return matched()
 
 
 class PolicyUnavailable(RuntimeError):
@@ -68,10 +58,7 @@ class TopicPolicy:
     publish : callable
         Publishes a query message (the publisher's ``publish``).
     timeout_s : float
-        Seconds of wall time to wait for each answer (including the wait for ``matched``).
-    matched : callable, optional
-        Returns whether the query publisher has a subscriber (e.g. ``lambda:
-        pub.get_subscription_count() > 0``); a query waits for it before it is sent.
+        Seconds of wall time to wait for each answer.
 
     Attributes
     ----------
@@ -88,10 +75,8 @@ class TopicPolicy:
 
     """
 
-    def __init__(self, publish: Callable[[JointState], None], timeout_s: float,
-                 matched: Optional[Callable[[], bool]] = None):
+    def __init__(self, publish: Callable[[JointState], None], timeout_s: float):
         self._publish = publish
-        self._matched = matched
         self.timeout_s = float(timeout_s)
         self.token = secrets.token_hex(4)
         self.stamp: Tuple[int, int] = (0, 0)
@@ -120,13 +105,8 @@ class TopicPolicy:
             query_id = f'{self.token}-q{self.queries}'
             self._waiting, self._answer = query_id, None
             self._event.clear()
-        deadline = time.monotonic() + self.timeout_s
-        # A query published before discovery matched it with the policy node is lost (the
-        # topic is volatile): wait for the match, within the same timeout.
-        if self._matched is not None:
-            wait_for_match(self._matched, deadline)
         self._publish(conv.query_msg(x, w, self.stamp, query_id))
-        if not self._event.wait(max(0.0, deadline - time.monotonic())):
+        if not self._event.wait(self.timeout_s):
             with self._lock:
                 self._waiting = None
                 self.timeouts += 1
