@@ -93,8 +93,7 @@ def _ask(ros_context, queries, late_s):
 
     node = policy_node.PolicyNode(context=ros_context)
     asker = Node('asker', context=ros_context)
-    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY,
-                                       qos.POLICY_QOS)
+    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
     answers = []
     executor = make_executor(ros_context, 'single')   # picks up the late subscription
     for n in (node, asker):
@@ -187,6 +186,7 @@ def test_queries_nobody_listens_for_do_not_stall_the_policy_node(ros_context):
 def test_an_asker_takes_only_the_answers_to_its_own_queries():
     """Two TopicPolicy objects sharing a policy node: each one's answers are its own."""
     import threading
+    import time
 
     import numpy as np
     from pgmpc_ros.nodes import conversions as conv
@@ -199,9 +199,9 @@ def test_an_asker_takes_only_the_answers_to_its_own_queries():
                for p, n in ((a, 'a'), (b, 'b'))]
     for thread in threads:
         thread.start()
-    deadline = threading.Event()
-    while not (sent_a and sent_b) and not deadline.wait(0.01):
-        pass
+    deadline = time.monotonic() + 10.0
+    while not (sent_a and sent_b) and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert sent_a[0].header.frame_id != sent_b[0].header.frame_id
     # Both askers see both answers (one answer topic); b's answer comes first.
     for answer in (conv.answer_msg(np.array([2.0]), sent_b[0]),

@@ -23,7 +23,7 @@ random token per :class:`TopicPolicy`: several controllers may ask one policy no
 answer topic keeps the last answers for late subscriptions
 (:data:`~pgmpc_ros.nodes.qos.POLICY_QOS`), so every asker sees the answers to the others
 and must take only its own. The query topic keeps the last queries the same way, so a query
-is not waited with until the policy node has matched: it gets the query when it does.
+is published at once, matched or not: a policy node that matches later still gets it.
 
 Blocking needs the answer to be delivered by another thread: pgmpc_node publishes the
 queries and subscribes to the answers on a helper node spun by a thread of its own
