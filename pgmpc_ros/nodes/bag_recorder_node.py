@@ -44,6 +44,7 @@ import sys
 
 from pgmpc_ros import bags, interface
 from pgmpc_ros.nodes import qos as topic_qos
+from pgmpc_ros.nodes.sim_clock import read_clock_raw
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -105,6 +106,7 @@ class BagRecorderNode(Node):
     def __init__(self, bag_dir=None, topics=None, storage='mcap', *, dt_s=bags.DEFAULT_DT_S,
                  compress=False, label='', flush_period=1.0, **kwargs):
         super().__init__('bag_recorder', **kwargs)
+        read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         read_only = {'read_only': True}
         self.declare_parameters('', [
             ('bag_dir', str(bag_dir or 'pgmpc_bag'), ParameterDescriptor(

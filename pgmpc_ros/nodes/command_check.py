@@ -21,6 +21,8 @@ within a tolerance. :func:`check_command` returns the reason a command fails, so
 caller can count and log it.
 """
 
+import math
+
 import numpy as np
 
 from pgmpc_ros.core.problem import balance_excess, bounds_excess, EconomicOCP, state_violation
@@ -69,9 +71,9 @@ class CommandCheck:
         u = np.asarray(u, dtype=float).reshape(-1)
         if u.shape[0] != ocp.n_u:
             return 'size', f'command has {u.shape[0]} entries, expected {ocp.n_u}'
-        if not np.all(np.isfinite(u)):
-            return 'finite', 'command has a non-finite entry'
         values = u.tolist()
+        if not all(map(math.isfinite, values)):
+            return 'finite', 'command has a non-finite entry'
         bounds = bounds_excess(values, ocp.scalar.u_lb, ocp.scalar.u_ub)
         if bounds > self.tol:
             return 'bounds', f'command is outside the input bounds by {bounds:.3g}'

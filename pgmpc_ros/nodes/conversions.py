@@ -287,6 +287,30 @@ def clock_cdr(stamp: Stamp) -> bytes:
     return _CDR_LE + _STAMP.pack(int(stamp[0]), int(stamp[1]))
 
 
+def clock_stamp(data) -> Stamp:
+    """
+    Return the ``(sec, nanosec)`` of a ``rosgraph_msgs/Clock`` given as CDR bytes.
+
+    :func:`clock_cdr`'s inverse. Little-endian plain CDR is read directly; other encodings
+    go through ``deserialize_message``.
+
+    Raises
+    ------
+    ValueError
+        When the bytes are not a serialized ``Clock``.
+
+    """
+    data = bytes(data)
+    if len(data) >= 4 + _STAMP.size and data[:4] == _CDR_LE:
+        return _STAMP.unpack_from(data, 4)
+    from rclpy.serialization import deserialize_message
+    try:
+        decoded = deserialize_message(data, Clock)
+    except Exception as exc:  # noqa: B902 - the binding raises plain Exceptions
+        raise ValueError(f'not a serialized Clock: {exc}') from None
+    return int(decoded.clock.sec), int(decoded.clock.nanosec)
+
+
 def cost_cdr(value: float) -> bytes:
     """Return the serialized :func:`cost_msg`."""
     return _CDR_LE + _F64.pack(float(value))

@@ -96,6 +96,7 @@ from pgmpc_ros.nodes.input_check import InputGate, KINDS
 from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL)
+from pgmpc_ros.nodes.sim_clock import read_clock_raw
 from pgmpc_ros.nodes.spinning import BackgroundSpinner
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
 from rcl_interfaces.msg import SetParametersResult
@@ -180,6 +181,7 @@ class PgmpcNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('pgmpc_node', **kwargs)
+        read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         values = declare(self, SPECS)
         self.controller_name = choice(values, 'controller', CONTROLLERS)
         self.policy_source = choice(values, 'policy_source', POLICY_SOURCES)

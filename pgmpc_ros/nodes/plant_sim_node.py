@@ -58,6 +58,7 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.command_check import CommandCheck, REASONS
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
                                         ParamSpec, PLANT_MODEL)
+from pgmpc_ros.nodes.sim_clock import read_clock_raw
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -136,6 +137,7 @@ class PlantSimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('plant_sim_node', **kwargs)
+        read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         values = declare(self, SPECS)
         self.dt_s = float(values['dt'])
         self.steps = int(values['steps'])
