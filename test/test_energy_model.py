@@ -14,6 +14,8 @@
 
 """The energy example: dynamics, cost, constraints and the guiding policy (Assumption 2)."""
 
+from dataclasses import replace
+
 from hypothesis import given, settings, strategies as st
 import numpy as np
 from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input, RulePolicy
@@ -77,6 +79,39 @@ def test_snap_input_removes_round_off_only():
     snapped = snap_input(OCP, u)
     assert input_violation(OCP, snapped) < 1e-12
     assert snapped == pytest.approx(u, abs=1e-8)
+
+
+def _snap_reference(ocp, u):
+    """snap_input as first written: np.clip and a solve with ``E E^T`` at every call."""
+    u = np.clip(np.asarray(u, dtype=float), ocp.u_lb, ocp.u_ub)
+    u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, ocp.E @ u - ocp.e)
+    return np.clip(u, ocp.u_lb, ocp.u_ub)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-50.0, 150.0), min_size=5, max_size=5),
+       st.lists(st.lists(st.floats(-2.0, 2.0), min_size=5, max_size=5), min_size=1,
+                max_size=2))
+def test_snap_input_is_the_least_norm_correction(u, rows):
+    E = np.array(rows)
+    ocp = replace(OCP, E=E, e=E @ np.full(5, 10.0))
+    try:
+        expected = _snap_reference(ocp, u)
+    except np.linalg.LinAlgError:
+        with pytest.raises(np.linalg.LinAlgError):    # dependent rows: as before
+            snap_input(ocp, u)
+        return
+    if np.linalg.cond(E @ E.T) > 1e8:
+        return    # nearly dependent rows: two ways of solving may differ by much
+    np.testing.assert_allclose(snap_input(ocp, u), expected, rtol=1e-9, atol=1e-9)
+
+
+def test_snap_input_of_the_energy_example_matches_the_reference_closely():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        u = rng.uniform(-5.0, 105.0, 5)
+        np.testing.assert_allclose(snap_input(OCP, u), _snap_reference(OCP, u), rtol=0,
+                                   atol=1e-12)
 
 
 def test_bad_parameters_are_rejected():

@@ -89,6 +89,20 @@ def _scalar_data(x_lb, x_ub, u_lb, u_ub, E: np.ndarray, e) -> ScalarData:
                       tuple(u_ub.tolist()), rows, tuple(e.tolist()))
 
 
+def _least_norm_map(E: np.ndarray) -> Optional[np.ndarray]:
+    """Return ``E^T (E E^T)^-1`` (read-only), None without rows or with dependent rows."""
+    if not E.shape[0]:
+        return None
+    try:
+        out = E.T @ np.linalg.inv(E @ E.T)
+    except np.linalg.LinAlgError:
+        return None
+    if not np.all(np.isfinite(out)):
+        return None
+    out.setflags(write=False)
+    return out
+
+
 @dataclass(frozen=True)
 class LinearStructure:
     """
@@ -156,6 +170,9 @@ class EconomicOCP:
     state_names, input_names : tuple of str
         Labels for reports and messages.
 
+    Derived from these (not fields): ``scalar`` (:class:`ScalarData`) and ``least_norm``
+    (``E^T (E E^T)^-1``, None without rows or with dependent rows).
+
     """
 
     n_x: int
@@ -195,6 +212,7 @@ class EconomicOCP:
         # not a field: derived from the fields above, rebuilt by dataclasses.replace
         object.__setattr__(self, 'scalar', _scalar_data(self.x_lb, self.x_ub, self.u_lb,
                                                         self.u_ub, E, self.e))
+        object.__setattr__(self, 'least_norm', _least_norm_map(E))
 
     def with_horizon(self, N: int) -> 'EconomicOCP':
         """Return the same problem with horizon ``N``."""
@@ -334,8 +352,9 @@ def snap_input(ocp: EconomicOCP, u: Sequence[float]) -> np.ndarray:
     Remove solver round-off from an input: clip to the bounds, then restore ``E u = e``.
 
     The equality is restored by the least-norm correction ``u - E^T (E E^T)^-1 (E u - e)``
-    followed by one more clip. This is meant for residuals of the order of the solver
-    tolerance; the caller decides whether what remains is acceptable.
+    (the matrix kept as ``ocp.least_norm``) followed by one more clip. This is meant for
+    residuals of the order of the solver tolerance; the caller decides whether what remains
+    is acceptable.
 
     Parameters
     ----------
@@ -350,9 +369,13 @@ def snap_input(ocp: EconomicOCP, u: Sequence[float]) -> np.ndarray:
         The corrected input.
 
     """
-    u = np.clip(np.asarray(u, dtype=float), ocp.u_lb, ocp.u_ub)
+    # minimum/maximum: np.clip's argument handling costs more than the clipping of 5 numbers
+    u = np.minimum(np.maximum(np.asarray(u, dtype=float), ocp.u_lb), ocp.u_ub)
     if ocp.E.shape[0]:
         residual = ocp.E @ u - ocp.e
-        u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
-        u = np.clip(u, ocp.u_lb, ocp.u_ub)
+        if ocp.least_norm is not None:
+            u = u - ocp.least_norm @ residual
+        else:   # dependent rows: as before, numpy says why
+            u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
+        u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
     return u
