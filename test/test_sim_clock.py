@@ -57,7 +57,7 @@ def test_clock_stamp_rejects_other_bytes(data):
 
 @pytest.fixture
 def clock_rig(ros_context):
-    """Yield ``(node on sim time, publish, executor)``; ``publish`` sends a tick or bytes."""
+    """Yield ``(node on sim time, /clock publisher, executor)``, the publisher matched."""
     node = Node('follower', context=ros_context, parameter_overrides=SIM_TIME)
     source = Node('clock_source', context=ros_context)
     pub = source.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS)
