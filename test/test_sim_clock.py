@@ -138,3 +138,25 @@ def test_the_package_nodes_on_sim_time_read_clock_raw(ros_context, tmp_path, cls
         assert all(sub.raw for sub in clocks)
     finally:
         node.destroy_node()
+
+
+def test_use_sim_time_for_the_whole_process_reaches_the_controller_not_its_policy_client(
+        ros_isolated):
+    import rclpy
+    from rclpy.context import Context
+    context = Context()
+    rclpy.init(args=['--ros-args', '-p', 'use_sim_time:=true'], context=context)
+    node = None
+    try:
+        node = PgmpcNode(context=context,
+                         parameter_overrides=[Parameter('policy_source', value='topic')])
+        assert node.get_parameter('use_sim_time').value
+        clocks = clock_subscriptions(node)
+        assert len(clocks) == 1 and clocks[0].raw
+        client = node._policy_client
+        assert not client.get_parameter('use_sim_time').value
+        assert clock_subscriptions(client) == []
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)

@@ -105,6 +105,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -275,8 +276,11 @@ class PgmpcNode(Node):
         which a :class:`~pgmpc_ros.nodes.spinning.BackgroundSpinner` spins. This node then
         runs in any single-threaded executor.
         """
+        # Its answers wait on wall time (threading.Event): it needs no /clock subscription,
+        # even when use_sim_time is set for every node of the process (-p on the command line).
         client = Node(f'{self.get_name()}_policy_client', namespace=self.get_namespace(),
-                      context=self.context)
+                      context=self.context,
+                      parameter_overrides=[Parameter('use_sim_time', value=False)])
         query_pub = client.create_publisher(JointState, node_topic(interface.POLICY_QUERY),
                                             qos.POLICY_QOS)
         policy = TopicPolicy(query_pub.publish, timeout_s)
