@@ -55,6 +55,7 @@
     control_period: 1800.0
     trigger: pair             # pair | timer
     max_state_age: 3600.0     # ROS-time seconds a state stamp may lag (or lead) now
+    state_tolerance: 1.0      # kWh outside the bounds a state is clipped (else rejected)
     forecast_timeout: 0.0     # wall s a state waits for its forecast; 0 = wait
 
 /**/policy_node:

@@ -157,6 +157,14 @@ def forecast_values(make):
     return fault
 
 
+def forecast_stamp(offset_steps):
+    """Return a fault stamping the (correct) forecast ``offset_steps`` steps off."""
+    def fault(state, forecast, k):
+        forecast.header.stamp = conv.stamp_msg(conv.stamp_of_step(k + offset_steps, DT))
+        return state, forecast
+    return fault
+
+
 def forecast_missing(state, forecast, k):
     """Do not publish the forecast."""
     return state, None

@@ -25,11 +25,35 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.core.pgmpc import CANDIDATE, SAFE, SOLVED
-from test_faults_common import (audit, forecast_missing, forecast_values, nothing, report,
-                                run_loop, state_inf, state_nan, state_stamp, state_unreadable,
-                                state_values)
+from pgmpc_ros.nodes import conversions as conv
+from test_faults_common import (audit, forecast_missing, forecast_stamp, forecast_values,
+                                nothing, report, run_loop, state_inf, state_nan, state_stamp,
+                                state_unreadable, state_values)
 
 STEPS = 30
+
+
+def test_gate_refuses_a_forecast_from_the_future_and_sees_the_clock_go_back():
+    from pgmpc_ros.core.energy import energy_ocp
+    from pgmpc_ros.nodes.input_check import InputGate
+
+    gate = InputGate(energy_ocp(N=4), max_age_steps=2)
+    prices = np.ones(5)
+    assert gate.forecast(prices, 12, 10).ok
+    verdict = gate.forecast(prices, 13, 10)
+    assert not verdict.ok and gate.counts['forecast_future'] == 1
+    assert gate.forecast(prices, 500, None).ok          # no clock yet: not checked
+    assert gate.forecast(prices).ok
+    # The clock going back behind the last accepted state by more than the age limit.
+    x = np.array([1200.0, 6720.0])
+    assert gate.state(x, 10, 10).ok and gate.last_state_step == 10
+    assert not gate.clock_went_back(None) and not gate.clock_went_back(8)
+    assert not gate.state(x, 0, 8).ok                   # stale: the clock is still near
+    assert gate.clock_went_back(7) and gate.last_state_step is None
+    assert not gate.clock_went_back(7)
+    assert gate.state(x, 0, 0).ok
+
+
 # Garbage states, three steps apart (a fault right after another changes which check
 # fires first, e.g. "backwards" needs an accepted state just before).
 STATE_FAULTS = {
@@ -92,6 +116,9 @@ FORECAST_FAULTS = {
     16: ('', forecast_missing),     # the price feed stops for three steps
     17: ('', forecast_missing),
     18: ('', forecast_missing),
+    # a forecast stamped far ahead (a wrong clock at the price feed): held as the newest it
+    # would hold back every later forecast; rejected, the step waits as for a missing one
+    21: ('forecast_future', forecast_stamp(+1000)),
     24: ('', nothing),              # the plant publishes nothing at all
 }
 
@@ -104,7 +131,8 @@ def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_con
     figures = audit(loop, STEPS)
     node, run = loop.pgmpc, loop.run
     assert {k: n for k, n in node.gate.counts.items() if n} == {
-        'forecast_finite': 1, 'forecast_short': 1, 'forecast_negative': 1}
+        'forecast_finite': 1, 'forecast_short': 1, 'forecast_negative': 1,
+        'forecast_future': 1}
     # A command for every step but the one with no state at all.
     commanded = {c.header.stamp.sec // 1800 for c in loop.probe.commands} - {STEPS}
     assert run.missed == 1 and len(commanded) == STEPS - 1
@@ -114,21 +142,52 @@ def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_con
     # may act on it too after forecast_timeout; the finished plant ignores that command.
     without = {int(v['step']) for level, m, v in loop.probe.statuses()
                if 'fallback_level' in v and 'forecast' in m}
-    assert without - {STEPS} == {4, 8, 12, 16, 17, 18}
+    assert without - {STEPS} == {4, 8, 12, 16, 17, 18, 21}
     # Whether the node acted on that final state (and the probe saw it) is a race with the
     # end of the run; the node's own record says whether it did.
     acted_on_final = node._last_step == STEPS
-    assert node.without_forecast == 6 + acted_on_final
+    assert node.without_forecast == 7 + acted_on_final
     # The first step without a forecast uses the candidate of the previous plan, the next
     # ones (no candidate: the controller was reset) the safe input; then solved again.
-    for k in (4, 8, 12, 16):
+    for k in (4, 8, 12, 16, 21):
         assert levels[k] == 'candidate', (k, levels[k])
     assert levels[17] == levels[18] == 'safe'
-    assert levels[19] == levels[25] == 'solved'
+    assert levels[19] == levels[22] == levels[25] == 'solved'
     np.testing.assert_array_equal(run.inputs[17], loop.plant.grid_only)
     within = [level for k, level in levels.items() if k < STEPS]
-    assert within.count('candidate') == 4 and within.count('safe') == 2
-    assert node.level_counts[CANDIDATE] + node.level_counts[SAFE] == 6 + acted_on_final
+    assert within.count('candidate') == 5 and within.count('safe') == 2
+    assert node.level_counts[CANDIDATE] + node.level_counts[SAFE] == 7 + acted_on_final
     assert figures['violating'] == 0
     report('bad_forecasts', inputs=node.gate.accepted + node.gate.rejected,
            faults=len(FORECAST_FAULTS), survived=len(FORECAST_FAULTS), **figures)
+
+
+def battery1_below_empty(by_kwh):
+    """Return a fault reporting battery 1 ``by_kwh`` below empty (the rest as it is)."""
+    def fault(state, forecast, k):
+        state.position = [-float(by_kwh), float(state.position[1])]
+        return state, forecast
+    return fault
+
+
+def test_a_state_a_hair_outside_the_bounds_is_clipped_and_used(ros_context, tmp_path):
+    """Within ``state_tolerance`` (default 1 kWh) a state is clipped; beyond, rejected."""
+    steps = 12
+    loop = run_loop(ros_context, tmp_path / 'bag', steps,
+                    {4: battery1_below_empty(0.5), 8: battery1_below_empty(5.0)},
+                    plant={'command_timeout': 1.5})
+    figures = audit(loop, steps)
+    node, run = loop.pgmpc, loop.run
+    assert node.states_clipped == 1
+    assert {k: n for k, n in node.gate.counts.items() if n} == {'state_bounds': 1}
+    commanded = sorted({c.header.stamp.sec // 1800 for c in loop.probe.commands} - {steps})
+    assert commanded == [k for k in range(steps) if k != 8] and run.missed == 1
+    assert figures['rejected_by_plant'] == 0 and figures['violating'] == 0
+    # Planned from x1 = 0: at step 4 battery 1 gives no more than it gets in the step
+    # (x1+ = 0 + eta1 u2 - u4 / eta1 >= 0), though it really held more.
+    u = next(conv.vector_of(c) for c in loop.probe.commands
+             if c.header.stamp.sec // 1800 == 4)
+    assert u[3] <= 0.99 ** 2 * u[1] + 1e-6
+    assert run.states[4][0] > 1.0
+    last = loop.probe.statuses()[-1][2]
+    assert last['states_clipped'] == '1' and last['rejected_state_bounds'] == '1'

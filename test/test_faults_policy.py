@@ -211,3 +211,127 @@ def test_an_asker_takes_only_the_answers_to_its_own_queries():
     for thread in threads:
         thread.join(10.0)
     assert results['a'].tolist() == [1.0] and results['b'].tolist() == [2.0]
+
+
+def test_bad_queries_get_no_answer_and_the_policy_node_answers_the_next(ros_context):
+    """A query of the wrong size or with NaN, or a policy that raises, does not end the node."""
+    import numpy as np
+    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.nodes import conversions as conv
+
+    good_x, w = np.array([1200.0, 6720.0]), np.array([3.5])
+    queries = [conv.vector_msg(np.array([5.0]), (1800, 0), frame_id='d-short'),
+               conv.query_msg(np.array([np.nan, 1.0]), w, (1800, 0), 'd-nan'),
+               conv.query_msg(good_x, np.array([]), (1800, 0), 'd-no-w'),
+               conv.query_msg(good_x, w, (1800, 0), 'd-good')]
+    node, answers = _ask_some(ros_context, queries, answered=1)
+    assert node.ignored == 3 and node.answered == 1
+    assert [a.header.frame_id for a in answers] == ['d-good']
+    np.testing.assert_array_equal(conv.vector_of(answers[0]),
+                                  RulePolicy(EnergyParams())(good_x, w))
+
+
+def _ask_some(ros_context, queries, answered, policy_class=None):
+    """Send ``queries`` to a policy node; return it and its answers once ``answered`` came."""
+    from pgmpc_ros import interface
+    from pgmpc_ros.nodes import policy_node, qos
+    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    overrides = [] if policy_class is None else [Parameter('policy_class', value=policy_class)]
+    node = policy_node.PolicyNode(context=ros_context, parameter_overrides=overrides)
+    asker = Node('asker', context=ros_context)
+    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
+    answers = []
+    asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
+                              qos.POLICY_QOS)
+    executor = make_executor(ros_context)
+    for n in (node, asker):
+        executor.add_node(n)
+    try:
+        assert spin_until(executor, lambda: query_pub.get_subscription_count() > 0, 5.0)
+        for query in queries:
+            query_pub.publish(query)
+        assert spin_until(executor, lambda: node.ignored + node.answered == len(queries),
+                          10.0), 'the policy node did not take every query'
+        assert spin_until(executor, lambda: len(answers) >= answered, 5.0)
+        spin_until(executor, lambda: False, 0.2)
+    finally:
+        stop_executor(executor, [node, asker])
+        asker.destroy_node()
+        node.destroy_node()
+    return node, answers
+
+
+class RaisingPolicy:
+    """A policy that raises on an empty battery 1 and answers the rule policy otherwise."""
+
+    def __init__(self, params):
+        from pgmpc_ros.core.energy import RulePolicy
+        self.rule = RulePolicy(params)
+
+    def __call__(self, x, w):
+        if x[0] == 0.0:
+            raise ZeroDivisionError('battery 1 is empty')
+        return self.rule(x, w)
+
+
+def test_a_policy_that_raises_costs_one_answer_not_the_node(ros_context):
+    import numpy as np
+    from pgmpc_ros.nodes import conversions as conv
+
+    w = np.array([3.5])
+    queries = [conv.query_msg(np.array([0.0, 100.0]), w, (0, 0), 'e-raise'),
+               conv.query_msg(np.array([1200.0, 6720.0]), w, (0, 0), 'e-good')]
+    node, answers = _ask_some(ros_context, queries, answered=1,
+                              policy_class='test_faults_policy:RaisingPolicy')
+    assert node.ignored == 1 and [a.header.frame_id for a in answers] == ['e-good']
+
+
+def test_policy_node_in_control_mode_commands_only_valid_states(ros_context):
+    """Control mode: a state of the wrong size, NaN or out of bounds gets no command."""
+    import numpy as np
+    from pgmpc_ros import interface
+    from pgmpc_ros.core.energy import EnergyParams, grid_only_input, RulePolicy
+    from pgmpc_ros.nodes import conversions as conv, policy_node, qos
+    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    node = policy_node.PolicyNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='control')])
+    feed = Node('feed', context=ros_context)
+    state_pub = feed.create_publisher(JointState, interface.STATE, qos.STATE_QOS)
+    forecast_pub = feed.create_publisher(JointState, interface.PRICE_FORECAST,
+                                         qos.FORECAST_QOS)
+    commands = []
+    feed.create_subscription(JointState, interface.COMMAND, commands.append, qos.COMMAND_QOS)
+    executor = make_executor(ros_context)
+    for n in (node, feed):
+        executor.add_node(n)
+    good = np.array([1200.0, 6720.0])
+    states = {0: np.array([5.0]), 1: np.array([np.nan, 1.0]), 2: np.array([1200.0, 4e4]),
+              3: good}
+    prices = np.full(49, 0.5)
+    try:
+        assert spin_until(executor, lambda: state_pub.get_subscription_count() > 0
+                          and forecast_pub.get_subscription_count() > 0, 5.0)
+        for k, x in states.items():
+            stamp = conv.stamp_of_step(k, 1800.0)
+            state_pub.publish(conv.state_msg(x, stamp))
+            forecast_pub.publish(conv.forecast_msg(prices, stamp))
+            spin_until(executor, lambda: False, 0.1)
+        assert spin_until(executor, lambda: commands, 5.0)
+        spin_until(executor, lambda: False, 0.2)
+    finally:
+        stop_executor(executor, [node, feed])
+        feed.destroy_node()
+        node.destroy_node()
+    assert node.ignored == 3 and node.commands == 1
+    assert [conv.step_of(c, 1800.0) for c in commands] == [3]
+    expected = RulePolicy(EnergyParams())(good, prices[:1])
+    np.testing.assert_array_equal(conv.vector_of(commands[0]), expected)
+    assert not np.array_equal(expected, grid_only_input(EnergyParams()))

@@ -180,3 +180,22 @@ def test_yaml_reaches_a_node_in_any_namespace(ros_isolated, tmp_path, namespace)
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.mark.parametrize('program', ['pgmpc_node', 'plant_sim_node', 'policy_node',
+                                     'bag_recorder_node'])
+def test_a_params_file_rcl_cannot_read_is_a_line_and_exit_2(ros_isolated, capfd, tmp_path,
+                                                            program):
+    import importlib
+    main = importlib.import_module(f'pgmpc_ros.nodes.{program}').main
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text(f'{program}:\n  ros__parameters:\n    tau: [1\n')
+    for path, words in ((tmp_path / 'missing.yaml', 'Error opening YAML file'),
+                        (broken, 'Error parsing')):
+        status = main([program, '--ros-args', '--params-file', str(path)])
+        err = capfd.readouterr().err.strip().splitlines()
+        assert status == 2
+        # rcl logs its own "[ERROR] [rcl]: Failed to parse global arguments" first
+        assert not any('Traceback' in line for line in err), err
+        assert err[-1].startswith(f'{program}: error: '), err
+        assert str(path) in err[-1] and words in err[-1] and '/project/src' not in err[-1]

@@ -100,6 +100,37 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
     plant.destroy_node()
 
 
+def test_free_running_plant_keeps_the_last_valid_command_of_a_step(ros_context):
+    """Free-running: a rejected command after a valid one of the same step does not replace it."""
+    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
+        steps=2, lockstep=False, command_timeout=1.0, wait_for_controller=False))
+    sender = Node('commander', context=ros_context)
+    pub = sender.create_publisher(JointState, interface.COMMAND, qos.COMMAND_QOS)
+    executor = make_executor(ros_context)
+    for node in (plant, sender):
+        executor.add_node(node)
+    valid = np.array([10.0, 0.0, 50.0, 30.0, 0.0])
+    try:
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0)
+        stamp = conv.stamp_of_step(0, DT)
+        pub.publish(conv.command_msg(valid, stamp))
+        # (the command topic keeps one message: let the plant take the first one)
+        assert spin_until(executor, lambda: plant._pending is not None, 5.0, 0.01)
+        pub.publish(conv.command_msg(np.array([40.0, 0.0, 0.0, 0.0]), stamp))   # size
+        assert spin_until(executor, lambda: plant.k == 1, 10.0)
+        # Step 1: only a rejected command: grid-only.
+        pub.publish(conv.command_msg(np.array([30.0, 0.0, 0.0, 0.0, 0.0]),      # balance
+                                     conv.stamp_of_step(1, DT)))
+        assert spin_until(executor, lambda: plant.done, 10.0)
+    finally:
+        stop_executor(executor, [plant, sender])
+        sender.destroy_node()
+    run = plant.result()
+    assert run.rejected['size'] == 1 and run.rejected['balance'] == 1 and run.missed == 0
+    np.testing.assert_array_equal(run.inputs, np.array([valid, GRID]))
+    plant.destroy_node()
+
+
 def test_lockstep_timeout_counts_missed_steps(ros_context):
     plant = PlantSimNode(context=ros_context, parameter_overrides=params(
         steps=3, command_timeout=0.1, wait_for_controller=False))

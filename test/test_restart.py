@@ -110,6 +110,55 @@ def test_pgmpc_node_restarted_mid_episode_reinitialises_and_completes(ros_contex
            first_new_step=first_new, **figures)
 
 
+def test_plant_restarted_with_its_clock_back_at_zero_is_commanded_at_once(ros_context):
+    """
+    A new plant (its steps and ``/clock`` back at 0) is commanded from its first tick on.
+
+    The first plant runs ``first`` steps; a new ``plant_sim_node`` then starts from the last
+    state, its clock back at step 0. Without the check on the clock going back, every new
+    state was rejected as going backwards (the last accepted one was of step ``first``) and
+    the plant applied grid-only after each timeout.
+    """
+    from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+    from test_faults_common import params
+
+    first, second = 6, 5
+    controller = make_pgmpc(ros_context)
+    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
+        steps=first, command_timeout=COMMAND_TIMEOUT))
+    executor = make_executor(ros_context)
+    nodes = [controller, plant]
+    try:
+        for node in nodes:
+            executor.add_node(node)
+        assert spin_until(executor, lambda: plant.done, 60.0)
+        assert plant.missed == 0 and controller.steps_done == first
+        x_end = [float(v) for v in plant.result().states[-1]]
+        remove_node(executor, plant)
+        nodes.remove(plant)
+        plant.destroy_node()
+        again = PlantSimNode(context=ros_context, parameter_overrides=params(
+            steps=second, command_timeout=COMMAND_TIMEOUT, x0=x_end))
+        nodes.append(again)
+        executor.add_node(again)
+        assert spin_until(executor, lambda: again.done, 60.0)
+    finally:
+        stop_executor(executor, nodes)
+        for node in nodes:
+            node.destroy_node()
+    run = again.result()
+    # The new plant's first state can arrive before its first /clock tick (the new /clock
+    # publisher matches on its own; the tick is volatile): then it is still rejected as
+    # going backwards and that one step times out. From the first tick on, every step is
+    # commanded (before: none until the clock passed step ``first`` again).
+    assert run.missed <= 1 and sum(run.rejected.values()) == 0
+    assert controller.clock_resets == 1
+    assert controller.gate.rejected == run.missed
+    assert controller.steps_done == first + second - run.missed
+    assert controller.level_counts[0] == controller.steps_done     # all solved
+
+
 # OS processes ----------------------------------------------------------------------------
 
 PROC_STEPS = 40

@@ -22,7 +22,8 @@ import numpy as np
 from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input
 from pgmpc_ros.core.problem import EconomicOCP, input_violation, state_violation
 from pgmpc_ros.core.safety import (balance_residual, BALANCE_RTOL, check_forecast,
-                                   check_state, input_exact, next_state_violation,
+                                   check_stamp_ahead, check_state, check_state_values,
+                                   input_exact, next_state_violation,
                                    pivot_columns, safe_command, STATE_TOL)
 import pytest
 
@@ -197,6 +198,20 @@ def test_check_state_reasons():
         COUNTS['bad states tried'] += 1
         assert not verdict.ok and word in verdict.reason, (word, verdict)
     assert check_state([-1e-9, 33600.0 + 1e-9], 10, None, 10, 2, OCP).ok   # round-off
+
+
+def test_a_state_just_outside_says_its_value_in_full_and_by_how_much():
+    verdict = check_state_values([1200.0, 33600.01], OCP)
+    assert not verdict.ok
+    assert verdict.reason == ('state x2 = 33600.01 is outside [0, 33600] by 0.01'), verdict
+    assert check_state_values([1200.0, 33600.0], OCP).ok
+
+
+def test_a_stamp_too_far_ahead_is_refused_for_states_and_forecasts():
+    assert check_stamp_ahead('forecast', 12, 10, 2).ok
+    verdict = check_stamp_ahead('forecast', 13, 10, 2)
+    assert not verdict.ok and verdict.reason == 'forecast stamp step 13 is ahead of now 10'
+    assert check_stamp_ahead('state', -100, 10, 2).ok       # old stamps are not its concern
 
 
 def test_check_forecast_reasons():

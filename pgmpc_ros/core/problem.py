@@ -94,7 +94,9 @@ def _least_norm_map(E: np.ndarray) -> Optional[np.ndarray]:
     if not E.shape[0]:
         return None
     try:
-        out = E.T @ np.linalg.inv(E @ E.T)
+        # nearly dependent rows give an inverse with inf/NaN: None below, no warning
+        with np.errstate(invalid='ignore', over='ignore', divide='ignore'):
+            out = E.T @ np.linalg.inv(E @ E.T)
     except np.linalg.LinAlgError:
         return None
     if not np.all(np.isfinite(out)):

@@ -16,7 +16,9 @@
 Input validation and the one final check of every command before it is published.
 
 * :func:`check_state` and :func:`check_forecast` decide whether a received state or price
-  forecast may be used at all (finite, right size, within the bounds, fresh, in order).
+  forecast may be used at all (finite, right size, within the bounds, fresh, in order);
+  :func:`check_state_values` and :func:`check_stamp_ahead` are their parts that a receiver
+  without a step clock (or a forecast's stamp) needs.
 * :func:`safe_command` is the single place, just before publishing, that guarantees
   ``u_lb <= u <= u_ub`` exactly, ``E u = e`` to float round-off and ``f(x, u)`` within the
   state bounds (for the model and for any extra pessimistic models). A command that is only
@@ -110,6 +112,85 @@ class SafetyReport:
     fallback_index: int = -1
 
 
+def check_state_values(x, ocp: EconomicOCP, tol: float = STATE_TOL) -> Verdict:
+    """
+    Decide whether the values of a received state may be used (no stamp checks).
+
+    Parameters
+    ----------
+    x : array_like
+        The state as received.
+    ocp : EconomicOCP
+        Gives the size and the bounds ``x_lb <= x <= x_ub``.
+    tol : float
+        Allowance on the bounds (round-off of the plant's arithmetic).
+
+    Returns
+    -------
+    Verdict
+        ``ok`` or the first reason found: wrong size, not finite, outside the bounds (with
+        the value in full and by how much).
+
+    """
+    try:
+        arr = np.asarray(x, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        return Verdict(False, 'state is not a list of numbers')
+    if arr.size != ocp.n_x:
+        return Verdict(False, f'state has {arr.size} entries, expected {ocp.n_x}')
+    values = arr.tolist()
+    if not all(map(math.isfinite, values)):
+        return Verdict(False, f'state is not finite: {_fmt(arr)}')
+    excess = bounds_excess(values, ocp.scalar.x_lb, ocp.scalar.x_ub)
+    if excess > tol:
+        below, above = ocp.x_lb - arr, arr - ocp.x_ub
+        worst = int(np.argmax(np.maximum(below, above)))
+        name = _name(ocp.state_names, worst, 'x')
+        return Verdict(False, f'state {name} = {values[worst]!r} is outside '
+                              f'[{ocp.x_lb[worst]:.6g}, {ocp.x_ub[worst]:.6g}] by '
+                              f'{excess:.3g}')
+    return Verdict(True)
+
+
+def clip_state(ocp: EconomicOCP, x) -> np.ndarray:
+    """
+    Return ``x`` clipped into the state bounds: ``min(max(x, x_lb), x_ub)``.
+
+    For a state reported a little outside ``X`` (a battery's measured charge a hair below
+    empty or above full): the controller plans from the nearest state in ``X``, the set the
+    paper's problem is posed on, instead of refusing to act until the reading moves back.
+    """
+    return np.minimum(np.maximum(np.asarray(x, dtype=float), ocp.x_lb), ocp.x_ub)
+
+
+def check_stamp_ahead(what: str, stamp_step: int, now_step: int,
+                      max_age_steps: int) -> Verdict:
+    """
+    Decide whether a message stamped ``stamp_step`` is not too far ahead of ``now_step``.
+
+    A message from the future (a clock set wrong at the sender) would be held as the
+    newest of its kind and hold back every later one until the clock got there.
+
+    Parameters
+    ----------
+    what : str
+        ``state`` or ``forecast`` (for the reason).
+    stamp_step, now_step : int
+        The step its stamp names and the receiver's current step.
+    max_age_steps : int
+        The latest stamp accepted is ``now_step + max_age_steps``.
+
+    Returns
+    -------
+    Verdict
+        ``ok``, or not ok with the reason ``... is ahead of now ...``.
+
+    """
+    if int(stamp_step) - int(now_step) > max_age_steps:
+        return Verdict(False, f'{what} stamp step {stamp_step} is ahead of now {now_step}')
+    return Verdict(True)
+
+
 def check_state(x, stamp_step: int, last_step: Optional[int], now_step: int,
                 max_age_steps: int, ocp: EconomicOCP, tol: float = STATE_TOL) -> Verdict:
     """
@@ -126,7 +207,8 @@ def check_state(x, stamp_step: int, last_step: Optional[int], now_step: int,
     now_step : int
         The receiver's current step.
     max_age_steps : int
-        The oldest stamp accepted is ``now_step - max_age_steps``.
+        The oldest stamp accepted is ``now_step - max_age_steps``, the latest
+        ``now_step + max_age_steps``.
     ocp : EconomicOCP
         Gives the size and the bounds.
     tol : float
@@ -135,31 +217,20 @@ def check_state(x, stamp_step: int, last_step: Optional[int], now_step: int,
     Returns
     -------
     Verdict
-        ``ok`` or the first reason found: wrong size, not finite, outside the bounds,
-        stale, from the future, going backwards.
+        ``ok`` or the first reason found: wrong size, not finite, outside the bounds
+        (:func:`check_state_values`), stale, from the future (:func:`check_stamp_ahead`),
+        going backwards.
 
     """
-    try:
-        arr = np.asarray(x, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        return Verdict(False, 'state is not a list of numbers')
-    if arr.size != ocp.n_x:
-        return Verdict(False, f'state has {arr.size} entries, expected {ocp.n_x}')
-    values = arr.tolist()
-    if not all(map(math.isfinite, values)):
-        return Verdict(False, f'state is not finite: {_fmt(arr)}')
-    if bounds_excess(values, ocp.scalar.x_lb, ocp.scalar.x_ub) > tol:
-        below, above = ocp.x_lb - arr, arr - ocp.x_ub
-        worst = int(np.argmax(np.maximum(below, above)))
-        name = _name(ocp.state_names, worst, 'x')
-        return Verdict(False, f'state {name} = {arr[worst]:.6g} is outside '
-                              f'[{ocp.x_lb[worst]:.6g}, {ocp.x_ub[worst]:.6g}]')
-    age = int(now_step) - int(stamp_step)
-    if age > max_age_steps:
+    verdict = check_state_values(x, ocp, tol)
+    if not verdict.ok:
+        return verdict
+    if int(now_step) - int(stamp_step) > max_age_steps:
         return Verdict(False, f'state is stale: stamp step {stamp_step}, now {now_step}, '
                               f'max age {max_age_steps} steps')
-    if age < -max_age_steps:
-        return Verdict(False, f'state stamp step {stamp_step} is ahead of now {now_step}')
+    verdict = check_stamp_ahead('state', stamp_step, now_step, max_age_steps)
+    if not verdict.ok:
+        return verdict
     if last_step is not None and int(stamp_step) < int(last_step):
         return Verdict(False, f'state stamp went backwards: step {stamp_step} after '
                               f'{last_step}')

@@ -44,6 +44,7 @@ import sys
 
 from pgmpc_ros import bags, interface
 from pgmpc_ros.nodes import qos as topic_qos
+from pgmpc_ros.nodes.parameters import init_rclpy
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
@@ -245,7 +246,8 @@ class BagRecorderNode(Node):
 
 def main(args=None):
     """Run the recorder until Ctrl-C or SIGTERM; exit 2 with one line on bad parameters."""
-    rclpy.init(args=args)
+    if not init_rclpy('bag_recorder_node', args):
+        return 2
     node = None
     status = 0
     try:

@@ -27,12 +27,13 @@ from typing import Dict, Optional
 import numpy as np
 
 from pgmpc_ros.core.problem import EconomicOCP
-from pgmpc_ros.core.safety import check_forecast, check_state, Verdict
+from pgmpc_ros.core.safety import (check_forecast, check_stamp_ahead, check_state, STATE_TOL,
+                                   Verdict)
 
 #: Kinds of rejected input, as counted and reported (``rejected_<kind>``).
 KINDS = ('state_size', 'state_finite', 'state_bounds', 'state_stale', 'state_future',
          'state_backwards', 'forecast_format', 'forecast_finite', 'forecast_negative',
-         'forecast_short')
+         'forecast_short', 'forecast_future')
 
 # The first words of the core's reasons that name each kind (see core.safety).
 _STATE_WORDS = (('entries, expected', 'state_size'), ('not a list', 'state_size'),
@@ -41,7 +42,7 @@ _STATE_WORDS = (('entries, expected', 'state_size'), ('not a list', 'state_size'
                 ('backwards', 'state_backwards'))
 _FORECAST_WORDS = (('not a list', 'forecast_format'), ('not a multiple', 'forecast_format'),
                    ('not finite', 'forecast_finite'), ('negative', 'forecast_negative'),
-                   ('needed', 'forecast_short'))
+                   ('ahead of now', 'forecast_future'), ('needed', 'forecast_short'))
 
 
 def kind_of(reason: str, words) -> str:
@@ -63,6 +64,9 @@ class InputGate:
     max_age_steps : int
         A state stamped more than this many steps before (or after) the node's current
         step is rejected.
+    state_tol : float
+        How far outside the bounds a state may lie and still be accepted (the caller clips
+        it, :func:`pgmpc_ros.core.safety.clip_state`).
 
     Attributes
     ----------
@@ -75,9 +79,10 @@ class InputGate:
 
     """
 
-    def __init__(self, ocp: EconomicOCP, max_age_steps: int):
+    def __init__(self, ocp: EconomicOCP, max_age_steps: int, state_tol: float = STATE_TOL):
         self.ocp = ocp
         self.max_age_steps = int(max_age_steps)
+        self.state_tol = float(state_tol)
         self.counts: Dict[str, int] = dict.fromkeys(KINDS, 0)
         self.last_state_step: Optional[int] = None
         self.last_reason = ''
@@ -105,15 +110,46 @@ class InputGate:
         """
         now = stamp_step if now_step is None else now_step
         verdict = check_state(x, stamp_step, self.last_state_step, now, self.max_age_steps,
-                              self.ocp)
+                              self.ocp, self.state_tol)
         if verdict.ok:
             self.last_state_step = int(stamp_step)
         return self._count(verdict, _STATE_WORDS)
 
-    def forecast(self, prices: np.ndarray) -> Verdict:
-        """Check a received forecast: finite, non-negative, at least ``N + 1`` rows."""
+    def forecast(self, prices: np.ndarray, stamp_step: Optional[int] = None,
+                 now_step: Optional[int] = None) -> Verdict:
+        """
+        Check a received forecast: finite, non-negative, at least ``N + 1`` rows, not ahead.
+
+        Parameters
+        ----------
+        prices : numpy.ndarray
+            The forecast as received.
+        stamp_step : int, optional
+            The step its stamp names.
+        now_step : int, optional
+            The node's current step. With both given, a forecast stamped more than
+            ``max_age_steps`` ahead is rejected: held as the newest, it would hold back
+            every later forecast (an older stamp does no harm: a newer one replaces it).
+
+        """
         verdict = check_forecast(prices, self.ocp.N + 1, self.ocp.n_w)
+        if verdict.ok and stamp_step is not None and now_step is not None:
+            verdict = check_stamp_ahead('forecast', stamp_step, now_step, self.max_age_steps)
         return self._count(verdict, _FORECAST_WORDS)
+
+    def clock_went_back(self, now_step: Optional[int]) -> bool:
+        """
+        Return whether the clock is behind the last accepted state by more than the age limit.
+
+        That happens when the simulation behind ``/clock`` restarted, or the clock was set
+        back: every state of the new timeline would be rejected as going backwards. When
+        it returns True the last accepted state is forgotten (the caller starts afresh).
+        """
+        if (now_step is None or self.last_state_step is None
+                or now_step >= self.last_state_step - self.max_age_steps):
+            return False
+        self.last_state_step = None
+        return True
 
     def unreadable(self, what: str, reason: str) -> Verdict:
         """Count a message whose bytes are no ``JointState`` (``what``: state or forecast)."""

@@ -48,11 +48,21 @@ Reliability (issue 4):
 * Every received state and forecast passes :class:`~pgmpc_ros.nodes.input_check.InputGate`
   (the core's ``check_state`` / ``check_forecast``: finite, right size, within the bounds,
   stamp not older than ``max_state_age`` nor as far ahead, not going backwards, at least
-  ``N + 1`` prices). A rejected message is not used: a throttled error, a ``/diagnostics``
-  ERROR with the reason, counted by kind. Without a valid state of a step nothing is
-  published for it (a lockstep plant applies grid-only after its ``command_timeout``).
-  Until the first ``/clock`` arrives (sim time, e.g. just after a restart) the age is not
-  checked, only the order, so a restarted node acts on the plant's latched state at once.
+  ``N + 1`` prices, a forecast stamp not further ahead than ``max_state_age`` either). A
+  rejected message is not used: a throttled error, a ``/diagnostics`` ERROR with the
+  reason, counted by kind. Without a valid state of a step nothing is published for it (a
+  lockstep plant applies grid-only after its ``command_timeout``). Until the first
+  ``/clock`` arrives (sim time, e.g. just after a restart) the age is not checked, only the
+  order, so a restarted node acts on the plant's latched state at once.
+* A state outside the bounds by at most ``state_tolerance`` (kWh; a measured charge a hair
+  below empty or above full) is clipped to them and used (``states_clipped``): refusing
+  it would stop the commands until the reading moved back, which a battery held by
+  grid-only never does. Further out it is rejected.
+* When the node's clock goes back behind the last accepted state by more than
+  ``max_state_age`` (the simulation behind ``/clock`` restarted, a clock set back), the
+  held state and forecast are dropped and the controller starts afresh
+  (``clock_resets``); otherwise every state of the new timeline would be rejected as going
+  backwards.
 * A valid state whose forecast is rejected (or has not come within ``forecast_timeout``
   wall seconds, when that is > 0) is acted on without a solve: the first input of the
   candidate ``zeta`` of the previous step's plan if the controller made one at the previous
@@ -85,17 +95,18 @@ from pgmpc_ros.core.energy import energy_ocp, grid_only_input
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
                                   PolicyGuidedMPC, SAFE, SOLVED)
 from pgmpc_ros.core.policy import load_policy
-from pgmpc_ros.core.problem import TerminalIngredients
+from pgmpc_ros.core.problem import state_violation, TerminalIngredients
 from pgmpc_ros.core.runs import make_controller
-from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport
+from pgmpc_ros.core.safety import (ACTIONS, clip_state, safe_command, SafetyReport,
+                                   STATE_TOL)
 from pgmpc_ros.core.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.input_check import InputGate, KINDS
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
-                                        ParamSpec, POLICY_MODEL)
+from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
+                                        NodeConfigError, ParamSpec, POLICY_MODEL)
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
 from pgmpc_ros.nodes.spinning import BackgroundSpinner
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
@@ -117,7 +128,8 @@ DEFAULT_POLICY_CLASS = 'pgmpc_ros.core.energy:RulePolicy'
 #: Keys of the counters every status carries after the values of its step (in this order).
 COUNTERS = (('tau', 'rho', 'solver_time_limit', 'recentre_count', 'controller_resets',
              'errors', 'input_accepted', 'input_rejected', 'last_input_error',
-             'without_forecast', 'held_steps', 'controller_errors', 'policy_timeouts')
+             'without_forecast', 'held_steps', 'controller_errors', 'policy_timeouts',
+             'clock_resets', 'states_clipped')
             + tuple(f'count_{name}' for name in FALLBACK_NAMES)
             + tuple(f'safety_{name}' for name in ACTIONS)
             + tuple(f'rejected_{kind}' for kind in KINDS))
@@ -150,6 +162,10 @@ SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('max_state_age', 3600.0,
               'seconds of ROS time a state stamp may be older (or newer) than now; '
               'use >= control_period', 0.0, 1e9),
+    ParamSpec('state_tolerance', 1.0,
+              'kWh a received state may lie outside the battery bounds (a measurement a '
+              'hair below empty or above full): clipped to them and used (states_clipped); '
+              'further out it is rejected', 0.0, 1e9),
     ParamSpec('forecast_timeout', 0.0,
               'wall seconds a valid state waits for its forecast before the node acts '
               'without a solve; 0 = wait (no command)', 0.0, 1e6),
@@ -221,7 +237,8 @@ class PgmpcNode(Node):
         self._lock = threading.Lock()
         self._pairs = StepPairs()
         self._due: Optional[tuple] = None
-        self.gate = InputGate(self.ocp, self.max_age_steps)
+        self.state_tol = max(STATE_TOL, float(values['state_tolerance']))
+        self.gate = InputGate(self.ocp, self.max_age_steps, self.state_tol)
         self.solve_s: List[float] = []
         self.level_counts = [0] * len(FALLBACK_NAMES)
         self.safety_counts = dict.fromkeys(ACTIONS, 0)
@@ -232,6 +249,10 @@ class PgmpcNode(Node):
         self.controller_resets = 0
         self.without_forecast = 0
         self.held_steps = 0
+        #: Times the clock went back behind the last accepted state (see _on_clock_back).
+        self.clock_resets = 0
+        #: States accepted a little outside the bounds and clipped (``state_tolerance``).
+        self.states_clipped = 0
         self._bad_forecast_stamp: Optional[tuple] = None
         self._state_wall: Optional[float] = None
         self._last_step: Optional[int] = None
@@ -327,10 +348,21 @@ class PgmpcNode(Node):
         if read is None:
             return
         stamp, x = read
-        verdict = self.gate.state(x, self._step(stamp), self._now_step())
+        now_step = self._now_step()
+        if self.gate.clock_went_back(now_step):
+            self._on_clock_back(now_step)
+        verdict = self.gate.state(x, self._step(stamp), now_step)
         if not verdict.ok:
             self._reject('state', verdict.reason)
             return
+        if state_violation(self.ocp, x) > STATE_TOL:
+            # within state_tolerance of the bounds (else rejected above): plan from X
+            x = clip_state(self.ocp, x)
+            self.states_clipped += 1
+            self.get_logger().warning(f'step {self._step(stamp)}: state outside the bounds '
+                                      'within state_tolerance, clipped to them '
+                                      f'({self.states_clipped} so far)',
+                                      throttle_duration_sec=5.0)
         self._pairs.add_state(stamp, x)
         self._state_wall = time.monotonic()
         self._try_solve()
@@ -340,7 +372,10 @@ class PgmpcNode(Node):
         if read is None:
             return
         stamp, prices = read
-        verdict = self.gate.forecast(prices)
+        now_step = self._now_step()
+        if self.gate.clock_went_back(now_step):
+            self._on_clock_back(now_step)
+        verdict = self.gate.forecast(prices, self._step(stamp), now_step)
         if not verdict.ok:
             self._bad_forecast_stamp = stamp
             self._reject('forecast', verdict.reason)
@@ -439,6 +474,24 @@ class PgmpcNode(Node):
                                 throttle_duration_sec=5.0)
         self._emit(stamp, x, w_k, decision, f'forecast {why}')
 
+    def _on_clock_back(self, now_step: int) -> None:
+        """
+        Start afresh after the clock went back (a restarted simulation, a clock set back).
+
+        The held state and forecast, the step of the last command and the controller's
+        centre belong to the old timeline: without this every new state would be rejected
+        as going backwards until the clock passed the old steps again.
+        """
+        self._pairs = StepPairs()
+        self._bad_forecast_stamp = None
+        self._state_wall = None
+        self._last_step = None
+        self.clock_resets += 1
+        self._reset_controller()
+        self.get_logger().warning(f'the clock went back to step {now_step}: held inputs '
+                                  'dropped, controller re-initialised',
+                                  throttle_duration_sec=5.0)
+
     def _reset_controller(self) -> None:
         with self._lock:
             self.controller.reset()
@@ -527,7 +580,8 @@ class PgmpcNode(Node):
             self.errors, gate.accepted, gate.rejected, gate.last_reason,
             self.without_forecast, self.held_steps, self.controller_errors,
             self.topic_policy.timeouts if self.topic_policy is not None else 0,
-            *self.level_counts, *[self.safety_counts[name] for name in ACTIONS],
+            self.clock_resets, self.states_clipped, *self.level_counts,
+            *[self.safety_counts[name] for name in ACTIONS],
             *[gate.counts[kind] for kind in KINDS]]
         return encoder.encode(stamp, level, message, layout + COUNTERS,
                               [*values.values(), *counters])
@@ -562,7 +616,8 @@ class PgmpcNode(Node):
 
 def main(args=None) -> int:
     """Run the controller node; return the exit status."""
-    rclpy.init(args=args)
+    if not init_rclpy('pgmpc_node', args):
+        return 2
     try:
         node = PgmpcNode()
     except (NodeConfigError, ParameterException) as exc:

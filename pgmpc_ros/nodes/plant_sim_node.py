@@ -30,7 +30,8 @@ have matched the state topic (e.g. the controller and a bag recorder started in 
 process): a subscription that matches after step 0 gets only the newest of the latched
 values, so a recorder matched late would miss the first steps. Free-running
 (``lockstep:=false``): every step lasts ``command_timeout`` seconds of wall time and the
-last valid command received for it is applied.
+last valid command received for it is applied (a rejected one after it does not replace
+it; grid-only when none was valid).
 
 After ``steps`` steps the node publishes the final state, logs ``total_cost=<value>``
 (``repr`` precision, the sum of the stage costs as the core sums them) and exits with 0.
@@ -56,8 +57,8 @@ from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.command_check import CommandCheck, REASONS
-from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
-                                        ParamSpec, PLANT_MODEL)
+from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
+                                        NodeConfigError, ParamSpec, PLANT_MODEL)
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
 import rclpy
 from rclpy.clock import Clock, ClockType
@@ -260,9 +261,13 @@ class PlantSimNode(Node):
         kind, reason = self.check(self._states[-1], u, self.prices[self.k:self.k + 1])
         if kind:
             self.rejected[kind] += 1
+            keep = not self.lockstep and self._pending is not None
             self.get_logger().warning(
-                f'step {self.k}: rejected command ({reason}); applying grid-only '
+                f'step {self.k}: rejected command ({reason}); '
+                f'{"keeping the last valid one" if keep else "applying grid-only"} '
                 f'({sum(self.rejected.values())} rejected so far)', throttle_duration_sec=5.0)
+            if keep:
+                return      # free-running: the last valid command of the step stays
             u = self.grid_only
         if self.lockstep:
             self._advance(u)
@@ -324,7 +329,8 @@ class PlantSimNode(Node):
 
 def main(args=None) -> int:
     """Run the plant until its last step; return the exit status."""
-    rclpy.init(args=args)
+    if not init_rclpy('plant_sim_node', args):
+        return 2
     try:
         node = PlantSimNode()
     except (NodeConfigError, ParameterException) as exc:

@@ -25,25 +25,34 @@
   never listens for answers costs one evaluation of ``pi`` per query, nothing more.
 * ``mode: control`` drives the plant itself: for each step whose state and forecast it
   holds (matched by stamp) it publishes the command ``pi(x(k), p(k))`` stamped with the
-  step, through the core's :class:`~pgmpc_ros.core.pgmpc.PolicyController` (the
-  rule-based baseline through ROS).
+  step, the decision of the core's :class:`~pgmpc_ros.core.pgmpc.PolicyController` (the
+  rule-based baseline through ROS), checked by :func:`~pgmpc_ros.core.safety.safe_command`
+  as pgmpc_node checks its commands.
+
+Neither mode ends on bad input: a query or a state that is not finite numbers of the right
+size (in control mode also a state outside the bounds or a forecast that is not finite), a
+policy that raises or answers no ``n_u`` finite numbers, gets no answer or no command, a
+throttled warning, and is counted (``ignored``).
 
 The policy is ``policy_class`` (``module:Class``, built with ``params=EnergyParams(...)``
 from the model parameters), by default the rule policy.
 """
 
 import sys
+from typing import Optional
 
+import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.energy import energy_ocp
-from pgmpc_ros.core.pgmpc import PolicyController
+from pgmpc_ros.core.energy import energy_ocp, grid_only_input
 from pgmpc_ros.core.policy import load_policy
+from pgmpc_ros.core.problem import finite_floats
+from pgmpc_ros.core.safety import check_forecast, check_state_values, safe_command
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs, NodeConfigError,
-                                        ParamSpec, POLICY_MODEL)
+from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
+                                        NodeConfigError, ParamSpec, POLICY_MODEL)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
 import rclpy
@@ -77,13 +86,15 @@ class PolicyNode(Node):
         self.ocp = energy_ocp(self.params)
         self.answered = 0
         self.commands = 0
+        #: Queries, states and forecasts that got no answer or command (see _evaluate).
+        self.ignored = 0
+        self.safe_input = grid_only_input(self.params)
         if self.mode == 'guide':
             self._answer_pub = self.create_publisher(
                 JointState, node_topic(interface.POLICY_ANSWER), qos.POLICY_QOS)
             self.create_subscription(JointState, node_topic(interface.POLICY_QUERY),
                                      self._on_query, qos.POLICY_QOS)
         else:
-            self.controller = PolicyController(self.policy)
             self._pairs = StepPairs()
             self._command_pub = self.create_publisher(
                 JointState, node_topic(interface.COMMAND), qos.COMMAND_QOS)
@@ -95,8 +106,40 @@ class PolicyNode(Node):
 
     def _on_query(self, msg: JointState) -> None:
         x, w = conv.query_of(msg, self.ocp.n_x)
-        self._answer_pub.publish(conv.answer_msg(self.policy(x, w), msg))
+        u = self._evaluate(x, w, f'query {msg.header.frame_id!r}')
+        if u is None:
+            return
+        self._answer_pub.publish(conv.answer_msg(u, msg))
         self.answered += 1
+
+    def _evaluate(self, x: np.ndarray, w: np.ndarray, what: str) -> Optional[np.ndarray]:
+        """
+        Return ``pi(x, w)``, or None (counted in ``ignored``, a throttled warning).
+
+        None when ``x`` is not ``n_x`` finite numbers, ``w`` not at least one finite row,
+        the policy raises or its answer is not ``n_u`` finite numbers: a bad query or a
+        faulty policy must not end the node (an asker that gets no answer falls back after
+        its ``policy_timeout``).
+        """
+        ocp = self.ocp
+        why = ''
+        if finite_floats(x, ocp.n_x) is None:
+            why = f'x is not {ocp.n_x} finite numbers'
+        elif w.size < ocp.n_w or not np.all(np.isfinite(w)):
+            why = f'w is not at least {ocp.n_w} finite numbers'
+        else:
+            try:
+                u = np.asarray(self.policy(x, w), dtype=float).reshape(-1)
+            except Exception as exc:  # noqa: B902 - the node must outlive a faulty policy
+                why = f'the policy raised {type(exc).__name__}: {exc}'.splitlines()[0]
+            else:
+                if finite_floats(u, ocp.n_u) is not None:
+                    return u
+                why = f'the policy gave {u.size} numbers, not {ocp.n_u} finite ones'
+        self.ignored += 1
+        self.get_logger().warning(f'{what} ignored: {why} ({self.ignored} so far)',
+                                  throttle_duration_sec=5.0)
+        return None
 
     def _on_state(self, msg) -> None:
         self._take('state', msg, self._pairs.add_state)
@@ -118,14 +161,39 @@ class PolicyNode(Node):
         if pair is None:
             return
         stamp, x, prices = pair
-        decision = self.controller.step(x, prices.reshape(-1, self.ocp.n_w))
-        self._command_pub.publish(conv.command_msg(decision.u, stamp))
+        step = f'step at {stamp[0]}.{stamp[1]:09d} s'
+        verdict = check_state_values(x, self.ocp)
+        if not verdict.ok:
+            self.ignored += 1
+            self.get_logger().warning(f'{step}: no command, {verdict.reason}',
+                                      throttle_duration_sec=5.0)
+            return
+        verdict = check_forecast(prices, 1, self.ocp.n_w)
+        if not verdict.ok:
+            self.ignored += 1
+            self.get_logger().warning(f'{step}: no command, {verdict.reason}',
+                                      throttle_duration_sec=5.0)
+            return
+        w = prices.reshape(-1, self.ocp.n_w)
+        u = self._evaluate(x, w[0], step)
+        if u is None:
+            return
+        # PolicyController.step's decision pi(x, w(k)), checked as pgmpc_node checks its
+        # commands: the plant must not get a command that breaks a constraint.
+        u, report = safe_command(self.ocp, x, u, w[0], self.safe_input)
+        if not report.safe:
+            self.ignored += 1
+            self.get_logger().error(f'{step}: no safe command ({report.reason})',
+                                    throttle_duration_sec=5.0)
+            return
+        self._command_pub.publish(conv.command_msg(u, stamp))
         self.commands += 1
 
 
 def main(args=None) -> int:
     """Run the policy node; return the exit status."""
-    rclpy.init(args=args)
+    if not init_rclpy('policy_node', args):
+        return 2
     try:
         node = PolicyNode()
     except (NodeConfigError, ParameterException) as exc:
