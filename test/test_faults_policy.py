@@ -335,3 +335,96 @@ def test_policy_node_in_control_mode_commands_only_valid_states(ros_context):
     expected = RulePolicy(EnergyParams())(good, prices[:1])
     np.testing.assert_array_equal(conv.vector_of(commands[0]), expected)
     assert not np.array_equal(expected, grid_only_input(EnergyParams()))
+
+
+def test_the_policy_client_keeps_its_name_and_takes_the_controllers_remaps(ros_isolated):
+    """
+    ``-r __node:=controller`` renames the controller, not its helper.
+
+    The helper's topics are the controller's as remapped by the command line and by the
+    node's own arguments.
+    """
+    import rclpy
+    from rclpy.context import Context
+    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+    from rclpy.parameter import Parameter
+
+    context = Context()
+    rclpy.init(args=['--ros-args', '-r', '__node:=controller',
+                     '-r', '/site_a/policy/answer:=/shared/answer'], context=context)
+    nodes = []
+    try:
+        node = PgmpcNode(context=context, namespace='/site_a',
+                         cli_args=['--ros-args', '-r', 'policy/query:=/shared/query'],
+                         parameter_overrides=[Parameter('policy_source', value='topic')])
+        nodes.append(node)
+        client = node._policy_client
+        assert node.get_name() == 'controller'
+        assert client.get_name() == 'controller_policy_client'
+        assert client.get_namespace() == '/site_a'
+        assert [p.topic_name for p in client.publishers
+                if 'query' in p.topic_name] == ['/shared/query']
+        assert [s.topic_name for s in client.subscriptions] == ['/shared/answer']
+        names = [name for name, _ in node.get_node_names_and_namespaces()]
+        assert names.count('controller') == 1
+    finally:
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def test_shutdown_while_a_step_waits_for_the_policy_ends_the_spin_cleanly(ros_isolated):
+    """Ctrl-C (a context shutdown) during a step that waits for an answer: no traceback."""
+    import threading
+    import time
+
+    import numpy as np
+    import rclpy
+    from pgmpc_ros import interface
+    from pgmpc_ros.nodes import conversions as conv, qos
+    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+    from rclpy.context import Context
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import JointState
+
+    context = Context()
+    rclpy.init(context=context)
+    node = PgmpcNode(context=context, parameter_overrides=[
+        Parameter('policy_source', value='topic'), Parameter('policy_timeout', value=2.0)])
+    feed = Node('feed', context=context)
+    state_pub = feed.create_publisher(JointState, interface.STATE, qos.STATE_QOS)
+    forecast_pub = feed.create_publisher(JointState, interface.PRICE_FORECAST,
+                                         qos.FORECAST_QOS)
+    executor = SingleThreadedExecutor(context=context)
+    for n in (node, feed):
+        executor.add_node(n)
+    errors = []
+
+    def spin():
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+        except Exception as exc:  # noqa: B902 - what the test looks for
+            errors.append(exc)
+    try:
+        stamp = conv.stamp_of_step(int(time.time() // 1800.0), 1800.0)   # wall time
+        state_pub.publish(conv.state_msg(np.array([1200.0, 6720.0]), stamp))
+        forecast_pub.publish(conv.forecast_msg(np.full(49, 0.5), stamp))
+        thread = threading.Thread(target=spin)
+        thread.start()
+        deadline = time.monotonic() + 10.0
+        while node.topic_policy.queries == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert node.topic_policy.queries > 0, 'the step never asked the policy'
+        rclpy.try_shutdown(context=context)       # what rclpy's SIGINT handler does
+        thread.join(10.0)
+        assert not thread.is_alive()
+    finally:
+        executor.shutdown()
+        for n in (node, feed):
+            n.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert errors == [] and node.steps_done == 0

@@ -131,3 +131,30 @@ def test_cli_rejects_bad_flags_in_one_line(capsys, argv, word):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith('pgmpc_mismatch: error:') and word in err and err.count('\n') == 1
+
+
+@pytest.mark.parametrize('margin', [0.0, 0.03])
+def test_pgmpc_node_with_eta2_margin_sends_only_commands_the_real_plant_accepts(
+        ros_context, tmp_path, margin):
+    """
+    Through ROS, a margin of 0.03 on eta2 keeps every command acceptable to the real plant.
+
+    The plant's large battery has eta2 = 0.93, the controller's model 0.95 (standard MPC,
+    which runs a battery empty first). Without a margin the plant rejects some commands
+    (they would take x2 below 0); with ``eta2_margin: 0.03`` none.
+    """
+    from test_faults_common import run_loop
+
+    steps = 260     # the first command the real battery cannot give comes at step 241
+    loop = run_loop(ros_context, tmp_path / 'bag', steps,
+                    pgmpc={'controller': 'mpc', 'eta2_margin': margin},
+                    plant={'eta2': 0.93, 'command_timeout': 5.0})
+    run, node = loop.run, loop.pgmpc
+    assert run.missed == 0 and node.steps_done == steps
+    if margin == 0.0:
+        assert run.rejected['state'] >= 1
+        assert node.safety_counts['passed'] == steps
+    else:
+        assert sum(run.rejected.values()) == 0
+        assert node.safety_counts['blended'] + node.safety_counts['fallback'] >= 1
+    assert np.all(run.states >= -1e-6)

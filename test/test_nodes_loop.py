@@ -147,7 +147,8 @@ def test_pgmpc_loop_equals_core(ros_context, policy_source):
     # ... and every counter of the node after the step's values, each with its own value.
     keys = [v.key for v in probe.diagnostics[-1].status[0].values]
     assert keys[-len(COUNTERS):] == list(COUNTERS)
-    assert len(keys) == len(set(keys)) == 9 + len(COUNTERS)
+    assert len(keys) == len(set(keys)) == 10 + len(COUNTERS)
+    assert last['terminal_slack'] == '0.0'          # the hard terminal constraint
     assert last['input_accepted'] == str(2 * STEPS) and last['input_rejected'] == '0'
     assert last['safety_passed'] == str(STEPS) and last['rejected_state_stale'] == '0'
     assert float(last['tau']) == scenario.terminal.tau

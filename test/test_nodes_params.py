@@ -106,6 +106,19 @@ def test_invalid_runtime_change_is_rejected_and_changes_nothing(pgmpc_with_clien
         assert node.get_parameter(name).value == defaults(pgmpc_node.SPECS)[name]
 
 
+def test_tau_rho_change_on_standard_mpc_is_refused_with_the_reason(ros_context):
+    """Standard MPC has no terminal ingredients: a change would do nothing, so it is refused."""
+    node = PgmpcNode(context=ros_context,
+                     parameter_overrides=[Parameter('controller', value='mpc')])
+    try:
+        results = node.set_parameters([Parameter('tau', value=840.0)])
+        assert not results[0].successful and 'controller mpc' in results[0].reason
+        assert node.get_parameter('tau').value == defaults(pgmpc_node.SPECS)['tau']
+        assert node.terminal.tau == defaults(pgmpc_node.SPECS)['tau']
+    finally:
+        node.destroy_node()
+
+
 def test_yaml_holds_exactly_the_code_defaults():
     config = yaml_parameters()
     assert set(config) == set(NODES)

@@ -27,7 +27,7 @@ from dataclasses import replace
 
 import numpy as np
 from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input, RulePolicy
-from pgmpc_ros.core.pgmpc import (plan_violation, PolicyGuidedMPC, RECENTRED, SOLVED,
+from pgmpc_ros.core.pgmpc import (Decision, plan_violation, PolicyGuidedMPC, RECENTRED, SOLVED,
                                   x_f0)
 from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.core.scenario import default_scenario
@@ -229,8 +229,11 @@ def test_soft_pgmpc_keeps_a_centre_the_hard_one_must_give_up():
         if penalty:
             np.testing.assert_array_equal(decision.x_f, FAR_XF)
             assert decision.terminal_distance > 20000.0
+            # the step's plan ends outside X_f: reported (tau = 0, so all of it is slack)
+            assert decision.terminal_slack == decision.terminal_distance
         else:
             assert decision.terminal_distance <= 1e-6          # the new centre is reached
+            assert decision.terminal_slack == 0.0
         assert plan_violation(FAR_OCP, FAR_X, decision.plan_u, w, None, None) <= 1e-6
 
 
@@ -269,3 +272,30 @@ def test_node_parameter_is_read_only_and_reaches_the_solver(ros_context):
     with pytest.raises(ParameterException):
         PgmpcNode(context=ros_context,
                   parameter_overrides=[Parameter('terminal_slack_penalty', value=-1.0)])
+
+
+def test_a_step_that_used_the_slack_is_a_warning_in_diagnostics(ros_context):
+    """The node reports the slack of a step and marks it WARN: no guarantee for that step."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from pgmpc_ros.core.safety import safe_command
+    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+    from rclpy.serialization import deserialize_message
+
+    node = PgmpcNode(context=ros_context)
+    try:
+        u = grid_only_input(PARAMS)
+        _, report = safe_command(node.ocp, np.array([1200.0, 6720.0]), u, [1.0], u)
+        statuses = {}
+        for slack in (0.0, 12.5):
+            decision = Decision(u=u, level=SOLVED, status='solved', solve_s=1e-3,
+                                terminal_distance=1680.0 + slack, terminal_slack=slack)
+            data = node._diagnostics((1800, 0), decision, report)
+            (status,) = deserialize_message(data, DiagnosticArray).status
+            statuses[slack] = status
+        values = {kv.key: kv.value for kv in statuses[12.5].values}
+        assert float(values['terminal_slack']) == 12.5
+        assert statuses[12.5].level == DiagnosticStatus.WARN
+        assert 'outside X_f' in statuses[12.5].message
+        assert statuses[0.0].level == DiagnosticStatus.OK
+    finally:
+        node.destroy_node()

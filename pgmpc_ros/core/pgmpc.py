@@ -194,6 +194,10 @@ class Decision:
         The centre for the next step (PG-MPC only).
     terminal_distance : float
         ``|x0(N) - x_f|`` of the plan (NaN without a centre).
+    terminal_slack : float
+        ``|x0(N) - x_f| - tau`` when the plan ends outside ``X_f(x_f)`` by more than
+        ``FEASIBILITY_TOL``, else 0: positive only with a soft terminal constraint, and then
+        the paper's guarantees do not hold for this step.
 
     """
 
@@ -206,6 +210,7 @@ class Decision:
     x_f: Optional[np.ndarray] = None
     x_f_next: Optional[np.ndarray] = None
     terminal_distance: float = float('nan')
+    terminal_slack: float = 0.0
 
 
 class PolicyGuidedMPC:
@@ -356,10 +361,12 @@ class PolicyGuidedMPC:
                 or self.candidate.shape != u_plan.shape
                 or not np.all(np.isfinite(self.candidate))):
             self._forget()
+        distance = terminal_distance(self.ocp, x0_N, x_f_used)
+        slack = distance - self.terminal.tau
         return Decision(u=applied_input(self.ocp, u_plan[0]), level=level, status=status,
                         solve_s=solve_s, plan_u=u_plan, plan_x=x_plan, x_f=x_f_used,
-                        x_f_next=self.x_f,
-                        terminal_distance=terminal_distance(self.ocp, x0_N, x_f_used))
+                        x_f_next=self.x_f, terminal_distance=distance,
+                        terminal_slack=slack if slack > FEASIBILITY_TOL else 0.0)
 
     def _without_plan(self, x, w, status, solve_s) -> Decision:
         """Apply ``pi(x)`` (or the safe input) and re-centre at the next step."""

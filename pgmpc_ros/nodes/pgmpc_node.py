@@ -30,7 +30,10 @@ When it acts (parameter ``trigger``):
   the state of that step arrives.
 * ``timer``: a timer at ``control_period`` on ROS time (``use_sim_time`` works) marks the
   steps that are due; a due step is solved once its matched pair is in. For a plant that
-  keeps its own time (wall clock, no lockstep).
+  keeps its own time (no lockstep). The stamps and this node's clock must be one time:
+  ``plant_sim_node`` stamps sim time and publishes ``/clock`` also when free-running, so
+  next to it run this node with ``use_sim_time:=true`` (on wall time every state is
+  rejected as stale, its stamp steps behind now by decades).
 
 ``policy_source``: ``inline`` evaluates ``policy_class`` in the node; ``topic`` asks a
 ``policy_node`` (``mode: guide``) over topics with a blocking round trip; the answers
@@ -70,7 +73,9 @@ Reliability (issue 4):
   newest valid forecast held. The controller is reset (it re-centres at the next solve).
   When no valid forecast covers the step, nothing is published.
 * Every command goes through :func:`pgmpc_ros.core.safety.safe_command` in one place just
-  before it is published (:meth:`PgmpcNode._emit`), with the grid-only input as the fallback.
+  before it is published (:meth:`PgmpcNode._emit`), with the grid-only input as the fallback
+  and, with ``eta2_margin > 0``, the pessimistic models ``eta2 -+ eta2_margin`` (a plant
+  whose efficiency is not known exactly).
   A command the check has blended or replaced was not the controller's plan, so the
   controller is reset; an ``unsafe`` result is not published at all.
 * A step that follows a step this node did not command (a rejected state, a restart) starts
@@ -92,6 +97,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.core.energy import energy_ocp, grid_only_input
+from pgmpc_ros.core.mismatch import pessimistic_models
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
                                   PolicyGuidedMPC, SAFE, SOLVED)
 from pgmpc_ros.core.policy import load_policy
@@ -166,6 +172,10 @@ SPECS = model_specs(POLICY_MODEL) + [
               'kWh a received state may lie outside the battery bounds (a measurement a '
               'hair below empty or above full): clipped to them and used (states_clipped); '
               'further out it is rejected', 0.0, 1e9),
+    ParamSpec('eta2_margin', 0.0,
+              'uncertainty of the large battery efficiency eta2: each command must keep the '
+              'next state in bounds for eta2 - margin and eta2 + margin too (0 = the model '
+              'only)', 0.0, 0.5),
     ParamSpec('forecast_timeout', 0.0,
               'wall seconds a valid state waits for its forecast before the node acts '
               'without a solve; 0 = wait (no command)', 0.0, 1e6),
@@ -230,6 +240,9 @@ class PgmpcNode(Node):
         except ValueError as exc:
             raise NodeConfigError(str(exc)) from None
         self.safe_input = grid_only_input(self.params)
+        #: Dynamics with eta2 -+ eta2_margin: every command keeps their next states in bounds.
+        self.safety_models = pessimistic_models(self.params, float(values['eta2_margin']),
+                                                self.ocp.N)
         self.solver_time_limit = float(values['solver_time_limit'])
         self.max_age_steps = int(math.floor(values['max_state_age'] / self.dt_s + 1e-9))
         self.forecast_timeout = float(values['forecast_timeout'])
@@ -297,16 +310,20 @@ class PgmpcNode(Node):
         which a :class:`~pgmpc_ros.nodes.spinning.BackgroundSpinner` spins. This node then
         runs in any single-threaded executor.
         """
-        # Its answers wait on wall time (threading.Event): it needs no /clock subscription,
-        # even when use_sim_time is set for every node of the process (-p on the command line).
+        # The topics are this node's, resolved with its remaps (its own cli_args and the
+        # command line's), and the helper takes no global arguments: a `-r __node:=...`
+        # on the command line renames every node of the process, and two nodes of one name
+        # share parameter services. Its answers wait on wall time (threading.Event): no
+        # /clock subscription, even with use_sim_time set for every node of the process.
+        query_topic = self.resolve_topic_name(node_topic(interface.POLICY_QUERY))
+        answer_topic = self.resolve_topic_name(node_topic(interface.POLICY_ANSWER))
         client = Node(f'{self.get_name()}_policy_client', namespace=self.get_namespace(),
-                      context=self.context,
+                      context=self.context, use_global_arguments=False,
                       parameter_overrides=[Parameter('use_sim_time', value=False)])
-        query_pub = client.create_publisher(JointState, node_topic(interface.POLICY_QUERY),
-                                            qos.POLICY_QOS)
+        query_pub = client.create_publisher(JointState, query_topic, qos.POLICY_QOS)
         policy = TopicPolicy(query_pub.publish, timeout_s)
-        client.create_subscription(JointState, node_topic(interface.POLICY_ANSWER),
-                                   policy.on_answer, qos.POLICY_QOS)
+        client.create_subscription(JointState, answer_topic, policy.on_answer,
+                                   qos.POLICY_QOS)
         self._policy_client, self.topic_policy = client, policy
         self._policy_spinner = BackgroundSpinner(self.context, [client],
                                                  name='pgmpc_policy_client')
@@ -507,7 +524,10 @@ class PgmpcNode(Node):
     def _emit(self, stamp, x: np.ndarray, w_k: np.ndarray, decision: Decision,
               note: str = '') -> None:
         """Check the decided command with ``safe_command`` and publish it (the one place)."""
-        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input)
+        if not self.context.ok():
+            return      # shut down during the step (Ctrl-C while it waited for the policy)
+        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input,
+                                 self.safety_models)
         self.safety_counts[report.action] += 1
         self.last_report = report
         if not report.safe:
@@ -541,7 +561,8 @@ class PgmpcNode(Node):
         fallback = FALLBACK_NAMES[decision.level]
         if decision.level == SAFE or report.action in ('fallback', 'unsafe'):
             level = DiagnosticStatus.ERROR
-        elif decision.level != SOLVED or report.action == 'blended' or note:
+        elif (decision.level != SOLVED or report.action == 'blended' or note
+              or decision.terminal_slack > 0.0):
             level = DiagnosticStatus.WARN
         else:
             level = DiagnosticStatus.OK
@@ -551,12 +572,15 @@ class PgmpcNode(Node):
             'solve_status': decision.status,
             'solve_ms': decision.solve_s * 1e3,
             'terminal_distance': decision.terminal_distance,
+            'terminal_slack': decision.terminal_slack,
             'fallback_level': fallback,
             'safety_action': report.action,
             'safety_reason': report.reason,
             'safety_change': report.change,
         }
         message = f'{fallback} ({decision.status or "no solve"}), command {report.action}'
+        if decision.terminal_slack > 0.0:
+            message += '; plan ends outside X_f (soft terminal): no guarantee this step'
         if note:
             message += f'; {note}'
         return self._status_msg(stamp, level, message, values)
@@ -587,10 +611,14 @@ class PgmpcNode(Node):
                               [*values.values(), *counters])
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
-        """Accept a change of tau/rho only if the pair forms valid terminal ingredients."""
+        """Accept a change of tau/rho only for PG-MPC, and if the pair is valid ingredients."""
         new = {p.name: p.value for p in parameters}
         if 'tau' not in new and 'rho' not in new:
             return SetParametersResult(successful=True)
+        if not isinstance(self.controller, PolicyGuidedMPC):
+            return SetParametersResult(successful=False, reason=(
+                f'controller {self.controller_name} has no terminal cost or region: tau '
+                'and rho change only PG-MPC (controller: pgmpc)'))
         tau = new.get('tau', self.terminal.tau)
         rho = new.get('rho', self.terminal.rho)
         try:
