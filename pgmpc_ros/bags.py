@@ -155,6 +155,12 @@ class BagWriter:
             self._writer.open()
         except OSError as err:
             raise BagError(f'cannot create bag {self.path}: {err.strerror}') from None
+        if storage == 'sqlite3':
+            # A checkpoint (commit) then hands the pages to the OS without an fsync: 0.08 ms
+            # instead of 1.5 ms. A recorder that commits every step at full lockstep rate
+            # fell behind its deep history and lost messages. A commit still survives a
+            # killed process, not a power cut (rosbag2's default sqlite3 preset is the same).
+            self._writer.storage.conn.execute('PRAGMA synchronous=OFF')
         info = {'dt_s': self.dt_s, 'storage': storage, 'label': self.label}
         (self.path / SIDECAR).write_text(json.dumps(info) + '\n', encoding='utf-8')
         self._connections = {}
@@ -193,7 +199,7 @@ class BagWriter:
         return self._pending
 
     def checkpoint(self) -> None:
-        """Make every message written so far durable (it survives a SIGKILL)."""
+        """Make every message written so far durable: it survives a SIGKILL of the writer."""
         if self.closed:
             return
         storage = self._writer.storage
@@ -449,9 +455,33 @@ def _scan_mcap(path: Path):
 
 
 def _scan_sqlite3(path: Path):
-    """Return (topic types, messages) of the committed rows of a sqlite3 bag file."""
+    """
+    Return (topic types, messages) of the committed rows of a sqlite3 bag file.
+
+    A writer killed inside a transaction that outgrew SQLite's page cache leaves a hot
+    journal (``<file>-journal``) next to the file, and the file's pages half written:
+    SQLite rolls the journal back on the next read-write open, and refuses a read-only one.
+    The file and its journal are then copied and the copy is opened (the bag itself is
+    left as the kill left it).
+    """
+    journals = [Path(f'{path}{suffix}') for suffix in ('-journal', '-wal', '-shm')]
+    if not any(journal.exists() for journal in journals):
+        return _read_sqlite3(path, f'file:{path}?mode=ro')
+    import shutil
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix='pgmpc_bag_') as tmp:
+        copy = Path(tmp) / path.name
+        shutil.copyfile(path, copy)
+        for journal in journals:
+            if journal.exists():
+                shutil.copyfile(journal, Path(tmp) / journal.name)
+        return _read_sqlite3(path, f'file:{copy}')
+
+
+def _read_sqlite3(path: Path, uri: str):
+    """Return (topic types, messages) of the sqlite3 database at ``uri`` (``path``: for errors)."""
     try:
-        con = sqlite3.connect(f'file:{path}?mode=ro', uri=True)
+        con = sqlite3.connect(uri, uri=True)
         try:
             topics = {tid: (name, typ) for tid, name, typ in
                       con.execute('SELECT id, name, type FROM topics')}
@@ -561,12 +591,16 @@ class TopicSeries(NamedTuple):
     """
     The messages of one topic: ``steps[i]`` is the step of message ``values[i]``.
 
+    ``stamps_ns[i]`` is its time in the bag (the header stamp of a stamped message) in
+    nanoseconds, of which ``steps[i]`` is the rounded step.
+
     A message whose bytes do not deserialize as its type (recorded as they came, e.g.
     from a faulty publisher) is not in the arrays; :func:`unreadable_messages` counts them.
     """
 
     steps: np.ndarray
     values: np.ndarray
+    stamps_ns: Optional[np.ndarray] = None
 
 
 def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
@@ -594,14 +628,15 @@ def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
     dt_s = bag_dt_s(bag_dir) if dt_s is None else dt_s
     types = bag_topics(bag_dir)
     wanted = set(types) if topics is None else set(topics)
-    steps, values = {t: [] for t in wanted}, {t: [] for t in wanted}
+    stamps, values = {t: [] for t in wanted}, {t: [] for t in wanted}
     for msg in read_messages(bag_dir):
         if msg.topic in wanted:
             decoded = _deserialize(msg)
             if decoded is not None:
-                steps[msg.topic].append(step_of_ns(msg.t_ns, dt_s))
+                stamps[msg.topic].append(int(msg.t_ns))
                 values[msg.topic].append(message_values(msg.msgtype, decoded))
-    return {t: TopicSeries(np.asarray(steps[t], dtype=int), _stack(values[t]))
+    return {t: TopicSeries(np.asarray([step_of_ns(ns, dt_s) for ns in stamps[t]], dtype=int),
+                           _stack(values[t]), np.asarray(stamps[t], dtype=np.int64))
             for t in sorted(wanted)}
 
 
@@ -779,6 +814,11 @@ def compare_series(topic: str, a: TopicSeries, b: TopicSeries, rtol: float, atol
         i = int(np.flatnonzero(a.steps != b.steps)[0])
         return False, (f'FAIL {topic}: steps differ first at message {i}: '
                        f'{a.steps[i]} vs {b.steps[i]}')
+    if (compare_steps and a.stamps_ns is not None and b.stamps_ns is not None
+            and not np.array_equal(a.stamps_ns, b.stamps_ns)):
+        i = int(np.flatnonzero(a.stamps_ns != b.stamps_ns)[0])
+        return False, (f'FAIL {topic}: stamps differ first at message {i} (step {a.steps[i]}): '
+                       f'{a.stamps_ns[i]} ns vs {b.stamps_ns[i]} ns')
     if a.values.shape != b.values.shape:
         return False, f'FAIL {topic}: value shapes {a.values.shape} vs {b.values.shape}'
     if not na:
@@ -814,7 +854,8 @@ def compare_bags(bag_a, bag_b, rtol: Tolerance = 1e-9, atol: Tolerance = 1e-9,
     ignore : sequence of str
         Topics to leave out.
     compare_steps : bool
-        Also require the same step for each message.
+        Also require the same step and the same time in the bag (exactly, in ns) for each
+        message.
 
     Returns
     -------

@@ -97,7 +97,7 @@ def test_round_trip_per_topic_arrays(tmp_path, storage):
     assert bags.is_complete(bag)
     data = bags.read_topics(bag)
     assert set(data) == set(interface.TOPIC_TYPES)
-    steps, x = data[interface.STATE]
+    steps, x = data[interface.STATE].steps, data[interface.STATE].values
     assert steps.tolist() == list(range(6))
     np.testing.assert_array_equal(x, [state_of(k) for k in range(6)])
     assert data[interface.PLAN].values.shape == (6, 4, 7)
@@ -166,6 +166,8 @@ _KILLED_WRITER = textwrap.dedent("""
         orig(self)
         count[0] += 1
         if count[0] == {kill_at}:
+            for _ in range({pending}):    # an open transaction larger than the page cache
+                self.write_msg(interface.PLAN, 0, test_bags._plan(test_bags.np.ones((49, 7))))
             print('checkpointed', flush=True)
             time.sleep(60)
     bags.BagWriter.checkpoint = checkpoint
@@ -173,11 +175,19 @@ _KILLED_WRITER = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize('storage', bags.STORAGES)
-def test_sigkilled_bag_is_readable_up_to_last_checkpoint(tmp_path, storage):
+@pytest.mark.parametrize('storage, pending', [(storage, 0) for storage in bags.STORAGES]
+                         + [('sqlite3', 3000)])
+def test_sigkilled_bag_is_readable_up_to_last_checkpoint(tmp_path, storage, pending):
+    """
+    SIGKILL the writer after its 37th checkpoint: the bag holds those 37 steps.
+
+    With ``pending`` messages written after the checkpoint, a sqlite3 bag is killed inside
+    a transaction that outgrew the page cache: a hot journal is left next to it, which a
+    read-only open cannot roll back (before: "attempt to write a readonly database").
+    """
     bag = tmp_path / 'killed'
     code = _KILLED_WRITER.format(test_dir=str(Path(__file__).parent), kill_at=37,
-                                 path=str(bag), storage=storage)
+                                 path=str(bag), storage=storage, pending=pending)
     proc = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout.readline().strip() == 'checkpointed'
@@ -185,6 +195,8 @@ def test_sigkilled_bag_is_readable_up_to_last_checkpoint(tmp_path, storage):
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
     assert not bags.is_complete(bag)
+    if pending:
+        assert any(f.name.endswith('-journal') for f in bag.iterdir())
     data = bags.read_topics(bag)
     for topic in interface.TOPIC_TYPES:
         if topic != interface.POLICY_QUERY and topic != interface.POLICY_ANSWER:

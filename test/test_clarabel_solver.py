@@ -210,3 +210,25 @@ def test_factory_production_is_the_clarabel_solver():
     assert isinstance(make_solver(ocp, TERMINAL, 'production'), ClarabelSolver)
     assert isinstance(make_solver(ocp, None, 'clarabel'), ClarabelSolver)
     assert isinstance(make_solver(ocp, TERMINAL, 'cvxpy'), CvxpySolver)
+
+
+@pytest.mark.parametrize('scale', [100.0, 1e6])
+def test_prices_in_other_units_give_the_same_closed_loop(scale):
+    """
+    Prices 100x or 1e6x (EUR/MWh, or a currency with small units): the same optimum.
+
+    Clarabel stops on criteria relative to the data; before the cost was divided down to
+    ``COST_MAX`` its plans at these scales broke the constraints by up to 5e-6 kWh and the
+    controller fell back to the policy.
+    """
+    from pgmpc_ros.core.pgmpc import SOLVED
+    from pgmpc_ros.core.runs import run
+    from pgmpc_ros.core.scenario import default_scenario
+
+    nominal = default_scenario(steps=240)
+    scaled = nominal.replace(prices=nominal.prices * scale)
+    a, b = run('mpc', nominal), run('mpc', scaled)
+    assert np.all(np.asarray(b.levels) == SOLVED)
+    # (the LP has ties, so the plans may split the energy differently at the same cost)
+    assert b.total_cost / scale == pytest.approx(a.total_cost, rel=1e-7)
+    assert b.max_violation <= 1e-6

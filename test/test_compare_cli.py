@@ -147,3 +147,49 @@ def test_shared_argument_helpers(capsys):
             parser.parse_args(required + ['--bogus'])
         assert parser.parse_args(required + ['--quiet']).quiet
     assert demo.build_parser().error_type is demo.DemoError
+
+
+def test_a_price_file_with_a_byte_order_mark_reads_as_without(capsys, tmp_path):
+    plain, bom = tmp_path / 'plain.csv', tmp_path / 'bom.csv'
+    write_prices(plain, default_prices()[:60])
+    bom.write_bytes(b'\xef\xbb\xbf' + plain.read_bytes().replace(b'\n', b'\r\n'))
+    costs = []
+    for path in (plain, bom):
+        rc, out, err = run_cli(capsys, '--prices', str(path), '--steps', '12',
+                               '--controllers', 'policy', '--json')
+        assert rc == 0, err
+        costs.append(json.loads(out.strip().splitlines()[-1])['policy']['cost'])
+    assert costs[0] == costs[1]
+
+
+def test_load_prices_names_the_real_line_past_blank_lines(tmp_path):
+    from pgmpc_ros.core.scenario import load_prices, ScenarioError
+    path = tmp_path / 'gaps.csv'
+    path.write_text('price\n1.0\n\n\n2.0\nabc\n')
+    with pytest.raises(ScenarioError, match=r'gaps.csv:6: price .abc. is not a number'):
+        load_prices(path)
+    path.write_text('\n\nprice,other\n1.5,9\n\n2.5,9\n')
+    np.testing.assert_array_equal(load_prices(path), [1.5, 2.5])
+
+
+def test_with_gamma_below_one_the_optimum_is_still_the_least_total(capsys):
+    rc, out, _ = run_cli(capsys, '--steps', '96', '--gamma', '0.97', '--json')
+    assert rc == 0
+    costs = {name: r['cost'] for name, r in json.loads(out.strip().splitlines()[-1]).items()}
+    assert all(costs['optimum'] <= cost + 1e-6 for cost in costs.values()), costs
+
+
+def test_a_full_horizon_program_that_cannot_be_solved_is_one_line(capsys, tmp_path):
+    path = tmp_path / 'huge.csv'
+    write_prices(path, np.full(200, 1e300))
+    rc, out, err = run_cli(capsys, '--prices', str(path), '--steps', '24',
+                           '--controllers', 'optimum')
+    assert rc == 1 and out == ''
+    assert err.strip().splitlines() == [err.strip()] and 'optimum not solved' in err
+
+
+def test_json_line_is_strict_json():
+    from pgmpc_ros.cli.args import json_line
+    text = json_line({'a': float('nan'), 'b': [np.float64(1.5), np.inf], 'c': np.arange(2)})
+    assert json.loads(text, parse_constant=lambda name: pytest.fail(name)) == {
+        'a': None, 'b': [1.5, None], 'c': [0, 1]}

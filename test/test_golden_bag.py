@@ -122,3 +122,22 @@ def test_golden_bag_is_small_and_detects_a_change(tmp_path):
     assert not report.ok
     assert [line.split(':')[0] for line in report.lines if line.startswith('FAIL')] == [
         f'FAIL {interface.COMMAND}']
+
+
+def test_a_stamp_moved_within_its_step_is_detected(tmp_path):
+    """Stamps are compared exactly, not only the steps they round to."""
+    shifted = tmp_path / 'shifted'
+    with bags.BagWriter(shifted, dt_s=bags.bag_dt_s(GOLDEN)) as writer:
+        for topic, msgtype in bags.bag_topics(GOLDEN).items():
+            writer.add_topic(topic, msgtype)
+        done = False
+        for msg in bags.read_messages(GOLDEN):
+            t_ns = msg.t_ns
+            if msg.topic == interface.STATE and not done and msg.t_ns > 0:
+                t_ns, done = msg.t_ns + 100 * 10**9, True      # +100 s, dt = 1800 s
+            writer.write_raw(msg.topic, t_ns, msg.data)
+    report = bags.compare_bags(GOLDEN, shifted, rtol=0.0, atol=0.0)
+    assert not report.ok
+    fails = [line for line in report.lines if line.startswith('FAIL')]
+    assert len(fails) == 1 and fails[0].startswith(f'FAIL {interface.STATE}: stamps differ')
+    assert bags.compare_bags(GOLDEN, shifted, rtol=0.0, atol=0.0, compare_steps=False).ok

@@ -117,7 +117,7 @@ def test_cli_prints_the_table_and_json(capsys):
                  '--json']) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert out[0].startswith('plant: eta2 0.93') and 'controller' in out[1]
-    record = json.loads(out[-1])
+    record = json.loads(out[-1], parse_constant=lambda name: pytest.fail(f'{name} in JSON'))
     assert record['steps'] == 24 and record['config']['seed'] == 5
     assert [r['controller'] for r in record['rows']] == ['pgmpc', 'policy']
     assert all(r['violations'] == 0 for r in record['rows'])
@@ -126,7 +126,8 @@ def test_cli_prints_the_table_and_json(capsys):
 @pytest.mark.parametrize('argv, word', [
     (['--eta2-plant', '0'], '--eta2-plant'), (['--demand-noise', 'nan'], 'finite'),
     (['--price-noise', '1.5'], '--price-noise'), (['--controllers', 'optimum'], 'comma list'),
-    (['--steps', '0'], '--steps'), (['--steps', '100000'], 'rows'), (['--bogus'], 'bogus')])
+    (['--steps', '0'], '--steps'), (['--steps', '100000'], 'rows'), (['--bogus'], 'bogus'),
+    (['--seed', '-1'], '--seed must be an integer >= 0')])
 def test_cli_rejects_bad_flags_in_one_line(capsys, argv, word):
     assert main(argv) == 2
     err = capsys.readouterr().err

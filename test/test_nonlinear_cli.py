@@ -48,3 +48,17 @@ def test_bad_input_is_one_line_and_status_2(argv, words, capsys):
     assert captured.out == ''
     err = captured.err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith('pgmpc_nonlinear: error:') and words in err[0]
+
+
+def test_a_policy_cost_of_zero_prints_no_percentage(capsys, tmp_path):
+    """Full batteries at a price above the threshold: the batteries cover the demand."""
+    from pgmpc_ros.core.scenario import write_prices
+    path = tmp_path / 'high.csv'
+    write_prices(path, [3.0] * 40)
+    assert main(['--prices', str(path), '--x0', '2400,33600', '--steps', '10', '--horizon',
+                 '6', '--json']) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    record = json.loads(out[-1])
+    assert record['policy']['cost'] == 0.0
+    policy_row = next(line for line in out if line.startswith('policy '))
+    assert '%' not in policy_row and ' - ' in policy_row

@@ -161,3 +161,27 @@ def test_a_background_spinner_ends_quietly_when_its_context_shuts_down(ros_isola
         assert not background._thread.is_alive()
         node.destroy_node()
     assert raised == []
+
+
+def test_until_shutdown_ends_quietly_on_a_shutdown_and_raises_otherwise():
+    import rclpy
+    from pgmpc_ros.nodes.spinning import until_shutdown
+    from rclpy.context import Context
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    RCLError = rclpy_implementation.RCLError
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        for quiet in (KeyboardInterrupt(), ExternalShutdownException()):
+            with until_shutdown(context):
+                raise quiet
+        with pytest.raises(RCLError):                   # the context is still valid
+            with until_shutdown(context):
+                raise RCLError('failed to publish')
+    finally:
+        rclpy.try_shutdown(context=context)
+    # SIGTERM while the executor builds its wait set: the error of a shut-down context
+    with until_shutdown(context):
+        raise RCLError('failed to initialize wait set: the given context is not valid')

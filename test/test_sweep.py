@@ -182,3 +182,10 @@ def test_progress_is_quiet_off_a_terminal_and_with_quiet():
     shown = FakeTerminal()
     assert list(track(range(3), desc='t', stream=shown)) == [0, 1, 2]
     assert '3/3' in shown.getvalue()
+
+
+def test_the_printed_percentage_of_a_zero_optimum_is_no_nan():
+    from pgmpc_ros.cli.sweep import vs_optimum
+    assert vs_optimum(105.0, 100.0) == '(+5.0% vs optimum)'
+    assert vs_optimum(3.0, 0.0) == '(no % vs optimum)'
+    assert vs_optimum(3.0, None) == '(no % vs optimum)'

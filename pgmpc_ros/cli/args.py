@@ -29,6 +29,7 @@ pieces here make that uniform::
 """
 
 import argparse
+import json
 import math
 import sys
 from typing import List, Optional, Sequence, Type
@@ -244,3 +245,30 @@ def add_backend_argument(parser, what: str = '') -> None:
 def add_json_argument(parser, help_text: str = 'end with one JSON line of the results') -> None:
     """Add ``--json``: the command's last stdout line is one JSON object."""
     parser.add_argument('--json', action='store_true', help=help_text)
+
+
+def _plain(value):
+    """Return ``value`` with numpy types as Python ones and non-finite floats as None."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def json_line(obj) -> str:
+    """
+    Return ``obj`` as one line of strict JSON, the ``--json`` output of every command.
+
+    ``json.dumps`` writes NaN and Infinity, which JSON does not have and strict parsers
+    refuse: a value that is not a finite number (a percentage of a zero cost, a solve time
+    that was never taken) becomes ``null``; numpy scalars and arrays become numbers and
+    lists.
+    """
+    return json.dumps(_plain(obj), allow_nan=False)

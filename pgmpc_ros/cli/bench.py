@@ -32,7 +32,6 @@ with the bag recorder (``pgmpc_demo --bag``) and on SingleThreadedExecutor for r
 """
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -42,6 +41,7 @@ import warnings
 
 import numpy as np
 
+from pgmpc_ros.cli.args import json_line
 from pgmpc_ros.cli.fleet import rss_bytes, run_fleet
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum, simulate
@@ -1018,7 +1018,7 @@ def main(args=None) -> int:
                         reps=reps, progress=progress)
     print(format_report(res))
     if ns.json:
-        print(json.dumps(res, default=float))
+        print(json_line(res))
     return 0
 
 

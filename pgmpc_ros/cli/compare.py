@@ -26,13 +26,12 @@ gives a one-line error on stderr and exit status 2.
 """
 
 import argparse
-import json
 import sys
 from typing import Dict, List, Optional
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
-                                add_x0_argument, make_parser, parse_names, parse_x0,
-                                prices_from_arg, usage_error)
+                                add_x0_argument, json_line, make_parser, parse_names,
+                                parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs
 from pgmpc_ros.core.closed_loop import ClosedLoopResult
 from pgmpc_ros.core.runs import CONTROLLERS
@@ -114,10 +113,13 @@ def main(args=None) -> int:
         names = parse_controllers(ns.controllers)
     except ScenarioError as exc:
         return usage_error('pgmpc_compare', exc)
-    results = core_runs(names, scenario, ns.backend, quiet=ns.quiet, desc='compare')
+    try:
+        results = core_runs(names, scenario, ns.backend, quiet=ns.quiet, desc='compare')
+    except RuntimeError as exc:    # the full-horizon program not solved (e.g. prices 1e9)
+        return usage_error('pgmpc_compare', exc, status=1)
     print(format_table(results, is_paper_setting(ns)))
     if ns.json:
-        print(json.dumps({name: summary(res) for name, res in results.items()}))
+        print(json_line({name: summary(res) for name, res in results.items()}))
     return 0
 
 

@@ -42,7 +42,6 @@ a one-line error on stderr and exit status 2.
 
 import argparse
 import contextlib
-import json
 import os
 from pathlib import Path
 import sys
@@ -53,8 +52,8 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
-                                add_x0_argument, make_parser, parse_names, parse_x0,
-                                prices_from_arg, usage_error)
+                                add_x0_argument, json_line, make_parser, parse_names,
+                                parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.compare import summary
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import trajectory_violation
@@ -452,7 +451,7 @@ def main(args=None) -> int:
     if ns.json:
         out = {ros['controller']: record}
         out.update({name: row for name, row in core.items() if name != ros['controller']})
-        print(json.dumps(out))
+        print(json_line(out))
     return 0
 
 

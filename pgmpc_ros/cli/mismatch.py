@@ -26,13 +26,12 @@ one-line error on stderr and exit status 2.
 """
 
 import argparse
-import json
 import math
 import sys
 from typing import List
 
-from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, make_parser,
-                                parse_names, usage_error)
+from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, json_line,
+                                make_parser, parse_names, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.core.mismatch import (config_dict, format_mismatch_table,
                                      MISMATCH_CONTROLLERS, mismatch_table, MismatchConfig)
@@ -79,7 +78,7 @@ def config_from_args(ns: argparse.Namespace) -> MismatchConfig:
                               seed=ns.seed)
     except ValueError as exc:
         message = str(exc)
-        for name in ('eta2_plant', 'demand_noise', 'price_noise', 'eta2_margin'):
+        for name in ('eta2_plant', 'demand_noise', 'price_noise', 'eta2_margin', 'seed'):
             message = message.replace(name, '--' + name.replace('_', '-'))
         raise ScenarioError(message) from None
 
@@ -104,8 +103,8 @@ def main(args=None) -> int:
           f'{scenario.steps} steps')
     print(format_mismatch_table(rows))
     if ns.json:
-        print(json.dumps({'config': config_dict(config), 'steps': scenario.steps,
-                          'rows': rows}))
+        print(json_line({'config': config_dict(config), 'steps': scenario.steps,
+                         'rows': rows}))
     return 0
 
 

@@ -27,7 +27,6 @@ Example::
 Bad input gives a one-line error on stderr and exit status 2.
 """
 
-import json
 import sys
 import time
 from typing import Dict
@@ -35,7 +34,7 @@ from typing import Dict
 import numpy as np
 
 from pgmpc_ros.cli.args import (add_json_argument, add_prices_argument, add_x0_argument,
-                                make_parser, parse_x0, prices_from_arg, usage_error)
+                                json_line, make_parser, parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, simulate
 from pgmpc_ros.core.energy import grid_only_input
@@ -127,14 +126,14 @@ def main(args=None) -> int:
           f'{"solve p50 [ms]":>15}')
     for name, res in results.items():
         p50 = f'{res.solve_ms_p50:15.1f}' if res.solve_ms_p50 is not None else f'{"-":>15}'
-        print(f'{name:<10} {res.total_cost:12.1f} '
-              f'{100.0 * (res.total_cost / policy_cost - 1.0):+9.1f}% '
-              f'{res.max_violation:14.2e} {p50}')
+        versus = (f'{100.0 * (res.total_cost / policy_cost - 1.0):+9.1f}%'
+                  if policy_cost > 0.0 else f'{"-":>10}')    # no % of a zero cost
+        print(f'{name:<10} {res.total_cost:12.1f} {versus} {res.max_violation:14.2e} {p50}')
     print(f'wall {time.perf_counter() - start:.1f} s')
     if ns.json:
-        print(json.dumps({name: {'cost': r.total_cost, 'max_violation': r.max_violation,
-                                 'solve_ms_p50': r.solve_ms_p50, 'wall_s': r.wall_s}
-                          for name, r in results.items()}))
+        print(json_line({name: {'cost': r.total_cost, 'max_violation': r.max_violation,
+                                'solve_ms_p50': r.solve_ms_p50, 'wall_s': r.wall_s}
+                         for name, r in results.items()}))
     return 0
 
 

@@ -145,6 +145,12 @@ def pct_above(cost: float, optimum: Optional[float]) -> float:
     return 100.0 * (cost - optimum) / optimum
 
 
+def vs_optimum(cost: float, optimum: Optional[float]) -> str:
+    """Return ``(+x.x% vs optimum)``; no percentage of an optimum of 0 or unknown (NaN)."""
+    pct = pct_above(cost, optimum)
+    return f'({pct:+.1f}% vs optimum)' if math.isfinite(pct) else '(no % vs optimum)'
+
+
 class Sweep:
     """Run cells on a process pool (or in this process with one worker), with a bar."""
 
@@ -414,9 +420,9 @@ def main(args=None) -> int:
                                        if ns.lipschitz is not None else ''))
     print(f'paper order (tau at rho={nearest(rhos, ns.rho0) if ns.mode == "grid" else ns.rho0:g}'
           f', then rho): tau={pick[0]:g} rho={pick[1]:g} cost={picked.cost:,.1f} '
-          f'({pct_above(picked.cost, optimum):+.1f}% vs optimum)')
+          f'{vs_optimum(picked.cost, optimum)}')
     print(f'best cell: tau={best.tau:g} rho={best.rho:g} cost={best.cost:,.1f} '
-          f'({pct_above(best.cost, optimum):+.1f}% vs optimum)')
+          f'{vs_optimum(best.cost, optimum)}')
     print(f'wrote {csv_path} and {png_path}')
     return 0
 

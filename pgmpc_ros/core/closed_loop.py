@@ -18,7 +18,7 @@ Closed-loop simulation of a controller on a plant, and the full-horizon optimum.
 The plant defaults to the model ``ocp.f``; the model-mismatch study passes another one.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import time
 from typing import Callable, Optional
 
@@ -159,7 +159,10 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
     Solve the whole episode as one program: the benchmark of the paper's table.
 
     It is the standard MPC problem with horizon ``steps`` solved once from ``x0``
-    (no terminal ingredients; the final state is free within ``X``).
+    (no terminal ingredients; the final state is free within ``X``), undiscounted
+    whatever ``ocp.gamma`` is: it is the least total cost ``sum l`` of the episode, the
+    figure every closed loop's total is compared with. With ``gamma < 1`` the discounted
+    program's optimum is not that (its undiscounted total can be above a closed loop's).
 
     Parameters
     ----------
@@ -188,6 +191,8 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
         raise ValueError(f'need {steps} rows of step data, got {w.shape[0]}')
     start, cpu_start = time.perf_counter(), time.process_time()
     full = ocp.with_horizon(steps)
+    if full.gamma != 1.0:
+        full = replace(full, gamma=1.0)
     plan = solver_factory(full).solve(np.asarray(x0, float), w)
     if not plan.ok:
         raise RuntimeError(f'full-horizon optimum not solved: {plan.status}')

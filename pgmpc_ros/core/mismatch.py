@@ -97,6 +97,9 @@ class MismatchConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and 0.0 <= value < 1.0):
                 raise ValueError(f'{name} must lie in [0, 1), got {value}')
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
+                or self.seed < 0:
+            raise ValueError(f'seed must be an integer >= 0, got {self.seed!r}')
 
 
 def nominal_config(config: MismatchConfig, params: EnergyParams) -> MismatchConfig:

@@ -19,6 +19,7 @@ A :class:`Scenario` is everything a closed-loop comparison needs. Bad input rais
 :class:`ScenarioError` with a one-line message fit for a user.
 """
 
+from array import array
 import csv
 from dataclasses import dataclass, field, replace
 import math
@@ -67,19 +68,29 @@ def load_prices(path) -> np.ndarray:
     if not path.is_file():
         raise ScenarioError(f'price file not found: {path}')
     try:
-        with path.open(newline='') as handle:
-            rows = list(csv.reader(handle))
-    except (OSError, UnicodeDecodeError) as exc:
+        # utf-8-sig: a byte-order mark (as spreadsheet programs write) is not part of the
+        # header. Read row by row into an array of doubles: a long file costs 8 bytes a
+        # price, not a Python list per row.
+        with path.open(newline='', encoding='utf-8-sig') as handle:
+            return _read_prices(csv.reader(handle), path)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise ScenarioError(f'cannot read price file {path}: {exc}') from None
-    rows = [row for row in rows if any(cell.strip() for cell in row)]
-    if not rows:
-        raise ScenarioError(f'price file is empty: {path}')
-    header = [cell.strip().lower() for cell in rows[0]]
-    if 'price' not in header:
-        raise ScenarioError(f"price file has no 'price' column in its header: {path}")
-    col = header.index('price')
-    prices = []
-    for line, row in enumerate(rows[1:], start=2):
+
+
+def _read_prices(reader, path: Path) -> np.ndarray:
+    """Return the ``price`` column of the CSV rows of ``reader`` (see :func:`load_prices`)."""
+    col = None
+    prices = array('d')
+    for row in reader:
+        if not any(cell.strip() for cell in row):
+            continue
+        if col is None:
+            header = [cell.strip().lower() for cell in row]
+            if 'price' not in header:
+                raise ScenarioError(f"price file has no 'price' column in its header: {path}")
+            col = header.index('price')
+            continue
+        line = reader.line_num
         cell = row[col].strip() if col < len(row) else ''
         try:
             value = float(cell)
@@ -90,9 +101,11 @@ def load_prices(path) -> np.ndarray:
         if value < 0.0:
             raise ScenarioError(f'{path}:{line}: price {value} is negative')
         prices.append(value)
+    if col is None:
+        raise ScenarioError(f'price file is empty: {path}')
     if not prices:
         raise ScenarioError(f'price file has a header but no prices: {path}')
-    return np.array(prices)
+    return np.frombuffer(prices, dtype=float).copy()
 
 
 def write_prices(path, prices: Sequence[float]) -> None:
@@ -137,9 +150,17 @@ class Scenario:
     params: EnergyParams = EnergyParams()
 
     def __post_init__(self):
-        prices = np.array(self.prices, dtype=float).reshape(-1)
+        try:
+            prices = np.array(self.prices, dtype=float)
+            x0 = np.array(self.x0, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ScenarioError('prices and x0 must be numbers') from None
+        if prices.ndim > 1 and prices.size != prices.shape[0]:
+            # a (T, 2) table flattened row by row would interleave its columns
+            raise ScenarioError(f'prices must be one price per step (shape (T,) or (T, 1)), '
+                                f'got shape {prices.shape}')
+        prices = prices.reshape(-1)
         prices.setflags(write=False)
-        x0 = np.array(self.x0, dtype=float).reshape(-1)
         x0.setflags(write=False)
         object.__setattr__(self, 'prices', prices)
         object.__setattr__(self, 'x0', x0)
@@ -166,14 +187,20 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(f'horizon N must be an integer >= 1, got {s.N}')
     if not isinstance(s.steps, (int, np.integer)) or s.steps < 1:
         raise ScenarioError(f'steps must be an integer >= 1, got {s.steps}')
-    if not (0.0 < s.gamma <= 1.0):
-        raise ScenarioError(f'gamma must lie in (0, 1], got {s.gamma}')
+    if (isinstance(s.gamma, bool) or not isinstance(s.gamma, (int, float, np.number))
+            or not (0.0 < s.gamma <= 1.0)):
+        raise ScenarioError(f'gamma must lie in (0, 1], got {s.gamma!r}')
+    if not isinstance(s.terminal, TerminalIngredients):
+        raise ScenarioError(f'terminal must be TerminalIngredients(tau, rho), got '
+                            f'{s.terminal!r}')
+    if not isinstance(s.params, EnergyParams):
+        raise ScenarioError(f'params must be EnergyParams, got {s.params!r}')
     if s.x0.shape != (2,) or not np.all(np.isfinite(s.x0)):
         raise ScenarioError(f'x0 must be two finite numbers X1,X2, got {list(s.x0)}')
     x_max = s.params.x_max
     if np.any(s.x0 < 0.0) or np.any(s.x0 > x_max):
         raise ScenarioError(
-            f'x0 = ({s.x0[0]:g}, {s.x0[1]:g}) is outside the battery bounds '
+            f'x0 = ({float(s.x0[0])!r}, {float(s.x0[1])!r}) is outside the battery bounds '
             f'0 <= x1 <= {x_max[0]:g}, 0 <= x2 <= {x_max[1]:g}')
     if not np.all(np.isfinite(s.prices)) or np.any(s.prices < 0.0):
         raise ScenarioError('prices must be finite and non-negative')

@@ -46,11 +46,11 @@ from pgmpc_ros import bags, interface
 from pgmpc_ros.nodes import qos as topic_qos
 from pgmpc_ros.nodes.parameters import init_rclpy
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
+from pgmpc_ros.nodes.spinning import until_shutdown
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -252,9 +252,8 @@ def main(args=None):
     status = 0
     try:
         node = BagRecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with until_shutdown(node.context):
+            rclpy.spin(node)
     except (bags.BagError, ParameterException, NameValidationException) as err:
         print(f'bag_recorder_node: {err}'.splitlines()[0], file=sys.stderr)
         status = 2

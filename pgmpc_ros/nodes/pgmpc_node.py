@@ -114,13 +114,13 @@ from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
                                         NodeConfigError, ParamSpec, POLICY_MODEL)
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
-from pgmpc_ros.nodes.spinning import BackgroundSpinner
+from pgmpc_ros.nodes.spinning import BackgroundSpinner, until_shutdown
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -655,9 +655,8 @@ def main(args=None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with until_shutdown(node.context):
+            executor.spin()
     finally:
         executor.shutdown()
         node.destroy_node()

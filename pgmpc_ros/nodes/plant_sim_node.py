@@ -60,11 +60,11 @@ from pgmpc_ros.nodes.command_check import CommandCheck, REASONS
 from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
                                         NodeConfigError, ParamSpec, PLANT_MODEL)
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
+from pgmpc_ros.nodes.spinning import until_shutdown
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -338,16 +338,15 @@ def main(args=None) -> int:
         rclpy.try_shutdown()
         return 2
     try:
-        while rclpy.ok() and not node.done:
-            rclpy.spin_until_future_complete(node, node.finished, timeout_sec=0.5)
-        if node.done:
-            node.flush()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130 if not node.done else 0
+        with until_shutdown(node.context):
+            while rclpy.ok() and not node.done:
+                rclpy.spin_until_future_complete(node, node.finished, timeout_sec=0.5)
+            if node.done:
+                node.flush()
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return 0 if node.done else 130      # stopped before the last step
 
 
 if __name__ == '__main__':

@@ -55,9 +55,9 @@ from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, mode
                                         NodeConfigError, ParamSpec, POLICY_MODEL)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
+from pgmpc_ros.nodes.spinning import until_shutdown
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -201,9 +201,8 @@ def main(args=None) -> int:
         rclpy.try_shutdown()
         return 2
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with until_shutdown(node.context):
+            rclpy.spin(node)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -51,6 +51,28 @@ def make_executor(context, kind: Optional[str] = None) -> 'LockstepExecutor':
     return LockstepExecutor(context, kind)
 
 
+@contextlib.contextmanager
+def until_shutdown(context):
+    """
+    Run the body (a node's spin) and end it quietly on Ctrl-C, SIGTERM or a shutdown.
+
+    rclpy's signal handlers shut the context down; the spin then raises
+    ``ExternalShutdownException``, or, when the shutdown comes while the executor builds
+    its wait set, an ``RCLError`` ("the given context is not valid"), which escaped as a
+    traceback and exit status 1. An ``RCLError`` while the context is still valid is
+    raised.
+    """
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    try:
+        yield
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except rclpy_implementation.RCLError:
+        if context.ok():
+            raise
+
+
 def events_executor_available() -> bool:
     """Return whether this rclpy has ``rclpy.experimental.EventsExecutor``."""
     try:

@@ -38,6 +38,8 @@ factorisation pattern. The formulation is leaner than the reference:
   without two cones active on the same vector. A hard constraint has no slack column, so
   its problem is exactly the one without the option; a change between hard and soft in
   ``set_terminal`` rebuilds the solver;
+* a cost vector larger than ``COST_MAX`` (prices in other units) is divided down to it
+  for the solve (the same optimum; Clarabel's stopping criteria are relative);
 * from ``N >= WARM_START_MIN_N`` on, a solve that continues a run (``warm_u``, the
   candidate ``zeta``, given) is warm-started by scaling the bound rows with the previous
   solution one step on (:func:`warm_row_weights`); a warm solve that does not end
@@ -91,6 +93,13 @@ WARM_START_MIN_N = 160
 WARM_FLOOR = 3e-2
 #: :func:`warm_row_weights`: weights stay within this factor of their geometric mean.
 WARM_CAP = 1e3
+#: Largest ``|q|`` handed to Clarabel; a larger cost vector is divided down to it.
+#: Clarabel's stopping criteria are relative to the data: with prices 100x the example's
+#: (EUR/MWh instead of EUR/kWh) it returned "optimal" plans outside the constraints by up
+#: to 5e-6 kWh, more than the controller accepts (``FEASIBILITY_TOL``), and standard MPC fell
+#: back to the policy at 19 of 1152 steps (378 at 1e6x). Dividing the cost by a positive
+#: number leaves the optimum as it is; the example's prices (``|q| < 4``) are not touched.
+COST_MAX = 10.0
 
 
 @dataclass(frozen=True)
@@ -469,7 +478,9 @@ class ClarabelSolver:
             weights = np.ones(b.shape[0])
             weights[self._bound_span] = warm_row_weights(previous, N)
             self.warm_solves += 1
-        q_scaled = q * self._D
+        q_max = float(np.max(np.abs(q), initial=0.0))
+        cost_scale = q_max / COST_MAX if q_max > COST_MAX else 1.0
+        q_scaled = q * (self._D / cost_scale) if cost_scale != 1.0 else q * self._D
         solution = self._solve_scaled(q_scaled, b, weights)
         word = str(solution.status).split('.')[-1]
         if weights is not None and word not in ('Solved', 'MaxTime'):
@@ -490,7 +501,8 @@ class ClarabelSolver:
         v = z[:self._x_off].reshape(N, n_v)
         u = elim.u_c[None, :] + v @ elim.T.T
         xs = np.vstack([x[None, :], z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)])
-        objective = float(solution.obj_val) + float(self._disc @ (w @ self._G_uc))
+        objective = (float(solution.obj_val) * cost_scale
+                     + float(self._disc @ (w @ self._G_uc)))
         if not np.isfinite(objective):
             self._previous = None
             return failed_plan(status, N, n_x, ocp.n_u, elapsed)
