@@ -313,6 +313,42 @@ def test_recorder_node_in_process(ros_context, tmp_path):
     assert bags.is_complete(tmp_path / 'rec')
 
 
+def test_recorder_in_a_site_namespace_records_that_site(ros_context, tmp_path):
+    """With a namespace the recorder records the site's topics, under the interface names."""
+    from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
+    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+    from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+    from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+    from rclpy.parameter import Parameter
+
+    site = '/site_b'
+    recorder = BagRecorderNode(tmp_path / 'site', context=ros_context, namespace=site)
+    controller = PgmpcNode(context=ros_context, namespace=site, parameter_overrides=[
+        Parameter('use_sim_time', value=True)])
+    plant = PlantSimNode(context=ros_context, namespace=site, parameter_overrides=[
+        Parameter('steps', value=6), Parameter('wait_for_subscribers', value=2)])
+    nodes = [recorder, controller, plant]
+    executor = make_executor(ros_context)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: plant.done, 60.0)
+        assert spin_until(executor, lambda: recorder.counts[interface.COMMAND] >= 6
+                          and recorder.counts[interface.PLANT_COST] >= 6
+                          and recorder.counts[interface.STATE] >= 7, 10.0)
+        subscribed = {sub.topic_name for sub in recorder.subscriptions}
+    finally:
+        stop_executor(executor, nodes)
+        for node in nodes:
+            node.destroy_node()
+    assert subscribed >= {f'{site}{interface.STATE}', f'{site}{interface.COMMAND}',
+                          interface.CLOCK}
+    run = bags.read_run(tmp_path / 'site')
+    result = plant.result()
+    np.testing.assert_array_equal(run.x, result.states)
+    assert run.total_cost == result.total_cost
+
+
 def _start_recorder(env, bag, *extra):
     return subprocess.Popen(
         [sys.executable, '-m', 'pgmpc_ros.nodes.bag_recorder_node', '--ros-args',

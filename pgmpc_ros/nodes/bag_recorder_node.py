@@ -29,7 +29,9 @@ From a shell: ``bag_recorder_node --ros-args -p bag_dir:=out/bag [-p storage:=sq
 Ctrl-C (SIGINT) or SIGTERM closes the bag cleanly.
 
 Each topic is subscribed raw (CDR bytes written unchanged) with its publishers' reliability
-and durability (:mod:`pgmpc_ros.nodes.qos`) and a deep history. Each message is logged at
+and durability (:mod:`pgmpc_ros.nodes.qos`) and a deep history, by the relative name the
+other nodes use (:func:`subscribed_name`): with ``-r __ns:=/site_b`` it records that site,
+under the interface's names. Each message is logged at
 the time of its step: its own stamp for stamped types (:data:`pgmpc_ros.bags.STAMPED_TYPES`),
 else the sim time of the step during which it was published: the largest stamp of the
 plant's /clock, state and forecast messages published before it (by the DDS source
@@ -92,6 +94,18 @@ def parse_topics(entries) -> dict:
     return out
 
 
+def subscribed_name(topic: str) -> str:
+    """
+    Return the name the recorder subscribes to ``topic`` with.
+
+    A topic of the interface is subscribed as the other nodes create it (relative,
+    :func:`pgmpc_ros.interface.node_topic`), so a recorder in a site's namespace records
+    that site; the bag keeps the interface's names, so the bag readers read a site's bag as
+    any other. A topic given as ``topic:pkg/msg/Type`` is subscribed as given.
+    """
+    return interface.node_topic(topic) if topic in interface.TOPIC_TYPES else topic
+
+
 def message_class(msgtype: str):
     """Return the rclpy message class of ``pkg/msg/Type``."""
     pkg, _, name = msgtype.partition('/msg/')
@@ -146,13 +160,13 @@ class BagRecorderNode(Node):
         for topic, msgtype in self._types.items():
             self.writer.add_topic(topic, msgtype)
             self.create_subscription(
-                message_class(msgtype), topic,
+                message_class(msgtype), subscribed_name(topic),
                 lambda data, info, topic=topic: self._on_message(topic, data, info),
                 record_qos(topic), raw=True)
         for topic in bags.TIME_MARK_TOPICS:
             if topic not in self._types:  # watched for the time of unstamped messages
                 self.create_subscription(
-                    message_class(interface.TOPIC_TYPES[topic]), topic,
+                    message_class(interface.TOPIC_TYPES[topic]), subscribed_name(topic),
                     lambda data, info, topic=topic: self._on_message(topic, data, info),
                     record_qos(topic), raw=True)
         self._stamped.update(bags.TIME_MARK_TOPICS)
