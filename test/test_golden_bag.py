@@ -100,24 +100,31 @@ def test_matches_golden_bag(demo_bag, regen_golden, tmp_path):
         bags.read_run(GOLDEN).total_cost, rel=1e-6)
 
 
+def _golden_with_one_change(out, topic, change):
+    """Copy the golden bag to ``out`` with ``change(msg) -> (t_ns, data)`` on one message."""
+    with bags.BagWriter(out, dt_s=bags.bag_dt_s(GOLDEN)) as writer:
+        for name, msgtype in bags.bag_topics(GOLDEN).items():
+            writer.add_topic(name, msgtype)
+        done = False
+        for msg in bags.read_messages(GOLDEN):
+            t_ns, data = msg.t_ns, msg.data
+            if msg.topic == topic and not done and msg.t_ns > 0:
+                (t_ns, data), done = change(msg), True
+            writer.write_raw(msg.topic, t_ns, data)
+    return out
+
+
 def test_golden_bag_is_small_and_detects_a_change(tmp_path):
     assert bags.is_complete(GOLDEN), f'no golden bag at {GOLDEN}: run {REGEN}'
     assert sum(f.stat().st_size for f in GOLDEN.iterdir()) < 100_000
     # a copy with one command perturbed by 1e-3 kW must fail the comparison
     ts = bags.typestore()
-    changed = tmp_path / 'changed'
-    with bags.BagWriter(changed, dt_s=bags.bag_dt_s(GOLDEN)) as writer:
-        for topic, msgtype in bags.bag_topics(GOLDEN).items():
-            writer.add_topic(topic, msgtype)
-        done = False
-        for msg in bags.read_messages(GOLDEN):
-            data = msg.data
-            if msg.topic == interface.COMMAND and not done:
-                cmd = ts.deserialize_cdr(msg.data, msg.msgtype)
-                cmd.position = cmd.position + np.eye(1, cmd.position.size)[0] * 1e-3
-                data = ts.serialize_cdr(cmd, msg.msgtype)
-                done = True
-            writer.write_raw(msg.topic, msg.t_ns, data)
+
+    def perturbed(msg):
+        cmd = ts.deserialize_cdr(msg.data, msg.msgtype)
+        cmd.position = cmd.position + np.eye(1, cmd.position.size)[0] * 1e-3
+        return msg.t_ns, ts.serialize_cdr(cmd, msg.msgtype)
+    changed = _golden_with_one_change(tmp_path / 'changed', interface.COMMAND, perturbed)
     report = bags.compare_bags(GOLDEN, changed, rtol=RTOL, atol=ATOL)
     assert not report.ok
     assert [line.split(':')[0] for line in report.lines if line.startswith('FAIL')] == [
@@ -126,16 +133,8 @@ def test_golden_bag_is_small_and_detects_a_change(tmp_path):
 
 def test_a_stamp_moved_within_its_step_is_detected(tmp_path):
     """Stamps are compared exactly, not only the steps they round to."""
-    shifted = tmp_path / 'shifted'
-    with bags.BagWriter(shifted, dt_s=bags.bag_dt_s(GOLDEN)) as writer:
-        for topic, msgtype in bags.bag_topics(GOLDEN).items():
-            writer.add_topic(topic, msgtype)
-        done = False
-        for msg in bags.read_messages(GOLDEN):
-            t_ns = msg.t_ns
-            if msg.topic == interface.STATE and not done and msg.t_ns > 0:
-                t_ns, done = msg.t_ns + 100 * 10**9, True      # +100 s, dt = 1800 s
-            writer.write_raw(msg.topic, t_ns, msg.data)
+    shifted = _golden_with_one_change(                       # +100 s, dt = 1800 s
+        tmp_path / 'shifted', interface.STATE, lambda msg: (msg.t_ns + 100 * 10**9, msg.data))
     report = bags.compare_bags(GOLDEN, shifted, rtol=0.0, atol=0.0)
     assert not report.ok
     fails = [line for line in report.lines if line.startswith('FAIL')]

@@ -53,15 +53,22 @@ def expected_cost(inputs, x0):
     return float(np.array(costs).sum()), x
 
 
-def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
-    x0 = [10.0, 16800.0]
+def plant_and_commander(ros_context, **values):
+    """Return a plant with ``values``, a commander node, its command publisher, an executor."""
     plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        steps=6, x0=x0, command_timeout=30.0, wait_for_controller=False))
+        wait_for_controller=False, **values))
     sender = Node('commander', context=ros_context)
     pub = sender.create_publisher(JointState, interface.COMMAND, qos.COMMAND_QOS)
     executor = make_executor(ros_context)
     for node in (plant, sender):
         executor.add_node(node)
+    return plant, sender, pub, executor
+
+
+def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
+    x0 = [10.0, 16800.0]
+    plant, sender, pub, executor = plant_and_commander(ros_context, steps=6, x0=x0,
+                                                       command_timeout=30.0)
     valid = np.array([30.0, 0.0, 0.0, 5.0, 5.0])
     commands = [
         ('size', [40.0, 0.0, 0.0, 0.0]),
@@ -102,13 +109,8 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
 
 def test_free_running_plant_keeps_the_last_valid_command_of_a_step(ros_context):
     """Free-running: a rejected command after a valid one of the same step does not replace it."""
-    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        steps=2, lockstep=False, command_timeout=1.0, wait_for_controller=False))
-    sender = Node('commander', context=ros_context)
-    pub = sender.create_publisher(JointState, interface.COMMAND, qos.COMMAND_QOS)
-    executor = make_executor(ros_context)
-    for node in (plant, sender):
-        executor.add_node(node)
+    plant, sender, pub, executor = plant_and_commander(ros_context, steps=2, lockstep=False,
+                                                       command_timeout=1.0)
     valid = np.array([10.0, 0.0, 50.0, 30.0, 0.0])
     try:
         assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0)
