@@ -55,7 +55,7 @@
     control_period: 1800.0
     trigger: pair             # pair | timer
     max_state_age: 3600.0     # ROS-time seconds a state stamp may lag (or lead) now
-    state_tolerance: 1.0      # kWh outside the bounds a state is clipped (else rejected)
+    state_tolerance: 1.0      # kWh outside the bounds a state is still used (else rejected)
     eta2_margin: 0.0          # commands safe also for eta2 -+ this (efficiency uncertainty)
     forecast_timeout: 0.0     # wall s a state waits for its forecast; 0 = wait
 
@@ -71,3 +71,4 @@
     u3_bar: 50.0
     mode: guide               # guide | control
     policy_class: pgmpc_ros.core.energy:RulePolicy
+    state_tolerance: 1.0      # control mode: kWh outside the bounds a state is still used

@@ -587,20 +587,27 @@ def _stack(arrays: list) -> np.ndarray:
     return out
 
 
-class TopicSeries(NamedTuple):
+class _Series(NamedTuple):
+    steps: np.ndarray
+    values: np.ndarray
+
+
+class TopicSeries(_Series):
     """
     The messages of one topic: ``steps[i]`` is the step of message ``values[i]``.
 
-    ``stamps_ns[i]`` is its time in the bag (the header stamp of a stamped message) in
-    nanoseconds, of which ``steps[i]`` is the rounded step.
-
-    A message whose bytes do not deserialize as its type (recorded as they came, e.g.
-    from a faulty publisher) is not in the arrays; :func:`unreadable_messages` counts them.
+    It unpacks as ``steps, values = series``; :attr:`stamps_ns` (None when not known)
+    holds each message's time in the bag in nanoseconds (the header stamp of a stamped
+    message), of which ``steps[i]`` is the rounded step. A message whose bytes do not
+    deserialize as its type (recorded as they came, e.g. from a faulty publisher) is not
+    in the arrays; :func:`unreadable_messages` counts them.
     """
 
-    steps: np.ndarray
-    values: np.ndarray
-    stamps_ns: Optional[np.ndarray] = None
+    def __new__(cls, steps, values, stamps_ns: Optional[np.ndarray] = None):
+        """Return the series; ``stamps_ns`` is kept beside the two fields."""
+        series = super().__new__(cls, steps, values)
+        series.stamps_ns = stamps_ns
+        return series
 
 
 def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
@@ -622,7 +629,8 @@ def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
     dict
         topic -> :class:`TopicSeries` ``(steps, values)``: ``steps`` int array ``(n,)``,
         ``values`` float array ``(n, ...)`` from :func:`message_values` (NaN-padded when
-        message sizes differ). Topics of the bag without messages map to empty arrays.
+        message sizes differ), and ``stamps_ns``. Topics of the bag without messages map
+        to empty arrays.
 
     """
     dt_s = bag_dt_s(bag_dir) if dt_s is None else dt_s

@@ -97,7 +97,7 @@ def test_round_trip_per_topic_arrays(tmp_path, storage):
     assert bags.is_complete(bag)
     data = bags.read_topics(bag)
     assert set(data) == set(interface.TOPIC_TYPES)
-    steps, x = data[interface.STATE].steps, data[interface.STATE].values
+    steps, x = data[interface.STATE]           # a series unpacks as (steps, values)
     assert steps.tolist() == list(range(6))
     np.testing.assert_array_equal(x, [state_of(k) for k in range(6)])
     assert data[interface.PLAN].values.shape == (6, 4, 7)

@@ -93,6 +93,7 @@ def test_bad_price_files_give_one_line_and_status_2(capsys, tmp_path, name):
     (['--tau', '-1'], 'tau must be >= 0'),
     (['--rho', '0'], 'rho must be > 0'),
     (['--rho', '-2'], 'rho must be > 0'),
+    (['--rho', '1e5'], 'rho must be <= 10000'),
     (['--horizon', '0'], 'horizon N must be an integer >= 1'),
     (['--gamma', '0'], 'gamma must lie in (0, 1]'),
     (['--gamma', '1.5'], 'gamma must lie in (0, 1]'),

@@ -251,3 +251,26 @@ def test_closed_loop_survives_random_faults_and_disturbances():
 def teardown_module():
     """Print the figures the README quotes (run with ``-s`` to see them)."""
     print('\nfallback figures: ' + ', '.join(f'{k} = {v}' for k, v in sorted(COUNTS.items())))
+
+
+@pytest.mark.parametrize('name', ['pgmpc', 'mpc'])
+def test_an_inadmissible_policy_input_is_never_applied(name):
+    """A failing solve and a policy that breaks X: the safe input, or an error without one."""
+    from pgmpc_ros.core.energy import grid_only_input
+    from pgmpc_ros.core.pgmpc import SAFE
+    from pgmpc_ros.core.runs import build_controller
+    from pgmpc_ros.core.scenario import default_scenario
+
+    class Greedy:
+        def __call__(self, x, w):
+            return np.array([0.0, 0.0, 0.0, 100.0, 0.0])    # breaks the balance
+
+    scenario = default_scenario(steps=4)
+    controller = build_controller(name, scenario, policy=Greedy(), time_limit=1e-9)
+    decision = controller.step(scenario.x0, scenario.w[:scenario.N + 1])
+    assert decision.level == SAFE
+    np.testing.assert_array_equal(decision.u, grid_only_input(scenario.params))
+    controller.safe_input = None
+    with pytest.raises(ValueError, match='not admissible'):
+        controller.reset()
+        controller.step(scenario.x0, scenario.w[:scenario.N + 1])

@@ -170,24 +170,24 @@ def battery1_below_empty(by_kwh):
     return fault
 
 
-def test_a_state_a_hair_outside_the_bounds_is_clipped_and_used(ros_context, tmp_path):
-    """Within ``state_tolerance`` (default 1 kWh) a state is clipped; beyond, rejected."""
+def test_a_state_a_hair_outside_the_bounds_is_used_and_brought_back(ros_context, tmp_path):
+    """Within ``state_tolerance`` (default 1 kWh) a state is used as it is; beyond, rejected."""
     steps = 12
     loop = run_loop(ros_context, tmp_path / 'bag', steps,
                     {4: battery1_below_empty(0.5), 8: battery1_below_empty(5.0)},
                     plant={'command_timeout': 1.5})
     figures = audit(loop, steps)
     node, run = loop.pgmpc, loop.run
-    assert node.states_clipped == 1
+    assert node.states_outside == 1
     assert {k: n for k, n in node.gate.counts.items() if n} == {'state_bounds': 1}
     commanded = sorted({c.header.stamp.sec // 1800 for c in loop.probe.commands} - {steps})
     assert commanded == [k for k in range(steps) if k != 8] and run.missed == 1
     assert figures['rejected_by_plant'] == 0 and figures['violating'] == 0
-    # Planned from x1 = 0: at step 4 battery 1 gives no more than it gets in the step
-    # (x1+ = 0 + eta1 u2 - u4 / eta1 >= 0), though it really held more.
+    # The command of step 4 takes the reported x1 = -0.5 back within the bounds:
+    # x1+ = -0.5 + eta1 u2 - u4 / eta1 >= 0 (planned from a clipped 0 it would not).
     u = next(conv.vector_of(c) for c in loop.probe.commands
              if c.header.stamp.sec // 1800 == 4)
-    assert u[3] <= 0.99 ** 2 * u[1] + 1e-6
+    assert -0.5 + 0.99 * u[1] - u[3] / 0.99 >= -1e-6
     assert run.states[4][0] > 1.0
     last = loop.probe.statuses()[-1][2]
-    assert last['states_clipped'] == '1' and last['rejected_state_bounds'] == '1'
+    assert last['states_outside'] == '1' and last['rejected_state_bounds'] == '1'

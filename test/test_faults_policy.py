@@ -428,3 +428,82 @@ def test_shutdown_while_a_step_waits_for_the_policy_ends_the_spin_cleanly(ros_is
             n.destroy_node()
         rclpy.try_shutdown(context=context)
     assert errors == [] and node.steps_done == 0
+
+
+class GreedyPolicy:
+    """Take the whole demand from battery 1, however little it holds (breaks X)."""
+
+    def __init__(self, params):
+        self.params = params
+
+    def __call__(self, x, w):
+        import numpy as np
+        return np.array([0.0, 0.0, 0.0, self.params.e_ref, 0.0])
+
+
+def _control(ros_context, steps, policy_class=None, sim_time=False):
+    """Run policy_node in mode control on ``steps`` = [(step, x), ...]; return it, commands."""
+    import numpy as np
+    from pgmpc_ros import interface
+    from pgmpc_ros.nodes import conversions as conv, policy_node, qos
+    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    overrides = [Parameter('mode', value='control'), Parameter('use_sim_time', value=sim_time)]
+    if policy_class is not None:
+        overrides.append(Parameter('policy_class', value=policy_class))
+    node = policy_node.PolicyNode(context=ros_context, parameter_overrides=overrides)
+    feed = Node('feed', context=ros_context)
+    clock_pub = feed.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS)
+    state_pub = feed.create_publisher(JointState, interface.STATE, qos.STATE_QOS)
+    forecast_pub = feed.create_publisher(JointState, interface.PRICE_FORECAST,
+                                         qos.FORECAST_QOS)
+    commands = []
+    feed.create_subscription(JointState, interface.COMMAND, commands.append, qos.COMMAND_QOS)
+    executor = make_executor(ros_context)
+    for n in (node, feed):
+        executor.add_node(n)
+    try:
+        assert spin_until(executor, lambda: state_pub.get_subscription_count() > 0
+                          and forecast_pub.get_subscription_count() > 0
+                          and (not sim_time or clock_pub.get_subscription_count() > 0), 5.0)
+        for k, x in steps:
+            stamp = conv.stamp_of_step(k, 1800.0)
+            clock_pub.publish(conv.clock_msg(stamp))
+            spin_until(executor, lambda: False, 0.05)
+            state_pub.publish(conv.state_msg(np.asarray(x, float), stamp))
+            forecast_pub.publish(conv.forecast_msg(np.full(49, 3.0), stamp))
+            spin_until(executor, lambda: False, 0.1)
+        spin_until(executor, lambda: False, 0.2)
+    finally:
+        stop_executor(executor, [node, feed])
+        feed.destroy_node()
+        node.destroy_node()
+    return node, commands
+
+
+def test_control_mode_commands_pass_safe_command(ros_context):
+    """A policy that would empty battery 1 below zero: the command sent is moved back."""
+    from pgmpc_ros.nodes import conversions as conv
+    node, commands = _control(ros_context, [(0, [10.0, 6720.0])],
+                              policy_class='test_faults_policy:GreedyPolicy')
+    assert node.commands == 1 and len(commands) == 1
+    u = conv.vector_of(commands[0])
+    assert 10.0 + 0.99 * u[1] - u[3] / 0.99 >= -1e-6          # x1+ >= 0
+    assert abs(u[0] + u[3] + u[4] - 40.0) <= 1e-9            # the demand is still met
+
+
+def test_control_mode_uses_a_state_a_hair_outside_and_follows_a_restart(ros_context):
+    from pgmpc_ros.nodes import conversions as conv
+    # step 2 reads battery 1 at -0.5 kWh (within state_tolerance); then the plant restarts:
+    # its clock and steps back at 0
+    steps = [(0, [1200.0, 6720.0]), (1, [1200.0, 6720.0]), (2, [-0.5, 6720.0]),
+             (0, [1200.0, 6720.0]), (1, [1200.0, 6720.0])]
+    node, commands = _control(ros_context, steps, sim_time=True)
+    assert [conv.step_of(c, 1800.0) for c in commands] == [0, 1, 2, 0, 1]
+    assert node.ignored == 0 and node.clock_resets == 1
+    u = conv.vector_of(commands[2])
+    assert -0.5 + 0.99 * u[1] - u[3] / 0.99 >= -0.5 - 1e-9    # not pushed further out

@@ -88,6 +88,7 @@ def test_tau_rho_change_at_runtime(pgmpc_with_client):
 
 @pytest.mark.parametrize('change, reason', [
     ({'tau': -1.0}, ''),                 # outside the declared range
+    ({'rho': 2e4}, ''),                  # above RHO_MAX: the solvers' numerics
     ({'rho': 0.0}, 'rho'),               # in range, but rho must be > 0
     ({'tau': float('nan')}, 'tau'),      # not finite
     ({'tau': 'wide'}, 'type'),           # wrong type

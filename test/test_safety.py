@@ -274,8 +274,9 @@ def test_the_fast_path_gives_what_the_full_path_gives(u2, u3, u4, u5, x1, x2):
     u = np.array([40.0 - u4 - u5, u2, u3, u4, u5])
     x, w_k = np.array([x1, x2]), np.array([1.5])
     for models in ((), (PESSIMISTIC,)):
-        fast = safety._passed(OCP, x, u, w_k, models, safety.REPAIR_TOL)
-        full = safety._checked_command(OCP, x, u, w_k, GRID, models, safety.REPAIR_TOL, True)
+        tol = safety.REPAIR_TOL
+        fast = safety._passed(OCP, x, u, w_k, models, tol, tol)
+        full = safety._checked_command(OCP, x, u, w_k, GRID, models, tol, tol, True)
         if fast is None:
             assert full[1].action != 'passed' or full[1].change != 0.0
             continue
@@ -313,3 +314,21 @@ def test_violations_of_many_rows_are_the_rows_checked_one_by_one(u_rows, x_rows)
     assert states_violation(ocp, X) == _rows_reference(ocp, X, ocp.x_lb, ocp.x_ub)
     if U.size:
         assert inputs_violation(ocp, U[:, :4]) == float('inf')     # wrong shape
+
+
+def test_a_state_already_outside_may_not_be_pushed_further_out():
+    """x1 = -0.5 (a reading within a node's tolerance): grid-only keeps it and is safe."""
+    x = np.array([-0.5, 6720.0])
+    grid = grid_only_input(PARAMS)
+    u, report = safe_command(OCP, x, grid, [3.0], grid)
+    assert report.action == 'passed' and report.safe
+    assert report.state_violation == pytest.approx(0.5)
+    # drawing from battery 1 would take it further out: moved back toward grid-only
+    draw = np.array([30.0, 0.0, 0.0, 10.0, 0.0])
+    u, report = safe_command(OCP, x, draw, [3.0], grid)
+    assert report.safe and report.action in ('blended', 'fallback')
+    assert OCP.f(x, u, [3.0])[0] >= -0.5 - 1e-9
+    # charging it brings it back: passed as it is
+    charge = np.array([40.0, 10.0, 0.0, 0.0, 0.0])
+    u, report = safe_command(OCP, x, charge, [3.0], grid)
+    assert report.action == 'passed' and OCP.f(x, u, [3.0])[0] > 0.0

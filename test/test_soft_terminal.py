@@ -299,3 +299,20 @@ def test_a_step_that_used_the_slack_is_a_warning_in_diagnostics(ros_context):
         assert statuses[0.0].level == DiagnosticStatus.OK
     finally:
         node.destroy_node()
+
+
+def test_a_large_slack_penalty_does_not_scale_the_prices_down():
+    """The cost scaling (COST_MAX) looks at the prices only: the same optima as the reference."""
+    from pgmpc_ros.core.pgmpc import x_f0
+
+    scenario = default_scenario(steps=240)
+    ocp = scenario.ocp
+    terminal = replace(scenario.terminal, slack_penalty=1e6)
+    production, reference = ClarabelSolver(ocp, terminal), CvxpySolver(ocp, terminal)
+    x = np.array(scenario.x0, float)
+    for k in range(0, 200, 40):
+        w = scenario.w[k:k + ocp.N + 1]
+        x_f = x_f0(ocp, PI, x, w)
+        a, b = production.solve(x, w[:ocp.N], x_f), reference.solve(x, w[:ocp.N], x_f)
+        assert a.ok and b.ok
+        assert a.objective == pytest.approx(b.objective, rel=1e-7, abs=1e-4), k

@@ -249,8 +249,9 @@ def add_json_argument(parser, help_text: str = 'end with one JSON line of the re
 
 def _plain(value):
     """Return ``value`` with numpy types as Python ones and non-finite floats as None."""
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, dict):     # keys as json.dumps writes them (None -> "null")
+        return {k if isinstance(k, str) else json.dumps(_plain(k)): _plain(v)
+                for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
     if isinstance(value, np.ndarray):
@@ -271,4 +272,4 @@ def json_line(obj) -> str:
     that was never taken) becomes ``null``; numpy scalars and arrays become numbers and
     lists.
     """
-    return json.dumps(_plain(obj), allow_nan=False)
+    return json.dumps(_plain(obj), allow_nan=False, default=float)

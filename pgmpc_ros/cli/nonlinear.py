@@ -94,10 +94,13 @@ def run_nonlinear(prices: np.ndarray, x0: np.ndarray, steps: int, N: int, termin
     if x0.shape != (2,) or np.any(x0 < 0.0) or np.any(x0 > x_max):
         raise ScenarioError(f'x0 must lie in [0, {x_max.tolist()}], got {x0.tolist()}')
     w = prices[:steps + N].reshape(-1, 1)
+
+    def safe_input(x, w_k):
+        return grid_only_input(params.energy)
     controllers = {
         'pgmpc': PolicyGuidedMPC(ocp, policy, CasadiSolver(ocp, terminal), terminal,
-                                 safe_input=lambda x, w_k: grid_only_input(params.energy)),
-        'mpc': StandardMPC(ocp, CasadiSolver(ocp, None), policy),
+                                 safe_input=safe_input),
+        'mpc': StandardMPC(ocp, CasadiSolver(ocp, None), policy, safe_input=safe_input),
         'policy': PolicyController(policy),
     }
     results = {}

@@ -272,7 +272,8 @@ class PolicyGuidedMPC:
         solve again; when no usable plan results (failure, time limit, exception,
         non-finite or constraint-violating result) apply the candidate ``zeta`` if it is
         in ``U_N(x, x_f)`` for the centre it was built for; else ``pi(x)`` if it is
-        admissible; else the safe input. A centre computed from the current state after
+        admissible; else the safe input (without one, a ``ValueError``: an inadmissible
+        input is never returned). A centre computed from the current state after
         the first step (after a fallback to ``pi``) also counts as a re-centring.
 
         Parameters
@@ -370,12 +371,26 @@ class PolicyGuidedMPC:
 
     def _without_plan(self, x, w, status, solve_s) -> Decision:
         """Apply ``pi(x)`` (or the safe input) and re-centre at the next step."""
-        u = _call_policy(self.policy, x, w[0])
-        level = POLICY
-        if not _admissible(self.ocp, x, u, w[0]) and self.safe_input is not None:
-            u, level = np.asarray(self.safe_input(x, w[0]), dtype=float), SAFE
+        u, level = _policy_or_safe(self.ocp, self.policy, self.safe_input, x, w[0])
         self._forget()
         return Decision(u=u, level=level, status=status, solve_s=solve_s)
+
+
+def _policy_or_safe(ocp: EconomicOCP, policy: Policy, safe_input, x: np.ndarray,
+                    w_k: np.ndarray) -> Tuple[np.ndarray, int]:
+    """
+    Return ``(pi(x), POLICY)`` if it is admissible, else ``(safe_input(x, w_k), SAFE)``.
+
+    Without a ``safe_input`` an inadmissible ``pi(x)`` (outside ``U``, a next state outside
+    ``X``, NaN, or a policy that raised) is an error: a controller must not hand it on.
+    """
+    u = _call_policy(policy, x, w_k)
+    if _admissible(ocp, x, u, w_k):
+        return u, POLICY
+    if safe_input is None:
+        raise ValueError(f'pi(x) = {u.tolist()} is not admissible at x = {x.tolist()} and '
+                         'the controller has no safe_input')
+    return np.asarray(safe_input(x, w_k), dtype=float), SAFE
 
 
 def applied_input(ocp: EconomicOCP, u: np.ndarray) -> np.ndarray:
@@ -448,16 +463,21 @@ class StandardMPC:
     solver : HorizonSolver
         A solver built without terminal ingredients.
     fallback : Policy
-        Applied when a solve fails (e.g. the guiding policy).
+        Applied when a solve fails (e.g. the guiding policy), if admissible.
+    safe_input : callable, optional
+        ``safe_input(x, w) -> u``: applied when the fallback's input is not admissible
+        (without it, that is an error, as for :class:`PolicyGuidedMPC`).
 
     """
 
     name = 'mpc'
 
-    def __init__(self, ocp: EconomicOCP, solver: HorizonSolver, fallback: Policy):
+    def __init__(self, ocp: EconomicOCP, solver: HorizonSolver, fallback: Policy,
+                 safe_input: Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]] = None):
         self.ocp = ocp
         self.solver = solver
         self.fallback = fallback
+        self.safe_input = safe_input
 
     def reset(self) -> None:
         """Do nothing: standard MPC keeps no state between steps."""
@@ -470,8 +490,8 @@ class StandardMPC:
         if plan is not None and _plan_usable(self.ocp, x, plan, w):
             return Decision(u=applied_input(self.ocp, plan.u[0]), level=SOLVED,
                             status=status, solve_s=solve_s, plan_u=plan.u, plan_x=plan.x)
-        return Decision(u=_call_policy(self.fallback, x, w[0]), level=POLICY,
-                        status=status, solve_s=solve_s)
+        u, level = _policy_or_safe(self.ocp, self.fallback, self.safe_input, x, w[0])
+        return Decision(u=u, level=level, status=status, solve_s=solve_s)
 
 
 class PolicyController:

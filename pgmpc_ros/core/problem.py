@@ -225,6 +225,17 @@ class EconomicOCP:
         return replace(self, gamma=gamma)
 
 
+#: Largest ``rho`` the nodes and commands accept. Weights far above the price scale gain
+#: nothing (``rho >= L`` already gives ``d = 0``; ``L`` is about 3 in the example) and break
+#: the solvers' numerics: at 1e9 the reference solver reported bounded problems unbounded,
+#: IPOPT failed from 1e5 on, and the production plans missed the theory checks' tolerance.
+RHO_MAX = 1e4
+#: Largest soft-terminal penalty the nodes and commands accept (1e3 is above the
+#: multiplier of the hard constraint in the example); at 1e9 the production solver returned
+#: plans 78 % dearer than the hard optimum as optimal.
+SLACK_PENALTY_MAX = 1e6
+
+
 @dataclass(frozen=True)
 class TerminalIngredients:
     """

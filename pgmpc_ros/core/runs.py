@@ -61,12 +61,15 @@ def make_controller(name: str, ocp: EconomicOCP, params: EnergyParams,
 
     """
     policy = policy or RulePolicy(params)
+
+    def safe_input(x, w_k):
+        return grid_only_input(params)
     if name == 'pgmpc':
         solver = make_solver(ocp, terminal, backend, time_limit)
-        return PolicyGuidedMPC(ocp, policy, solver, terminal,
-                               safe_input=lambda x, w: grid_only_input(params))
+        return PolicyGuidedMPC(ocp, policy, solver, terminal, safe_input=safe_input)
     if name == 'mpc':
-        return StandardMPC(ocp, make_solver(ocp, None, backend, time_limit), policy)
+        return StandardMPC(ocp, make_solver(ocp, None, backend, time_limit), policy,
+                           safe_input=safe_input)
     if name == 'policy':
         return PolicyController(policy)
     raise ValueError(f'unknown controller {name!r}; choose from {", ".join(CONTROLLERS)}')

@@ -152,17 +152,6 @@ def check_state_values(x, ocp: EconomicOCP, tol: float = STATE_TOL) -> Verdict:
     return Verdict(True)
 
 
-def clip_state(ocp: EconomicOCP, x) -> np.ndarray:
-    """
-    Return ``x`` clipped into the state bounds: ``min(max(x, x_lb), x_ub)``.
-
-    For a state reported a little outside ``X`` (a battery's measured charge a hair below
-    empty or above full): the controller plans from the nearest state in ``X``, the set the
-    paper's problem is posed on, instead of refusing to act until the reading moves back.
-    """
-    return np.minimum(np.maximum(np.asarray(x, dtype=float), ocp.x_lb), ocp.x_ub)
-
-
 def check_stamp_ahead(what: str, stamp_step: int, now_step: int,
                       max_age_steps: int) -> Verdict:
     """
@@ -411,18 +400,30 @@ def safe_command(ocp: EconomicOCP, x, u, w_k, fallback_u,
     -------
     u_out : numpy.ndarray
         The command: when ``report.safe`` it has :func:`input_exact` and its next state is
-        within the bounds up to ``tol`` for every model.
+        within the bounds up to ``tol`` for every model; for a state ``x`` already outside
+        them (a reading its receiver accepted within a tolerance), no further outside than
+        ``x`` is (grid-only, which keeps the state, stays safe; a plan may bring it back).
     report : SafetyReport
         What was done and why.
 
     """
-    passed = _passed(ocp, x, u, w_k, models, tol)
+    x_tol = _next_state_tol(ocp, x, tol)
+    passed = _passed(ocp, x, u, w_k, models, tol, x_tol)
     if passed is not None:
         return passed
-    return _checked_command(ocp, x, u, w_k, fallback_u, models, tol, blend)
+    return _checked_command(ocp, x, u, w_k, fallback_u, models, tol, x_tol, blend)
 
 
-def _checked_command(ocp, x, u, w_k, fallback_u, models, tol,
+def _next_state_tol(ocp, x, tol: float) -> float:
+    """Return how far the next state may leave the bounds: ``tol``, or ``x``'s own excess."""
+    try:
+        excess = state_violation(ocp, np.asarray(x, dtype=float).reshape(-1))
+    except (TypeError, ValueError):
+        return tol
+    return max(tol, excess) if math.isfinite(excess) else tol
+
+
+def _checked_command(ocp, x, u, w_k, fallback_u, models, tol, x_tol,
                      blend) -> Tuple[np.ndarray, SafetyReport]:
     """Return :func:`safe_command`'s result by the full path: repair, blend, fall back."""
     x = _vector(x)
@@ -430,31 +431,31 @@ def _checked_command(ocp, x, u, w_k, fallback_u, models, tol,
     fallbacks = _fallback_list(fallback_u)
     arr = _vector(u)
     if x is None or x.shape != (ocp.n_x,) or not np.all(np.isfinite(x)):
-        return _use_fallback(ocp, None, w_k, fallbacks, models, tol, arr,
+        return _use_fallback(ocp, None, w_k, fallbacks, models, tol, x_tol, arr,
                              'state not finite or wrong size: next state unchecked',
                              float('inf'), float('nan'))
     if arr is None or arr.shape != (ocp.n_u,):
         size = 'not numbers' if arr is None else f'{arr.size} entries, expected {ocp.n_u}'
-        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, None,
+        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, None,
                              f'command has {size}', float('inf'), float('nan'))
     if finite_floats(arr, ocp.n_u) is None:
-        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, arr,
+        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, arr,
                              f'command is not finite: {_fmt(arr)}', float('inf'), float('nan'))
     given_violation = input_violation(ocp, arr)
     repaired = repair_input(ocp, arr)
     change = float('inf') if repaired is None else _change(arr, repaired)
     if repaired is None or change > tol:
-        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, arr,
+        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, arr,
                              f'command violates the input constraints by '
                              f'{given_violation:.3g}', given_violation, float('nan'))
     state_violation = next_state_violation(ocp, x, repaired, w_k, models)
-    if state_violation <= tol:
+    if state_violation <= x_tol:
         action = 'passed' if change == 0.0 else 'repaired'
         return repaired, SafetyReport(action, True, '', given_violation, state_violation, change)
     reason = f'next state would leave the bounds by {state_violation:.3g}'
     if blend:
         for index, fb in enumerate(fallbacks):
-            fb_ok = _checked(ocp, x, w_k, fb, models, tol)
+            fb_ok = _checked(ocp, x, w_k, fb, models, tol, x_tol)
             if fb_ok is None:
                 continue
             alpha, blended = _blend(ocp, x, w_k, fb_ok, repaired, models)
@@ -464,17 +465,18 @@ def _checked_command(ocp, x, u, w_k, fallback_u, models, tol,
                     f'(alpha = {alpha:.6f})', given_violation, state_violation,
                     float(np.max(np.abs(blended - arr))), alpha, index)
             break
-    return _use_fallback(ocp, x, w_k, fallbacks, models, tol, arr, reason, given_violation,
-                         state_violation)
+    return _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, arr, reason,
+                         given_violation, state_violation)
 
 
-def _passed(ocp, x, u, w_k, models, tol) -> Optional[Tuple[np.ndarray, SafetyReport]]:
+def _passed(ocp, x, u, w_k, models, tol,
+            x_tol) -> Optional[Tuple[np.ndarray, SafetyReport]]:
     """
     Return what :func:`safe_command` returns for a command that passes unchanged, else None.
 
     The common case, checked without the repair: ``u`` in ``U`` exactly (bounds, and
     ``E u = e`` to round-off), a finite state of the right size and every next state
-    within the bounds up to ``tol``. Anything else takes the full path.
+    within the bounds up to ``x_tol``. Anything else takes the full path.
     """
     try:
         values, x_values = finite_floats(u, ocp.n_u), finite_floats(x, ocp.n_x)
@@ -487,20 +489,20 @@ def _passed(ocp, x, u, w_k, models, tol) -> Optional[Tuple[np.ndarray, SafetyRep
     u_out = np.array(values)
     violation = next_state_violation(ocp, np.array(x_values), u_out,
                                      np.asarray(w_k, dtype=float).reshape(-1), models)
-    if violation > tol:
+    if violation > x_tol:
         return None
     return u_out, SafetyReport('passed', True, '', balance_excess(ocp.scalar, values),
                                violation, 0.0)
 
 
-def _checked(ocp, x, w_k, u, models, tol) -> Optional[np.ndarray]:
-    """Return ``u`` repaired when it passes every check within ``tol``, else None."""
+def _checked(ocp, x, w_k, u, models, tol, x_tol) -> Optional[np.ndarray]:
+    """Return ``u`` repaired (within ``tol``) when its next state is within ``x_tol``."""
     if u is None or u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
         return None
     repaired = repair_input(ocp, u)
     if repaired is None or float(np.max(np.abs(repaired - u))) > tol:
         return None
-    if x is not None and next_state_violation(ocp, x, repaired, w_k, models) > tol:
+    if x is not None and next_state_violation(ocp, x, repaired, w_k, models) > x_tol:
         return None
     return repaired
 
@@ -519,10 +521,10 @@ def _blend(ocp, x, w_k, fb, u, models) -> Tuple[float, np.ndarray]:
     return lo, best
 
 
-def _use_fallback(ocp, x, w_k, fallbacks, models, tol, given, reason, input_violation,
-                  state_violation) -> Tuple[np.ndarray, SafetyReport]:
+def _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, given, reason,
+                  input_violation, state_violation) -> Tuple[np.ndarray, SafetyReport]:
     for index, fb in enumerate(fallbacks):
-        checked = _checked(ocp, x, w_k, fb, models, tol)
+        checked = _checked(ocp, x, w_k, fb, models, tol, x_tol)
         if checked is not None:
             return checked, SafetyReport(
                 'fallback' if x is not None else 'unsafe', x is not None,

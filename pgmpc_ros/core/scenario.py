@@ -29,7 +29,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from pgmpc_ros.core.energy import energy_ocp, EnergyParams
-from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.core.problem import EconomicOCP, RHO_MAX, TerminalIngredients
 
 #: Paper values (section IV).
 PAPER_STEPS = 1152
@@ -217,6 +217,9 @@ def make_terminal(tau: float, rho: float) -> TerminalIngredients:
         raise ScenarioError(f'tau must be >= 0, got {tau}')
     if not math.isfinite(rho) or rho <= 0.0:
         raise ScenarioError(f'rho must be > 0, got {rho}')
+    if rho > RHO_MAX:
+        raise ScenarioError(f'rho must be <= {RHO_MAX:g} (larger weights break the solver '
+                            f'numerics and gain nothing), got {rho:g}')
     return TerminalIngredients(tau, rho)
 
 

@@ -98,10 +98,10 @@ def subscribed_name(topic: str) -> str:
     """
     Return the name the recorder subscribes to ``topic`` with.
 
-    A topic of the interface is subscribed as the other nodes create it (relative,
-    :func:`pgmpc_ros.interface.node_topic`), so a recorder in a site's namespace records
-    that site; the bag keeps the interface's names, so the bag readers read a site's bag as
-    any other. A topic given as ``topic:pkg/msg/Type`` is subscribed as given.
+    A topic of the interface (also when given with its type) is subscribed as the other
+    nodes create it (relative, :func:`pgmpc_ros.interface.node_topic`), so a recorder in a
+    site's namespace records that site; the bag keeps the interface's names, so the bag
+    readers read a site's bag as any other. Any other topic is subscribed as given.
     """
     return interface.node_topic(topic) if topic in interface.TOPIC_TYPES else topic
 

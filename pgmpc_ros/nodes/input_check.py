@@ -65,8 +65,9 @@ class InputGate:
         A state stamped more than this many steps before (or after) the node's current
         step is rejected.
     state_tol : float
-        How far outside the bounds a state may lie and still be accepted (the caller clips
-        it, :func:`pgmpc_ros.core.safety.clip_state`).
+        How far outside the bounds a state may lie and still be accepted (a reading a hair
+        below empty or above full). It is used as it is: the controller plans from it and
+        the command check requires the next state back within the bounds.
 
     Attributes
     ----------

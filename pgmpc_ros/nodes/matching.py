@@ -82,6 +82,23 @@ class StepPairs:
             self.last_taken = pending[0]
         return pending
 
+    def timeline_restarted(self, stamp: Stamp, now: Optional[Stamp]) -> bool:
+        """
+        Return whether a state stamped ``stamp`` starts a new timeline; if so, forget all.
+
+        True when the stamp is before the last step handed out and the receiver's clock
+        ``now`` agrees with it, ``stamp <= now < last_taken``: the plant (and ``/clock``)
+        restarted. A state that is only late (the clock still at or past the last step)
+        is not: :meth:`add_state` ignores it. Without this every state of the new
+        timeline would be ignored until its stamps passed the old ones.
+        """
+        if now is None or self.last_taken is None:
+            return False
+        if not (stamp < self.last_taken and stamp <= now < self.last_taken):
+            return False
+        self._state = self._forecast = self.last_taken = None
+        return True
+
     @property
     def forecast(self) -> Optional[Tuple[Stamp, np.ndarray]]:
         """Return the newest forecast held ``(stamp, prices)``, or None."""

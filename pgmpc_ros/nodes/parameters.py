@@ -98,6 +98,14 @@ PLANT_MODEL = ('eta1', 'eta2', 'e_ref', 'x1_max', 'x2_max', 'u_max')
 POLICY_MODEL = PLANT_MODEL + ('p_bar', 'u3_bar')
 
 
+#: ``state_tolerance`` of the nodes that check received states (pgmpc_node, policy_node).
+STATE_TOLERANCE_SPEC = ParamSpec(
+    'state_tolerance', 1.0,
+    'kWh a received state may lie outside the battery bounds (a reading a hair below empty '
+    'or above full; at least 1e-6): used as it is, the command must bring it back '
+    '(states_outside); further out it is rejected', 0.0, 1e9)
+
+
 def model_specs(names: Sequence[str]) -> List[ParamSpec]:
     """Return the specs of the named :class:`EnergyParams` fields, defaults from the dataclass."""
     defaults = {f.name: f.default for f in fields(EnergyParams)}

@@ -58,9 +58,10 @@ Reliability (issue 4):
   ``/clock`` arrives (sim time, e.g. just after a restart) the age is not checked, only the
   order, so a restarted node acts on the plant's latched state at once.
 * A state outside the bounds by at most ``state_tolerance`` (kWh; a measured charge a hair
-  below empty or above full) is clipped to them and used (``states_clipped``): refusing
-  it would stop the commands until the reading moved back, which a battery held by
-  grid-only never does. Further out it is rejected.
+  below empty or above full) is used as it is (``states_outside``): the plan starts from
+  it and ``safe_command`` requires its next state back within the bounds, so the command
+  brings the battery back in. Refusing it stopped the commands until the reading moved
+  back, which a battery held by grid-only never does. Further out it is rejected.
 * When the node's clock goes back behind the last accepted state by more than
   ``max_state_age`` (the simulation behind ``/clock`` restarted, a clock set back), the
   held state and forecast are dropped and the controller starts afresh
@@ -101,10 +102,10 @@ from pgmpc_ros.core.mismatch import pessimistic_models
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
                                   PolicyGuidedMPC, SAFE, SOLVED)
 from pgmpc_ros.core.policy import load_policy
-from pgmpc_ros.core.problem import state_violation, TerminalIngredients
+from pgmpc_ros.core.problem import (RHO_MAX, SLACK_PENALTY_MAX, state_violation,
+                                    TerminalIngredients)
 from pgmpc_ros.core.runs import make_controller
-from pgmpc_ros.core.safety import (ACTIONS, clip_state, safe_command, SafetyReport,
-                                   STATE_TOL)
+from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport, STATE_TOL
 from pgmpc_ros.core.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
@@ -112,7 +113,8 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.input_check import InputGate, KINDS
 from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
-                                        NodeConfigError, ParamSpec, POLICY_MODEL)
+                                        NodeConfigError, ParamSpec, POLICY_MODEL,
+                                        STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
 from pgmpc_ros.nodes.spinning import BackgroundSpinner, until_shutdown
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
@@ -135,7 +137,7 @@ DEFAULT_POLICY_CLASS = 'pgmpc_ros.core.energy:RulePolicy'
 COUNTERS = (('tau', 'rho', 'solver_time_limit', 'recentre_count', 'controller_resets',
              'errors', 'input_accepted', 'input_rejected', 'last_input_error',
              'without_forecast', 'held_steps', 'controller_errors', 'policy_timeouts',
-             'clock_resets', 'states_clipped')
+             'clock_resets', 'states_outside')
             + tuple(f'count_{name}' for name in FALLBACK_NAMES)
             + tuple(f'safety_{name}' for name in ACTIONS)
             + tuple(f'rejected_{kind}' for kind in KINDS))
@@ -157,21 +159,19 @@ SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('gamma', PAPER_GAMMA, 'discount factor in (0, 1]', 1e-9, 1.0),
     ParamSpec('tau', PAPER_TAU, 'radius of the terminal region X_f, >= 0 (runtime)',
               0.0, 1e9, read_only=False),
-    ParamSpec('rho', PAPER_RHO, 'weight of the terminal cost V_f, > 0 (runtime)',
-              0.0, 1e9, read_only=False),
+    ParamSpec('rho', PAPER_RHO, 'weight of the terminal cost V_f, > 0 (runtime; up to 1e4: '
+              'larger weights break the solver numerics)', 0.0, RHO_MAX, read_only=False),
     ParamSpec('terminal_slack_penalty', 0.0,
               '0 = hard terminal constraint |x(N) - x_f| <= tau (the paper); > 0 = soft: '
-              '<= tau + s, s >= 0, cost += penalty * s', 0.0, 1e12),
+              '<= tau + s, s >= 0, cost += penalty * s (1e3 is above the multiplier here; '
+              'up to 1e6)', 0.0, SLACK_PENALTY_MAX),
     ParamSpec('control_period', 1800.0, 'step length in seconds of ROS time', 1e-3, 1e7),
     ParamSpec('trigger', 'pair',
               "'pair' (act on each matched state+forecast) or 'timer' (at control_period)"),
     ParamSpec('max_state_age', 3600.0,
               'seconds of ROS time a state stamp may be older (or newer) than now; '
               'use >= control_period', 0.0, 1e9),
-    ParamSpec('state_tolerance', 1.0,
-              'kWh a received state may lie outside the battery bounds (a measurement a '
-              'hair below empty or above full): clipped to them and used (states_clipped); '
-              'further out it is rejected', 0.0, 1e9),
+    STATE_TOLERANCE_SPEC,
     ParamSpec('eta2_margin', 0.0,
               'uncertainty of the large battery efficiency eta2: each command must keep the '
               'next state in bounds for eta2 - margin and eta2 + margin too (0 = the model '
@@ -264,8 +264,8 @@ class PgmpcNode(Node):
         self.held_steps = 0
         #: Times the clock went back behind the last accepted state (see _on_clock_back).
         self.clock_resets = 0
-        #: States accepted a little outside the bounds and clipped (``state_tolerance``).
-        self.states_clipped = 0
+        #: States accepted a little outside the bounds (``state_tolerance``).
+        self.states_outside = 0
         self._bad_forecast_stamp: Optional[tuple] = None
         self._state_wall: Optional[float] = None
         self._last_step: Optional[int] = None
@@ -373,12 +373,12 @@ class PgmpcNode(Node):
             self._reject('state', verdict.reason)
             return
         if state_violation(self.ocp, x) > STATE_TOL:
-            # within state_tolerance of the bounds (else rejected above): plan from X
-            x = clip_state(self.ocp, x)
-            self.states_clipped += 1
+            # within state_tolerance (else rejected above): used as it is, and the command
+            # must bring the next state back within the bounds (safe_command)
+            self.states_outside += 1
             self.get_logger().warning(f'step {self._step(stamp)}: state outside the bounds '
-                                      'within state_tolerance, clipped to them '
-                                      f'({self.states_clipped} so far)',
+                                      'within state_tolerance; the command brings it back '
+                                      f'({self.states_outside} so far)',
                                       throttle_duration_sec=5.0)
         self._pairs.add_state(stamp, x)
         self._state_wall = time.monotonic()
@@ -503,6 +503,7 @@ class PgmpcNode(Node):
         self._bad_forecast_stamp = None
         self._state_wall = None
         self._last_step = None
+        self._due = None            # trigger timer: the next tick of the new timeline
         self.clock_resets += 1
         self._reset_controller()
         self.get_logger().warning(f'the clock went back to step {now_step}: held inputs '
@@ -604,7 +605,7 @@ class PgmpcNode(Node):
             self.errors, gate.accepted, gate.rejected, gate.last_reason,
             self.without_forecast, self.held_steps, self.controller_errors,
             self.topic_policy.timeouts if self.topic_policy is not None else 0,
-            self.clock_resets, self.states_clipped, *self.level_counts,
+            self.clock_resets, self.states_outside, *self.level_counts,
             *[self.safety_counts[name] for name in ACTIONS],
             *[gate.counts[kind] for kind in KINDS]]
         return encoder.encode(stamp, level, message, layout + COUNTERS,

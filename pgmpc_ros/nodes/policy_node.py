@@ -30,9 +30,11 @@
   as pgmpc_node checks its commands.
 
 Neither mode ends on bad input: a query or a state that is not finite numbers of the right
-size (in control mode also a state outside the bounds or a forecast that is not finite), a
-policy that raises or answers no ``n_u`` finite numbers, gets no answer or no command, a
-throttled warning, and is counted (``ignored``).
+size (in control mode also a state outside the bounds by more than ``state_tolerance``, or
+a forecast that is not finite), a policy that raises or answers no ``n_u`` finite numbers,
+gets no answer or no command, a throttled warning, and is counted (``ignored``). In
+control mode a state older than the last step acted on while the clock agrees with it
+(the plant restarted) starts afresh (``clock_resets``).
 
 The policy is ``policy_class`` (``module:Class``, built with ``params=EnergyParams(...)``
 from the model parameters), by default the rule policy.
@@ -46,13 +48,15 @@ from pgmpc_ros import interface
 from pgmpc_ros.core.energy import energy_ocp, grid_only_input
 from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import finite_floats
-from pgmpc_ros.core.safety import check_forecast, check_state_values, safe_command
+from pgmpc_ros.core.safety import (check_forecast, check_state_values, safe_command,
+                                   STATE_TOL)
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
-                                        NodeConfigError, ParamSpec, POLICY_MODEL)
+                                        NodeConfigError, ParamSpec, POLICY_MODEL,
+                                        STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
 from pgmpc_ros.nodes.spinning import until_shutdown
@@ -67,6 +71,7 @@ SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('mode', 'guide', "'guide' (answer queries) or 'control' (drive the plant)"),
     ParamSpec('policy_class', DEFAULT_POLICY_CLASS,
               "guiding policy 'module:Class', built with params=EnergyParams(...)"),
+    STATE_TOLERANCE_SPEC,
 ]
 
 
@@ -88,6 +93,9 @@ class PolicyNode(Node):
         self.commands = 0
         #: Queries, states and forecasts that got no answer or command (see _evaluate).
         self.ignored = 0
+        #: Times a state started a new timeline (control mode; the plant restarted).
+        self.clock_resets = 0
+        self.state_tol = max(STATE_TOL, float(values['state_tolerance']))
         self.safe_input = grid_only_input(self.params)
         if self.mode == 'guide':
             self._answer_pub = self.create_publisher(
@@ -142,7 +150,15 @@ class PolicyNode(Node):
         return None
 
     def _on_state(self, msg) -> None:
-        self._take('state', msg, self._pairs.add_state)
+        self._take('state', msg, self._add_state)
+
+    def _add_state(self, stamp, x) -> None:
+        now = self.get_clock().now().seconds_nanoseconds()
+        if self._pairs.timeline_restarted(stamp, now):
+            self.clock_resets += 1
+            self.get_logger().warning('the clock went back: a new timeline, held state and '
+                                      'forecast dropped', throttle_duration_sec=5.0)
+        self._pairs.add_state(stamp, x)
 
     def _on_forecast(self, msg) -> None:
         self._take('forecast', msg, self._pairs.add_forecast)
@@ -162,7 +178,7 @@ class PolicyNode(Node):
             return
         stamp, x, prices = pair
         step = f'step at {stamp[0]}.{stamp[1]:09d} s'
-        verdict = check_state_values(x, self.ocp)
+        verdict = check_state_values(x, self.ocp, self.state_tol)
         if not verdict.ok:
             self.ignored += 1
             self.get_logger().warning(f'{step}: no command, {verdict.reason}',

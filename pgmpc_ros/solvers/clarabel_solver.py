@@ -93,7 +93,8 @@ WARM_START_MIN_N = 160
 WARM_FLOOR = 3e-2
 #: :func:`warm_row_weights`: weights stay within this factor of their geometric mean.
 WARM_CAP = 1e3
-#: Largest ``|q|`` handed to Clarabel; a larger cost vector is divided down to it.
+#: Largest price entry of ``q`` handed to Clarabel; a larger cost vector is divided so that
+#: its price part is at most this (``rho`` and the slack penalty with it).
 #: Clarabel's stopping criteria are relative to the data: with prices 100x the example's
 #: (EUR/MWh instead of EUR/kWh) it returned "optimal" plans outside the constraints by up
 #: to 5e-6 kWh, more than the controller accepts (``FEASIBILITY_TOL``), and standard MPC fell
@@ -478,7 +479,8 @@ class ClarabelSolver:
             weights = np.ones(b.shape[0])
             weights[self._bound_span] = warm_row_weights(previous, N)
             self.warm_solves += 1
-        q_max = float(np.max(np.abs(q), initial=0.0))
+        # by the prices' part only: a large slack penalty must not divide the prices down
+        q_max = float(np.max(np.abs(q[:self._x_off]), initial=0.0))
         cost_scale = q_max / COST_MAX if q_max > COST_MAX else 1.0
         q_scaled = q * (self._D / cost_scale) if cost_scale != 1.0 else q * self._D
         solution = self._solve_scaled(q_scaled, b, weights)
