@@ -205,6 +205,9 @@ def test_a_state_just_outside_says_its_value_in_full_and_by_how_much():
     assert not verdict.ok
     assert verdict.reason == ('state x2 = 33600.01 is outside [0, 33600] by 0.01'), verdict
     assert check_state_values([1200.0, 33600.0], OCP).ok
+    within = check_state([1200.0, 33600.5], 10, 9, 10, 2, OCP, tol=1.0)   # a tolerant gate
+    assert within.ok and within.excess == 0.5
+    assert check_state([1200.0, 6720.0], 10, 9, 10, 2, OCP).excess == 0.0
 
 
 def test_a_stamp_too_far_ahead_is_refused_for_states_and_forecasts():
@@ -275,7 +278,7 @@ def test_the_fast_path_gives_what_the_full_path_gives(u2, u3, u4, u5, x1, x2):
     x, w_k = np.array([x1, x2]), np.array([1.5])
     for models in ((), (PESSIMISTIC,)):
         tol = safety.REPAIR_TOL
-        fast = safety._passed(OCP, x, u, w_k, models, tol, tol)
+        fast = safety._passed(OCP, x, u, w_k, models, tol)
         full = safety._checked_command(OCP, x, u, w_k, GRID, models, tol, tol, True)
         if fast is None:
             assert full[1].action != 'passed' or full[1].change != 0.0

@@ -66,11 +66,15 @@ class Verdict:
         True when it may be used.
     reason : str
         One line saying why not ('' when ok).
+    excess : float
+        For a state: how far outside the bounds it is (0 within them; an accepted one at
+        most the tolerance it was checked with).
 
     """
 
     ok: bool
     reason: str = ''
+    excess: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -148,8 +152,8 @@ def check_state_values(x, ocp: EconomicOCP, tol: float = STATE_TOL) -> Verdict:
         name = _name(ocp.state_names, worst, 'x')
         return Verdict(False, f'state {name} = {values[worst]!r} is outside '
                               f'[{ocp.x_lb[worst]:.6g}, {ocp.x_ub[worst]:.6g}] by '
-                              f'{excess:.3g}')
-    return Verdict(True)
+                              f'{excess:.3g}', excess)
+    return Verdict(True, '', excess)
 
 
 def check_stamp_ahead(what: str, stamp_step: int, now_step: int,
@@ -211,9 +215,9 @@ def check_state(x, stamp_step: int, last_step: Optional[int], now_step: int,
         going backwards.
 
     """
-    verdict = check_state_values(x, ocp, tol)
-    if not verdict.ok:
-        return verdict
+    values = check_state_values(x, ocp, tol)
+    if not values.ok:
+        return values
     if int(now_step) - int(stamp_step) > max_age_steps:
         return Verdict(False, f'state is stale: stamp step {stamp_step}, now {now_step}, '
                               f'max age {max_age_steps} steps')
@@ -223,7 +227,7 @@ def check_state(x, stamp_step: int, last_step: Optional[int], now_step: int,
     if last_step is not None and int(stamp_step) < int(last_step):
         return Verdict(False, f'state stamp went backwards: step {stamp_step} after '
                               f'{last_step}')
-    return Verdict(True)
+    return values
 
 
 def check_forecast(prices, needed_len: int, n_w: int = 1,
@@ -407,11 +411,11 @@ def safe_command(ocp: EconomicOCP, x, u, w_k, fallback_u,
         What was done and why.
 
     """
-    x_tol = _next_state_tol(ocp, x, tol)
-    passed = _passed(ocp, x, u, w_k, models, tol, x_tol)
+    passed = _passed(ocp, x, u, w_k, models, tol)
     if passed is not None:
         return passed
-    return _checked_command(ocp, x, u, w_k, fallback_u, models, tol, x_tol, blend)
+    return _checked_command(ocp, x, u, w_k, fallback_u, models, tol,
+                            _next_state_tol(ocp, x, tol), blend)
 
 
 def _next_state_tol(ocp, x, tol: float) -> float:
@@ -469,14 +473,14 @@ def _checked_command(ocp, x, u, w_k, fallback_u, models, tol, x_tol,
                          given_violation, state_violation)
 
 
-def _passed(ocp, x, u, w_k, models, tol,
-            x_tol) -> Optional[Tuple[np.ndarray, SafetyReport]]:
+def _passed(ocp, x, u, w_k, models, tol) -> Optional[Tuple[np.ndarray, SafetyReport]]:
     """
     Return what :func:`safe_command` returns for a command that passes unchanged, else None.
 
     The common case, checked without the repair: ``u`` in ``U`` exactly (bounds, and
     ``E u = e`` to round-off), a finite state of the right size and every next state
-    within the bounds up to ``x_tol``. Anything else takes the full path.
+    within the bounds up to ``tol`` (or no further outside than ``x``, see
+    :func:`_next_state_tol`). Anything else takes the full path.
     """
     try:
         values, x_values = finite_floats(u, ocp.n_u), finite_floats(x, ocp.n_x)
@@ -489,7 +493,7 @@ def _passed(ocp, x, u, w_k, models, tol,
     u_out = np.array(values)
     violation = next_state_violation(ocp, np.array(x_values), u_out,
                                      np.asarray(w_k, dtype=float).reshape(-1), models)
-    if violation > x_tol:
+    if violation > tol and violation > _next_state_tol(ocp, x_values, tol):
         return None
     return u_out, SafetyReport('passed', True, '', balance_excess(ocp.scalar, values),
                                violation, 0.0)

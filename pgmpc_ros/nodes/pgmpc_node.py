@@ -102,8 +102,7 @@ from pgmpc_ros.core.mismatch import pessimistic_models
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
                                   PolicyGuidedMPC, SAFE, SOLVED)
 from pgmpc_ros.core.policy import load_policy
-from pgmpc_ros.core.problem import (RHO_MAX, SLACK_PENALTY_MAX, state_violation,
-                                    TerminalIngredients)
+from pgmpc_ros.core.problem import RHO_MAX, SLACK_PENALTY_MAX, TerminalIngredients
 from pgmpc_ros.core.runs import make_controller
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport, STATE_TOL
 from pgmpc_ros.core.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
@@ -372,7 +371,7 @@ class PgmpcNode(Node):
         if not verdict.ok:
             self._reject('state', verdict.reason)
             return
-        if state_violation(self.ocp, x) > STATE_TOL:
+        if verdict.excess > STATE_TOL:
             # within state_tolerance (else rejected above): used as it is, and the command
             # must bring the next state back within the bounds (safe_command)
             self.states_outside += 1
@@ -389,10 +388,16 @@ class PgmpcNode(Node):
         if read is None:
             return
         stamp, prices = read
-        now_step = self._now_step()
-        if self.gate.clock_went_back(now_step):
-            self._on_clock_back(now_step)
-        verdict = self.gate.forecast(prices, self._step(stamp), now_step)
+        step, last = self._step(stamp), self.gate.last_state_step
+        now_step = None
+        if last is None or step > last or step < last - self.max_age_steps:
+            # Of an accepted state's step (the plant's order: state, then forecast) it can be
+            # neither ahead of now nor of an older timeline: that state was checked against
+            # the clock. Else (ahead, or long before it: a restart) the clock is read.
+            now_step = self._now_step()
+            if self.gate.clock_went_back(now_step):
+                self._on_clock_back(now_step)
+        verdict = self.gate.forecast(prices, step, now_step)
         if not verdict.ok:
             self._bad_forecast_stamp = stamp
             self._reject('forecast', verdict.reason)
