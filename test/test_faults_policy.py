@@ -293,46 +293,15 @@ def test_a_policy_that_raises_costs_one_answer_not_the_node(ros_context):
 def test_policy_node_in_control_mode_commands_only_valid_states(ros_context):
     """Control mode: a state of the wrong size, NaN or out of bounds gets no command."""
     import numpy as np
-    from pgmpc_ros import interface
     from pgmpc_ros.core.energy import EnergyParams, grid_only_input, RulePolicy
-    from pgmpc_ros.nodes import conversions as conv, policy_node, qos
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from sensor_msgs.msg import JointState
+    from pgmpc_ros.nodes import conversions as conv
 
-    node = policy_node.PolicyNode(context=ros_context, parameter_overrides=[
-        Parameter('mode', value='control')])
-    feed = Node('feed', context=ros_context)
-    state_pub = feed.create_publisher(JointState, interface.STATE, qos.STATE_QOS)
-    forecast_pub = feed.create_publisher(JointState, interface.PRICE_FORECAST,
-                                         qos.FORECAST_QOS)
-    commands = []
-    feed.create_subscription(JointState, interface.COMMAND, commands.append, qos.COMMAND_QOS)
-    executor = make_executor(ros_context)
-    for n in (node, feed):
-        executor.add_node(n)
     good = np.array([1200.0, 6720.0])
-    states = {0: np.array([5.0]), 1: np.array([np.nan, 1.0]), 2: np.array([1200.0, 4e4]),
-              3: good}
-    prices = np.full(49, 0.5)
-    try:
-        assert spin_until(executor, lambda: state_pub.get_subscription_count() > 0
-                          and forecast_pub.get_subscription_count() > 0, 5.0)
-        for k, x in states.items():
-            stamp = conv.stamp_of_step(k, 1800.0)
-            state_pub.publish(conv.state_msg(x, stamp))
-            forecast_pub.publish(conv.forecast_msg(prices, stamp))
-            spin_until(executor, lambda: False, 0.1)
-        assert spin_until(executor, lambda: commands, 5.0)
-        spin_until(executor, lambda: False, 0.2)
-    finally:
-        stop_executor(executor, [node, feed])
-        feed.destroy_node()
-        node.destroy_node()
+    steps = [(0, [5.0]), (1, [np.nan, 1.0]), (2, [1200.0, 4e4]), (3, good)]
+    node, commands = _control(ros_context, steps, price=0.5)
     assert node.ignored == 3 and node.commands == 1
     assert [conv.step_of(c, 1800.0) for c in commands] == [3]
-    expected = RulePolicy(EnergyParams())(good, prices[:1])
+    expected = RulePolicy(EnergyParams())(good, np.array([0.5]))
     np.testing.assert_array_equal(conv.vector_of(commands[0]), expected)
     assert not np.array_equal(expected, grid_only_input(EnergyParams()))
 
@@ -441,7 +410,7 @@ class GreedyPolicy:
         return np.array([0.0, 0.0, 0.0, self.params.e_ref, 0.0])
 
 
-def _control(ros_context, steps, policy_class=None, sim_time=False):
+def _control(ros_context, steps, policy_class=None, sim_time=False, price=3.0):
     """Run policy_node in mode control on ``steps`` = [(step, x), ...]; return it, commands."""
     import numpy as np
     from pgmpc_ros import interface
@@ -475,7 +444,7 @@ def _control(ros_context, steps, policy_class=None, sim_time=False):
             clock_pub.publish(conv.clock_msg(stamp))
             spin_until(executor, lambda: False, 0.05)
             state_pub.publish(conv.state_msg(np.asarray(x, float), stamp))
-            forecast_pub.publish(conv.forecast_msg(np.full(49, 3.0), stamp))
+            forecast_pub.publish(conv.forecast_msg(np.full(49, price), stamp))
             spin_until(executor, lambda: False, 0.1)
         spin_until(executor, lambda: False, 0.2)
     finally:
