@@ -67,7 +67,7 @@ class InputGate:
     state_tol : float
         How far outside the bounds a state may lie and still be accepted (a reading a hair
         below empty or above full). It is used as it is: the controller plans from it and
-        the command check requires the next state back within the bounds.
+        the command check lets no command take it further out.
 
     Attributes
     ----------

@@ -102,7 +102,7 @@ POLICY_MODEL = PLANT_MODEL + ('p_bar', 'u3_bar')
 STATE_TOLERANCE_SPEC = ParamSpec(
     'state_tolerance', 1.0,
     'kWh a received state may lie outside the battery bounds (a reading a hair below empty '
-    'or above full; at least 1e-6): used as it is, the command must bring it back '
+    'or above full; at least 1e-6): used as it is, no command may take it further out '
     '(states_outside); further out it is rejected', 0.0, 1e9)
 
 

@@ -59,9 +59,10 @@ Reliability (issue 4):
   order, so a restarted node acts on the plant's latched state at once.
 * A state outside the bounds by at most ``state_tolerance`` (kWh; a measured charge a hair
   below empty or above full) is used as it is (``states_outside``): the plan starts from
-  it and ``safe_command`` requires its next state back within the bounds, so the command
-  brings the battery back in. Refusing it stopped the commands until the reading moved
-  back, which a battery held by grid-only never does. Further out it is rejected.
+  it (PG-MPC's plan brings the state back within the bounds, its first state after the
+  current one must be in ``X``) and ``safe_command`` lets no command take it further out.
+  Refusing it stopped the commands until the reading moved back, which a battery held by
+  grid-only never does. Further out it is rejected.
 * When the node's clock goes back behind the last accepted state by more than
   ``max_state_age`` (the simulation behind ``/clock`` restarted, a clock set back), the
   held state and forecast are dropped and the controller starts afresh
@@ -372,11 +373,11 @@ class PgmpcNode(Node):
             self._reject('state', verdict.reason)
             return
         if verdict.excess > STATE_TOL:
-            # within state_tolerance (else rejected above): used as it is, and the command
-            # must bring the next state back within the bounds (safe_command)
+            # within state_tolerance (else rejected above): used as it is; no command may
+            # take it further out (safe_command), a solved plan brings it back
             self.states_outside += 1
             self.get_logger().warning(f'step {self._step(stamp)}: state outside the bounds '
-                                      'within state_tolerance; the command brings it back '
+                                      'within state_tolerance, used as it is '
                                       f'({self.states_outside} so far)',
                                       throttle_duration_sec=5.0)
         self._pairs.add_state(stamp, x)
