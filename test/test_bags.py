@@ -349,6 +349,34 @@ def test_recorder_in_a_site_namespace_records_that_site(ros_context, tmp_path):
     assert run.total_cost == result.total_cost
 
 
+def test_a_recorder_that_matches_the_controller_late_gets_every_command(ros_context,
+                                                                        tmp_path):
+    """The command history (COMMAND_DEPTH) reaches a recorder created after 50 commands."""
+    from pgmpc_ros.nodes import conversions as conv, qos
+    from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
+    from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    controller = Node('controller', context=ros_context)
+    pub = controller.create_publisher(JointState, interface.COMMAND, qos.COMMAND_QOS)
+    for k in range(50):
+        pub.publish(conv.command_msg(np.full(5, float(k)), conv.stamp_of_step(k, DT)))
+    recorder = BagRecorderNode(tmp_path / 'late', topics=[interface.COMMAND],
+                               context=ros_context)
+    executor = make_executor(ros_context)
+    for node in (controller, recorder):
+        executor.add_node(node)
+    try:
+        assert spin_until(executor, lambda: recorder.counts[interface.COMMAND] >= 50, 10.0)
+    finally:
+        stop_executor(executor, [controller, recorder])
+        recorder.destroy_node()
+        controller.destroy_node()
+    steps, values = bags.read_topics(tmp_path / 'late')[interface.COMMAND]
+    assert steps.tolist() == list(range(50)) and values[:, 0].tolist() == list(range(50))
+
+
 def _start_recorder(env, bag, *extra):
     return subprocess.Popen(
         [sys.executable, '-m', 'pgmpc_ros.nodes.bag_recorder_node', '--ros-args',

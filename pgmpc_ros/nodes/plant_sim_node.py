@@ -195,7 +195,7 @@ class PlantSimNode(Node):
         self._cost_pub = self.create_publisher(Float64, node_topic(interface.PLANT_COST),
                                                qos.COST_QOS)
         self.create_subscription(JointState, node_topic(interface.COMMAND), self._on_command,
-                                 qos.COMMAND_QOS, raw=True)   # conversions.stamped_vector
+                                 qos.COMMAND_READ_QOS, raw=True)   # conv.stamped_vector
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(

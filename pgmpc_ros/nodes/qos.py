@@ -20,7 +20,13 @@ QoS profiles of the package's topics, one named constant per kind of traffic.
   data, not by the clock.
 * State, price forecast and command carry the current value of a step: reliable and
   transient local with depth 1 ("latched"), so a node that starts or matches late still gets
-  the value of the current step, and stale values are recognised by their stamp.
+  the value of the current step, and stale values are recognised by their stamp. The
+  controllers publish commands with a deep history (:data:`COMMAND_DEPTH`): a bag recorder
+  in another process may match the controller's publisher seconds after the loop started
+  (discovery matches each pair of endpoints on its own; the plant's
+  ``wait_for_subscribers`` only sees its own topics), and then still gets every command
+  from step 0 on. The plant subscribes with depth 1 (:data:`COMMAND_READ_QOS`): it wants
+  the newest only.
 * Plan, centre and diagnostics are a stream: reliable, volatile, depth 10.
 * Policy queries and answers are reliable and transient local with a deep history
   (:data:`POLICY_DEPTH`): discovery matches each direction on its own, so a query or an
@@ -52,7 +58,16 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 STATE_QOS = LATCHED_QOS
 FORECAST_QOS = LATCHED_QOS
-COMMAND_QOS = LATCHED_QOS
+#: How many commands a controller keeps for subscriptions that match late.
+COMMAND_DEPTH = 1000
+#: Commands as the controllers publish them: reliable, transient local, the last
+#: :data:`COMMAND_DEPTH` (a recorder matched late gets them; measured: up to 694 commands
+#: lost at the start of a 2000-step run of three processes with depth 1).
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=COMMAND_DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The plant's subscription to commands: latched, depth 1 (the newest; stale ones it ignores).
+COMMAND_READ_QOS = LATCHED_QOS
 COST_QOS = LATCHED_QOS
 PLAN_QOS = STREAM_QOS
 X_F_QOS = STREAM_QOS
