@@ -213,3 +213,27 @@ def test_a_params_file_rcl_cannot_read_is_a_line_and_exit_2(ros_isolated, capfd,
         assert not any('Traceback' in line for line in err), err
         assert err[-1].startswith(f'{program}: error: '), err
         assert str(path) in err[-1] and words in err[-1] and '/project/src' not in err[-1]
+
+
+@pytest.mark.parametrize('program, cls', [('pgmpc_node', 'PgmpcNode'),
+                                          ('policy_node', 'PolicyNode'),
+                                          ('plant_sim_node', 'PlantSimNode')])
+def test_a_shutdown_while_the_node_is_built_is_exit_130_without_a_traceback(
+        ros_isolated, capfd, monkeypatch, program, cls):
+    """Ctrl-C during the (seconds long, under load) constructor: rcl fails on a dead context."""
+    import importlib
+
+    import rclpy
+    module = importlib.import_module(f'pgmpc_ros.nodes.{program}')
+
+    from std_msgs.msg import Float64
+
+    def interrupted(**kwargs):
+        node = rclpy.node.Node('half_built')
+        rclpy.try_shutdown()                 # what rclpy's SIGINT handler does
+        node.create_publisher(Float64, 'x', 1)   # rcl refuses: the context is invalid
+        return node
+
+    monkeypatch.setattr(module, cls, interrupted)
+    assert module.main([program]) == 130
+    assert 'Traceback' not in capfd.readouterr().err

@@ -76,6 +76,14 @@ def plan_cost(ocp, terminal, plan, w, x_f):
             + terminal.slack_penalty * plan.terminal_slack)
 
 
+def test_terminal_ingredients_take_numbers_only():
+    for bad in ({'tau': '1680'}, {'rho': None}, {'slack_penalty': True}):
+        values = dict({'tau': 1680.0, 'rho': 1.5}, **bad)
+        with pytest.raises(TypeError, match='must be a number'):
+            TerminalIngredients(**values)
+    assert TerminalIngredients(np.float64(1.0), 2).rho == 2.0
+
+
 def test_slack_penalty_is_validated():
     hard = TerminalIngredients(100.0, 1.5)
     assert hard.slack_penalty == 0.0 and not hard.soft

@@ -262,6 +262,10 @@ class TerminalIngredients:
     slack_penalty: float = 0.0
 
     def __post_init__(self):
+        for name in ('tau', 'rho', 'slack_penalty'):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+                raise TypeError(f'{name} must be a number, got {value!r}')
         tau, rho = float(self.tau), float(self.rho)
         penalty = float(self.slack_penalty)
         if not np.isfinite(tau) or tau < 0.0:

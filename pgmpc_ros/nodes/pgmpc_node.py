@@ -653,12 +653,17 @@ def main(args=None) -> int:
     """Run the controller node; return the exit status."""
     if not init_rclpy('pgmpc_node', args):
         return 2
+    node = None
     try:
-        node = PgmpcNode()
+        with until_shutdown(rclpy.get_default_context()):
+            node = PgmpcNode()
     except (NodeConfigError, ParameterException) as exc:
         print(f'pgmpc_node: error: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    if node is None:        # Ctrl-C or SIGTERM while the node was being built
+        rclpy.try_shutdown()
+        return 130
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:

@@ -331,12 +331,17 @@ def main(args=None) -> int:
     """Run the plant until its last step; return the exit status."""
     if not init_rclpy('plant_sim_node', args):
         return 2
+    node = None
     try:
-        node = PlantSimNode()
+        with until_shutdown(rclpy.get_default_context()):
+            node = PlantSimNode()
     except (NodeConfigError, ParameterException) as exc:
         print(f'plant_sim_node: error: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    if node is None:        # Ctrl-C or SIGTERM while the node was being built
+        rclpy.try_shutdown()
+        return 130
     try:
         with until_shutdown(node.context):
             while rclpy.ok() and not node.done:

@@ -210,12 +210,17 @@ def main(args=None) -> int:
     """Run the policy node; return the exit status."""
     if not init_rclpy('policy_node', args):
         return 2
+    node = None
     try:
-        node = PolicyNode()
+        with until_shutdown(rclpy.get_default_context()):
+            node = PolicyNode()
     except (NodeConfigError, ParameterException) as exc:
         print(f'policy_node: error: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    if node is None:        # Ctrl-C or SIGTERM while the node was being built
+        rclpy.try_shutdown()
+        return 130
     try:
         with until_shutdown(node.context):
             rclpy.spin(node)

@@ -59,16 +59,17 @@ def until_shutdown(context):
     rclpy's signal handlers shut the context down; the spin then raises
     ``ExternalShutdownException``, or, when the shutdown comes while the executor builds
     its wait set, an ``RCLError`` ("the given context is not valid"), which escaped as a
-    traceback and exit status 1. An ``RCLError`` while the context is still valid is
-    raised.
+    traceback and exit status 1; a node being built then fails with an ``RCLError`` or
+    ``NotInitializedException``. Those errors while the context is still valid are raised.
     """
+    from rclpy.exceptions import NotInitializedException
     from rclpy.executors import ExternalShutdownException
     from rclpy.impl.implementation_singleton import rclpy_implementation
     try:
         yield
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except rclpy_implementation.RCLError:
+    except (rclpy_implementation.RCLError, NotInitializedException):
         if context.ok():
             raise
 
