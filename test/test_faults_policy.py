@@ -25,8 +25,10 @@ keep their last messages), a node that only publishes queries does not stall the
 node, and an asker takes only the answers to its own queries.
 """
 
+import contextlib
+
 from pgmpc_ros.core.pgmpc import SAFE
-from pgmpc_ros.nodes.spinning import spin_until
+from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
 from test_faults_common import audit, report, run_loop
 
 STEPS = 30
@@ -76,6 +78,20 @@ def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_context, t
            steps_without_policy=BACK - DOWN, **figures)
 
 
+@contextlib.contextmanager
+def spun(ros_context, nodes, kind=None):
+    """Yield an executor that spins ``nodes``; stop it and destroy the nodes afterwards."""
+    executor = make_executor(ros_context, kind)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        yield executor
+    finally:
+        stop_executor(executor, nodes)
+        for node in reversed(nodes):
+            node.destroy_node()
+
+
 def _ask(ros_context, queries, late_s):
     """
     Send ``queries`` to a policy node, subscribe to the answers ``late_s`` s after the last.
@@ -87,7 +103,6 @@ def _ask(ros_context, queries, late_s):
 
     from pgmpc_ros import interface
     from pgmpc_ros.nodes import policy_node, qos
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
@@ -95,10 +110,8 @@ def _ask(ros_context, queries, late_s):
     asker = Node('asker', context=ros_context)
     query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
     answers = []
-    executor = make_executor(ros_context, 'single')   # picks up the late subscription
-    for n in (node, asker):
-        executor.add_node(n)
-    try:
+    # SingleThreadedExecutor: it picks up the subscription created while it spins
+    with spun(ros_context, [node, asker], 'single') as executor:
         assert spin_until(executor, lambda: query_pub.get_subscription_count() > 0, 5.0)
         start = time.monotonic()
         for query in queries:
@@ -111,10 +124,6 @@ def _ask(ros_context, queries, late_s):
                                   qos.POLICY_QOS)
         assert spin_until(executor, lambda: len(answers) >= len(queries), 10.0), \
             f'{len(answers)} of {len(queries)} answers arrived'
-    finally:
-        stop_executor(executor, [node, asker])
-        asker.destroy_node()
-        node.destroy_node()
     return node, answers, answered_s
 
 
@@ -136,7 +145,6 @@ def test_a_policy_node_that_starts_late_answers_the_waiting_query(ros_context):
     from pgmpc_ros import interface
     from pgmpc_ros.core.energy import EnergyParams, RulePolicy
     from pgmpc_ros.nodes import conversions as conv, policy_node, qos
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
@@ -235,7 +243,6 @@ def _ask_some(ros_context, queries, answered, policy_class=None):
     """Send ``queries`` to a policy node; return it and its answers once ``answered`` came."""
     from pgmpc_ros import interface
     from pgmpc_ros.nodes import policy_node, qos
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
@@ -247,10 +254,7 @@ def _ask_some(ros_context, queries, answered, policy_class=None):
     answers = []
     asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
                               qos.POLICY_QOS)
-    executor = make_executor(ros_context)
-    for n in (node, asker):
-        executor.add_node(n)
-    try:
+    with spun(ros_context, [node, asker]) as executor:
         assert spin_until(executor, lambda: query_pub.get_subscription_count() > 0, 5.0)
         for query in queries:
             query_pub.publish(query)
@@ -258,10 +262,6 @@ def _ask_some(ros_context, queries, answered, policy_class=None):
                           10.0), 'the policy node did not take every query'
         assert spin_until(executor, lambda: len(answers) >= answered, 5.0)
         spin_until(executor, lambda: False, 0.2)
-    finally:
-        stop_executor(executor, [node, asker])
-        asker.destroy_node()
-        node.destroy_node()
     return node, answers
 
 
@@ -415,7 +415,6 @@ def _control(ros_context, steps, policy_class=None, sim_time=False, price=3.0):
     import numpy as np
     from pgmpc_ros import interface
     from pgmpc_ros.nodes import conversions as conv, policy_node, qos
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
@@ -432,10 +431,7 @@ def _control(ros_context, steps, policy_class=None, sim_time=False, price=3.0):
                                          qos.FORECAST_QOS)
     commands = []
     feed.create_subscription(JointState, interface.COMMAND, commands.append, qos.COMMAND_QOS)
-    executor = make_executor(ros_context)
-    for n in (node, feed):
-        executor.add_node(n)
-    try:
+    with spun(ros_context, [node, feed]) as executor:
         assert spin_until(executor, lambda: state_pub.get_subscription_count() > 0
                           and forecast_pub.get_subscription_count() > 0
                           and (not sim_time or clock_pub.get_subscription_count() > 0), 5.0)
@@ -447,10 +443,6 @@ def _control(ros_context, steps, policy_class=None, sim_time=False, price=3.0):
             forecast_pub.publish(conv.forecast_msg(np.full(49, price), stamp))
             spin_until(executor, lambda: False, 0.1)
         spin_until(executor, lambda: False, 0.2)
-    finally:
-        stop_executor(executor, [node, feed])
-        feed.destroy_node()
-        node.destroy_node()
     return node, commands
 
 
