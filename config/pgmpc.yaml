@@ -43,7 +43,7 @@
     u3_bar: 50.0
     controller: pgmpc         # pgmpc | mpc
     policy_source: inline     # inline | topic (ask policy_node)
-    policy_class: pgmpc_ros.core.energy:RulePolicy
+    policy_class: pgmpc_ros.energy.model:RulePolicy
     policy_timeout: 5.0
     solver_backend: production
     solver_time_limit: 0.0    # seconds per solve; 0 = none
@@ -70,5 +70,5 @@
     p_bar: 2.0
     u3_bar: 50.0
     mode: guide               # guide | control
-    policy_class: pgmpc_ros.core.energy:RulePolicy
+    policy_class: pgmpc_ros.energy.model:RulePolicy
     state_tolerance: 1.0      # control mode: kWh outside the bounds a state is still used

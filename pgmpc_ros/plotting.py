@@ -418,10 +418,11 @@ def optimum_from_run(run: BagRun) -> Trajectory:
     """
     Return the full-horizon optimum over the prices and from the initial state of ``run``.
 
-    Uses the default model numbers (:class:`pgmpc_ros.core.energy.EnergyParams`).
+    Uses the default model numbers (:class:`pgmpc_ros.energy.model.EnergyParams`).
     """
     from pgmpc_ros.core.closed_loop import full_horizon_optimum
-    from pgmpc_ros.core.energy import energy_ocp, EnergyParams
+    from pgmpc_ros.energy.model import energy_ocp, EnergyParams
+    from pgmpc_ros.solvers.factory import optimum_solver
     steps = run.trajectory.x1.size - 1
     x0 = np.array([run.trajectory.x1[0], run.trajectory.x2[0]])
     prices = run.prices[:steps]
@@ -429,7 +430,8 @@ def optimum_from_run(run: BagRun) -> Trajectory:
         raise ValueError('the bag lacks the initial state or a price of some step: '
                          'cannot compute the full-horizon optimum')
     ocp = energy_ocp(EnergyParams(), 1, 1.0)
-    return as_trajectory(full_horizon_optimum(ocp, x0, prices.reshape(-1, 1), steps))
+    return as_trajectory(full_horizon_optimum(ocp, x0, prices.reshape(-1, 1), steps,
+                                              optimum_solver))
 
 
 def parse_bag_argument(text: str) -> Tuple[Optional[str], str]:

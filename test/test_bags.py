@@ -277,8 +277,8 @@ def _publish_steps(node, executor, pubs, steps, clock_msg, joint_msg, float_msg)
 
 
 def test_recorder_node_in_process(ros_context, tmp_path):
-    from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
     from pgmpc_ros.nodes import qos
+    from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
@@ -389,11 +389,11 @@ def _start_recorder(env, bag, *extra):
                                           ('mcap', signal.SIGINT),
                                           ('sqlite3', signal.SIGTERM)])
 def test_recorder_process_killed_or_stopped(ros_domain, tmp_path, storage, sig):
+    from pgmpc_ros.nodes import qos
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from pgmpc_ros.nodes import qos
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64

@@ -173,7 +173,7 @@ def test_percentiles_and_fit():
 
 
 def test_tiled_scenario_is_the_default_where_it_fits():
-    from pgmpc_ros.core.scenario import default_scenario
+    from pgmpc_ros.energy.scenario import default_scenario
     base = default_scenario()
     same = bench.tiled_scenario(1152, 48)
     np.testing.assert_array_equal(same.w, base.w)

@@ -17,15 +17,15 @@
 import casadi
 import numpy as np
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.core.energy import energy_ocp, grid_only_input, RulePolicy
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, SOLVED, x_f0
-from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.core.problem import TerminalIngredients
-from pgmpc_ros.core.runs import build_controller
-from pgmpc_ros.core.scenario import default_scenario
-from pgmpc_ros.core.soc_battery import (eta2c, soc_battery_ocp, SocBatteryParams,
-                                        SocRulePolicy)
 from pgmpc_ros.core.terminal import terminal_distance
+from pgmpc_ros.energy.model import energy_ocp, grid_only_input, RulePolicy
+from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
+from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.scenario import default_scenario
+from pgmpc_ros.energy.soc_battery import (eta2c, soc_battery_ocp, SocBatteryParams,
+                                          SocRulePolicy)
 from pgmpc_ros.solvers.casadi_solver import CasadiSolver, DEFAULT_EPS
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
 from pgmpc_ros.solvers.factory import BACKENDS, make_solver

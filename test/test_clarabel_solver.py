@@ -16,14 +16,14 @@
 
 import numpy as np
 from pgmpc_ros.core.closed_loop import full_horizon_optimum, simulate
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input, RulePolicy
 from pgmpc_ros.core.pgmpc import plan_violation, PolicyGuidedMPC, StandardMPC, x_f0
 from pgmpc_ros.core.problem import EconomicOCP, LinearStructure, TerminalIngredients
-from pgmpc_ros.core.scenario import default_scenario
 from pgmpc_ros.core.terminal import terminal_distance
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input, RulePolicy
+from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver, eliminate_inputs
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
-from pgmpc_ros.solvers.factory import make_solver
+from pgmpc_ros.solvers.factory import make_solver, optimum_solver
 import pytest
 
 PARAMS = EnergyParams()
@@ -151,7 +151,7 @@ def test_full_horizon_optimum_equals_the_reference():
     scenario = default_scenario()
     results = [full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps,
                                     solver_factory=factory)
-               for factory in (ClarabelSolver, None)]
+               for factory in (ClarabelSolver, optimum_solver)]
     assert results[1].total_cost > 1000.0
     assert abs(results[0].total_cost - results[1].total_cost) <= 1e-6 * results[1].total_cost
 
@@ -222,8 +222,8 @@ def test_prices_in_other_units_give_the_same_closed_loop(scale):
     controller fell back to the policy.
     """
     from pgmpc_ros.core.pgmpc import SOLVED
-    from pgmpc_ros.core.runs import run
-    from pgmpc_ros.core.scenario import default_scenario
+    from pgmpc_ros.energy.runs import run
+    from pgmpc_ros.energy.scenario import default_scenario
 
     nominal = default_scenario(steps=240)
     scaled = nominal.replace(prices=nominal.prices * scale)

@@ -97,12 +97,12 @@ def _changed_yaml(installed_yaml: Path, tmp_path: Path, tau: float, rho: float) 
 
 def _get_parameters(names, timeout_s=60.0):
     """Return {name: value} from /pgmpc_node's get_parameters service (own Context)."""
+    from rcl_interfaces.srv import GetParameters
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import parameter_value_to_python
-    from rcl_interfaces.srv import GetParameters
 
     context = Context()
     rclpy.init(context=context)

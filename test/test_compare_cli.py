@@ -19,8 +19,8 @@ import json
 import numpy as np
 from pgmpc_ros.cli import compare
 from pgmpc_ros.cli.compare import main, PAPER_TOTALS
-from pgmpc_ros.core.price_profile import default_prices
-from pgmpc_ros.core.scenario import write_prices
+from pgmpc_ros.energy.price_profile import default_prices
+from pgmpc_ros.energy.prices import write_prices
 import pytest
 
 
@@ -110,8 +110,8 @@ def test_bad_arguments_give_one_line_and_status_2(capsys, argv, message):
 def test_paper_column_only_on_the_paper_setting():
     """The paper's totals are printed beside ours only when the run is the paper's."""
     from pgmpc_ros.cli.compare import build_parser, format_table, is_paper_setting
-    from pgmpc_ros.core.runs import run
-    from pgmpc_ros.core.scenario import default_scenario
+    from pgmpc_ros.energy.runs import run
+    from pgmpc_ros.energy.scenario import default_scenario
     assert is_paper_setting(build_parser().parse_args([]))
     assert not is_paper_setting(build_parser().parse_args(['--rho', '2.0']))
     results = {'policy': run('policy', default_scenario(steps=48))}
@@ -124,7 +124,7 @@ def test_paper_column_only_on_the_paper_setting():
 def test_shared_argument_helpers(capsys):
     """The helpers of pgmpc_ros.cli.args every command uses, and every parser uses them."""
     from pgmpc_ros.cli import args, demo, mismatch, plot, sweep
-    from pgmpc_ros.core.scenario import ScenarioError
+    from pgmpc_ros.energy.scenario import ScenarioError
     assert args.parse_names(' policy,optimum ,policy', ('optimum', 'pgmpc', 'policy'),
                             '--x') == ['optimum', 'policy']
     assert args.parse_names('NONE', ('a',), '--x', allow_none=True) == []
@@ -164,7 +164,8 @@ def test_a_price_file_with_a_byte_order_mark_reads_as_without(capsys, tmp_path):
 
 
 def test_load_prices_names_the_real_line_past_blank_lines(tmp_path):
-    from pgmpc_ros.core.scenario import load_prices, ScenarioError
+    from pgmpc_ros.energy.prices import load_prices
+    from pgmpc_ros.energy.scenario import ScenarioError
     path = tmp_path / 'gaps.csv'
     path.write_text('price\n1.0\n\n\n2.0\nabc\n')
     with pytest.raises(ScenarioError, match=r'gaps.csv:6: price .abc. is not a number'):

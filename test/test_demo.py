@@ -22,8 +22,9 @@ import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.cli import demo
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
-from pgmpc_ros.core.runs import run
-from pgmpc_ros.core.scenario import default_scenario
+from pgmpc_ros.energy.runs import run
+from pgmpc_ros.energy.scenario import default_scenario
+from pgmpc_ros.solvers.factory import optimum_solver
 import pytest
 from test_plot import count_panels, PNG_MAGIC
 
@@ -109,7 +110,8 @@ def test_bag_dir_gets_a_bag_per_ros_controller_and_figure1(ros_isolated, capsys,
         'Standard MPC', 'Rule-based policy', 'PG-MPC', 'Full-horizon optimum']
     # Each controller panel is its ROS run's bag; the optimum is the core's.
     scenario = default_scenario(steps=48).replace(x0=np.array([0.0, 0.0]))
-    optimum = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, 48).total_cost
+    optimum = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, 48,
+                                   optimum_solver).total_cost
     for title, name in zip(titles, ('mpc', 'policy', 'pgmpc')):
         recorded = bags.read_run(root / name)
         assert recorded.label == name and recorded.state_steps.size == 49

@@ -18,8 +18,8 @@ from dataclasses import replace
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input, RulePolicy
 from pgmpc_ros.core.problem import input_violation, snap_input, state_violation
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input, RulePolicy
 import pytest
 
 PARAMS = EnergyParams()

@@ -18,15 +18,14 @@ from collections import Counter
 from dataclasses import replace
 
 import numpy as np
-
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.core.energy import grid_only_input, RulePolicy
 from pgmpc_ros.core.pgmpc import (CANDIDATE, POLICY, PolicyGuidedMPC, RECENTRED, SAFE,
                                   SOLVED, StandardMPC, x_f0)
 from pgmpc_ros.core.problem import input_violation, state_violation
 from pgmpc_ros.core.safety import safe_command
-from pgmpc_ros.core.scenario import default_scenario
-from pgmpc_ros.solvers.base import failed_plan
+from pgmpc_ros.core.solver import failed_plan
+from pgmpc_ros.energy.model import grid_only_input, RulePolicy
+from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.solvers.factory import make_solver
 import pytest
 
@@ -256,10 +255,10 @@ def teardown_module():
 @pytest.mark.parametrize('name', ['pgmpc', 'mpc'])
 def test_an_inadmissible_policy_input_is_never_applied(name):
     """A failing solve and a policy that breaks X: the safe input, or an error without one."""
-    from pgmpc_ros.core.energy import grid_only_input
     from pgmpc_ros.core.pgmpc import SAFE
-    from pgmpc_ros.core.runs import build_controller
-    from pgmpc_ros.core.scenario import default_scenario
+    from pgmpc_ros.energy.model import grid_only_input
+    from pgmpc_ros.energy.runs import build_controller
+    from pgmpc_ros.energy.scenario import default_scenario
 
     class Greedy:
         def __call__(self, x, w):

@@ -31,8 +31,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from pgmpc_ros import bags, interface
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams
 from pgmpc_ros.core.problem import input_violation, state_violation
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode

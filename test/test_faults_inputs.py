@@ -34,7 +34,7 @@ STEPS = 30
 
 
 def test_gate_refuses_a_forecast_from_the_future_and_sees_the_clock_go_back():
-    from pgmpc_ros.core.energy import energy_ocp
+    from pgmpc_ros.energy.model import energy_ocp
     from pgmpc_ros.nodes.input_check import InputGate
 
     gate = InputGate(energy_ocp(N=4), max_age_steps=2)

@@ -100,7 +100,6 @@ def _ask(ros_context, queries, late_s):
     took to answer every query (measured from the first query).
     """
     import time
-
     from pgmpc_ros import interface
     from pgmpc_ros.nodes import policy_node, qos
     from rclpy.node import Node
@@ -130,7 +129,7 @@ def _ask(ros_context, queries, late_s):
 def test_an_answer_reaches_a_subscription_that_matches_after_it(ros_context):
     """A query answered before the asker's answer subscription matched is not lost."""
     import numpy as np
-    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.energy.model import EnergyParams, RulePolicy
     from pgmpc_ros.nodes import conversions as conv
 
     x, w = np.array([1200.0, 6720.0]), np.array([3.5])
@@ -143,7 +142,7 @@ def test_a_policy_node_that_starts_late_answers_the_waiting_query(ros_context):
     """A query published while no policy node runs is answered by the one that starts."""
     import numpy as np
     from pgmpc_ros import interface
-    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.energy.model import EnergyParams, RulePolicy
     from pgmpc_ros.nodes import conversions as conv, policy_node, qos
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -176,7 +175,7 @@ def test_a_policy_node_that_starts_late_answers_the_waiting_query(ros_context):
 def test_queries_nobody_listens_for_do_not_stall_the_policy_node(ros_context):
     """Queries without any answer subscription are answered at once, and kept for later."""
     import numpy as np
-    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.energy.model import EnergyParams, RulePolicy
     from pgmpc_ros.nodes import conversions as conv
 
     policy = RulePolicy(EnergyParams())
@@ -195,7 +194,6 @@ def test_an_asker_takes_only_the_answers_to_its_own_queries():
     """Two TopicPolicy objects sharing a policy node: each one's answers are its own."""
     import threading
     import time
-
     import numpy as np
     from pgmpc_ros.nodes import conversions as conv
     from pgmpc_ros.nodes.topic_policy import TopicPolicy
@@ -224,7 +222,7 @@ def test_an_asker_takes_only_the_answers_to_its_own_queries():
 def test_bad_queries_get_no_answer_and_the_policy_node_answers_the_next(ros_context):
     """A query of the wrong size or with NaN, or a policy that raises, does not end the node."""
     import numpy as np
-    from pgmpc_ros.core.energy import EnergyParams, RulePolicy
+    from pgmpc_ros.energy.model import EnergyParams, RulePolicy
     from pgmpc_ros.nodes import conversions as conv
 
     good_x, w = np.array([1200.0, 6720.0]), np.array([3.5])
@@ -269,7 +267,7 @@ class RaisingPolicy:
     """A policy that raises on an empty battery 1 and answers the rule policy otherwise."""
 
     def __init__(self, params):
-        from pgmpc_ros.core.energy import RulePolicy
+        from pgmpc_ros.energy.model import RulePolicy
         self.rule = RulePolicy(params)
 
     def __call__(self, x, w):
@@ -293,7 +291,7 @@ def test_a_policy_that_raises_costs_one_answer_not_the_node(ros_context):
 def test_policy_node_in_control_mode_commands_only_valid_states(ros_context):
     """Control mode: a state of the wrong size, NaN or out of bounds gets no command."""
     import numpy as np
-    from pgmpc_ros.core.energy import EnergyParams, grid_only_input, RulePolicy
+    from pgmpc_ros.energy.model import EnergyParams, grid_only_input, RulePolicy
     from pgmpc_ros.nodes import conversions as conv
 
     good = np.array([1200.0, 6720.0])
@@ -313,9 +311,9 @@ def test_the_policy_client_keeps_its_name_and_takes_the_controllers_remaps(ros_i
     The helper's topics are the controller's as remapped by the command line and by the
     node's own arguments.
     """
+    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
     import rclpy
     from rclpy.context import Context
-    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
     from rclpy.parameter import Parameter
 
     context = Context()
@@ -346,12 +344,11 @@ def test_shutdown_while_a_step_waits_for_the_policy_ends_the_spin_cleanly(ros_is
     """Ctrl-C (a context shutdown) during a step that waits for an answer: no traceback."""
     import threading
     import time
-
     import numpy as np
-    import rclpy
     from pgmpc_ros import interface
     from pgmpc_ros.nodes import conversions as conv, qos
     from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+    import rclpy
     from rclpy.context import Context
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node

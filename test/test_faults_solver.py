@@ -23,9 +23,9 @@ from dataclasses import replace
 import math
 
 import numpy as np
-from pgmpc_ros.core.runs import run
-from pgmpc_ros.core.scenario import default_scenario
-from pgmpc_ros.solvers.base import failed_plan
+from pgmpc_ros.core.solver import failed_plan
+from pgmpc_ros.energy.runs import run
+from pgmpc_ros.energy.scenario import default_scenario
 from test_faults_common import audit, report, run_loop
 
 STEPS = 30

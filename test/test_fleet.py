@@ -19,7 +19,7 @@ from pgmpc_ros import interface
 from pgmpc_ros.cli.bench import site_scenarios
 from pgmpc_ros.cli.fleet import run_fleet, site_namespace
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.core.runs import build_controller
+from pgmpc_ros.energy.runs import build_controller
 import pytest
 
 

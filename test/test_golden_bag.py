@@ -51,8 +51,8 @@ ATOL = {interface.CLOCK: 0.0, interface.DIAGNOSTICS: 0.0, interface.PRICE_FORECA
 def demo_bag(tmp_path_factory):
     """Run the demo's closed loop for 96 steps with the recorder; return (result, bag)."""
     from pgmpc_ros.cli.demo import run_demo
-    from pgmpc_ros.core.price_profile import DEFAULT_X0, default_prices
-    from pgmpc_ros.core.scenario import Scenario
+    from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
+    from pgmpc_ros.energy.scenario import Scenario
 
     bag = tmp_path_factory.mktemp('golden') / 'run'
     scenario = Scenario(prices=default_prices(), x0=DEFAULT_X0, steps=STEPS)
@@ -65,7 +65,7 @@ def _fallback_levels(bag):
 
 
 def test_run_bag_holds_every_step(demo_bag):
-    from pgmpc_ros.core.runs import run as core_run
+    from pgmpc_ros.energy.runs import run as core_run
 
     result, bag, scenario = demo_bag
     assert bags.is_complete(bag)

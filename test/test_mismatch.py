@@ -17,14 +17,13 @@
 import json
 
 import numpy as np
-
 from pgmpc_ros.cli.mismatch import main
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams
-from pgmpc_ros.core.mismatch import (COLUMNS, demand_profile, format_mismatch_table,
-                                     mismatch_table, MismatchConfig, MismatchPlant,
-                                     NoisyForecast)
 from pgmpc_ros.core.pgmpc import Decision
-from pgmpc_ros.core.scenario import default_scenario
+from pgmpc_ros.energy.mismatch import (COLUMNS, demand_profile, format_mismatch_table,
+                                       mismatch_table, MismatchConfig, MismatchPlant,
+                                       NoisyForecast)
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams
+from pgmpc_ros.energy.scenario import default_scenario
 import pytest
 
 PARAMS = EnergyParams()

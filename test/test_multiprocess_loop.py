@@ -37,8 +37,9 @@ pytestmark = pytest.mark.slow
 
 
 def test_three_processes_complete_48_steps(ros_domain, tmp_path):
-    from pgmpc_ros.core.runs import run
-    from pgmpc_ros.core.scenario import default_scenario, write_prices
+    from pgmpc_ros.energy.prices import write_prices
+    from pgmpc_ros.energy.runs import run
+    from pgmpc_ros.energy.scenario import default_scenario
 
     scenario = default_scenario(STEPS)
     prices = tmp_path / 'prices.csv'
@@ -99,10 +100,10 @@ def test_three_processes_complete_48_steps(ros_domain, tmp_path):
 
 def test_a_site_in_a_namespace_runs_as_processes(ros_domain):
     """Run plant and pgmpc processes in /site_b: the loop completes, the root stays empty."""
+    from pgmpc_ros.energy.runs import run
+    from pgmpc_ros.energy.scenario import default_scenario
     import rclpy
     from rclpy.context import Context
-    from pgmpc_ros.core.runs import run
-    from pgmpc_ros.core.scenario import default_scenario
 
     steps, site = 24, '/site_b'
     pgmpc = node_process('pgmpc_node', ros_domain, ('use_sim_time', 'true'), namespace=site)

@@ -24,8 +24,8 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.runs import run
-from pgmpc_ros.core.scenario import default_scenario
+from pgmpc_ros.energy.runs import run
+from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.pgmpc_node import COUNTERS, listened, PgmpcNode

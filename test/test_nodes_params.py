@@ -222,7 +222,6 @@ def test_a_shutdown_while_the_node_is_built_is_exit_130_without_a_traceback(
         ros_isolated, capfd, monkeypatch, program, cls):
     """Ctrl-C during the (seconds long, under load) constructor: rcl fails on a dead context."""
     import importlib
-
     import rclpy
     module = importlib.import_module(f'pgmpc_ros.nodes.{program}')
 

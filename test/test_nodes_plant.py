@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input
-from pgmpc_ros.core.price_profile import default_prices
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
+from pgmpc_ros.energy.price_profile import default_prices
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import plant_sim_node, qos
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode

@@ -52,7 +52,7 @@ def test_bad_input_is_one_line_and_status_2(argv, words, capsys):
 
 def test_a_policy_cost_of_zero_prints_no_percentage(capsys, tmp_path):
     """Full batteries at a price above the threshold: the batteries cover the demand."""
-    from pgmpc_ros.core.scenario import write_prices
+    from pgmpc_ros.energy.prices import write_prices
     path = tmp_path / 'high.csv'
     write_prices(path, [3.0] * 40)
     assert main(['--prices', str(path), '--x0', '2400,33600', '--steps', '10', '--horizon',

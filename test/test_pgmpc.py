@@ -16,12 +16,12 @@
 
 import numpy as np
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, RulePolicy
 from pgmpc_ros.core.pgmpc import (plan_violation, PolicyGuidedMPC, predict, SOLVED, x_f0,
                                   x_f_update, zeta)
 from pgmpc_ros.core.policy import phi_pi
 from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.core.terminal import terminal_distance, V_f, X_f
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, RulePolicy
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
 import pytest
 
@@ -131,9 +131,8 @@ def _recursion(f, x, u, w):
 def test_predict_is_the_recursion_through_f():
     """With A = I, with another A, and without a linear structure (through f itself)."""
     from dataclasses import replace
-
     from pgmpc_ros.core.problem import LinearStructure
-    from pgmpc_ros.core.soc_battery import soc_battery_ocp
+    from pgmpc_ros.energy.soc_battery import soc_battery_ocp
 
     rng = np.random.default_rng(21)
     A = np.array([[0.98, 0.01], [0.0, 0.97]])

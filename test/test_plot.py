@@ -19,10 +19,11 @@ import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.cli.plot import main
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
-from pgmpc_ros.core.runs import run_all
-from pgmpc_ros.core.scenario import default_scenario
+from pgmpc_ros.energy.runs import run_all
+from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.plotting import (controller_from_name, figure1, figure1_from_bags, FIGURE1_ORDER,
                                 sweep_heatmaps, trajectories_from_bag)
+from pgmpc_ros.solvers.factory import optimum_solver
 import pytest
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -183,7 +184,8 @@ def test_figure_from_bags_reads_states_prices_costs_and_adds_the_optimum(tmp_pat
     titles = [ax.get_title(loc='left') for ax in fig.axes[1:]]
     for title, name in zip(titles, FIGURE1_ORDER):
         assert f'total cost {results[name].total_cost:,.0f}' in title
-    expected = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, STEPS).total_cost
+    expected = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, STEPS,
+                                    optimum_solver).total_cost
     assert f'total cost {expected:,.0f}' in titles[-1]
 
     # NAME=BAG overrides the name; two bags of one controller are an error.

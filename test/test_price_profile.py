@@ -17,10 +17,11 @@
 from pathlib import Path
 
 import numpy as np
-from pgmpc_ros.core import price_profile as pp
-from pgmpc_ros.core.energy import EnergyParams
-from pgmpc_ros.core.runs import run, run_all
-from pgmpc_ros.core.scenario import default_scenario, load_prices, PAPER_HORIZON, PAPER_STEPS
+from pgmpc_ros.energy import price_profile as pp
+from pgmpc_ros.energy.model import EnergyParams
+from pgmpc_ros.energy.prices import load_prices
+from pgmpc_ros.energy.runs import run, run_all
+from pgmpc_ros.energy.scenario import default_scenario, PAPER_HORIZON, PAPER_STEPS
 import pytest
 
 CSV = Path(__file__).resolve().parents[1] / 'config' / 'default_prices.csv'

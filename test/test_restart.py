@@ -32,8 +32,8 @@ import time
 from node_processes import finish, node_process
 import numpy as np
 from pgmpc_ros import bags, interface
-from pgmpc_ros.core.energy import grid_only_input, RulePolicy
 from pgmpc_ros.core.pgmpc import x_f0
+from pgmpc_ros.energy.model import grid_only_input, RulePolicy
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes.spinning import spin_until
 import pytest
@@ -178,13 +178,13 @@ def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
     what it applied: grid-only exactly on the steps without a command in time (its
     ``missed``), a command on every other step.
     """
+    from pgmpc_ros.energy.model import energy_ocp, EnergyParams
+    from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
+    from pgmpc_ros.nodes import qos
+    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
     import rclpy
     from rclpy.context import Context
     from rclpy.node import Node
-    from pgmpc_ros.core.energy import energy_ocp, EnergyParams
-    from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
-    from pgmpc_ros.nodes import qos
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
     from sensor_msgs.msg import JointState
     from test_faults_common import command_violation, deep
 

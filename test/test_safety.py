@@ -18,13 +18,12 @@ from collections import Counter
 
 from hypothesis import assume, given, HealthCheck, settings, strategies as st
 import numpy as np
-
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input
 from pgmpc_ros.core.problem import EconomicOCP, input_violation, state_violation
 from pgmpc_ros.core.safety import (balance_residual, BALANCE_RTOL, check_forecast,
                                    check_stamp_ahead, check_state, check_state_values,
                                    input_exact, next_state_violation,
                                    pivot_columns, safe_command, STATE_TOL)
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
 import pytest
 
 PARAMS = EnergyParams()

@@ -26,12 +26,12 @@ the read-only node parameter ``terminal_slack_penalty``.
 from dataclasses import replace
 
 import numpy as np
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input, RulePolicy
 from pgmpc_ros.core.pgmpc import (Decision, plan_violation, PolicyGuidedMPC, RECENTRED, SOLVED,
                                   x_f0)
 from pgmpc_ros.core.problem import TerminalIngredients
-from pgmpc_ros.core.scenario import default_scenario
 from pgmpc_ros.core.terminal import terminal_distance
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input, RulePolicy
+from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.solvers.casadi_solver import CasadiSolver, DEFAULT_EPS
 from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver

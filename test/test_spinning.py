@@ -164,8 +164,8 @@ def test_a_background_spinner_ends_quietly_when_its_context_shuts_down(ros_isola
 
 
 def test_until_shutdown_ends_quietly_on_a_shutdown_and_raises_otherwise():
-    import rclpy
     from pgmpc_ros.nodes.spinning import until_shutdown
+    import rclpy
     from rclpy.context import Context
     from rclpy.executors import ExternalShutdownException
     from rclpy.impl.implementation_singleton import rclpy_implementation

@@ -23,7 +23,8 @@ from pgmpc_ros.cli.progress import progress_bar, progress_enabled, step_hook, tr
 from pgmpc_ros.cli.sweep import (Cell, COLUMNS, d_is_zero, d_value, evaluate,
                                  lipschitz_bound, main, parse_lipschitz, sequential_pick)
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
-from pgmpc_ros.core.scenario import default_scenario
+from pgmpc_ros.energy.scenario import default_scenario
+from pgmpc_ros.solvers.factory import optimum_solver
 import pytest
 
 STEPS = 48
@@ -55,7 +56,8 @@ def test_grid_on_two_workers_writes_csv_and_heatmap(tmp_path, capsys, scenario):
     # d = 0 at tau = 0 and where rho >= L = 1; d = (L - rho) tau otherwise.
     assert [r['d_zero'] for r in rows] == ['1', '1', '0', '1']
     assert [r['d'] for r in rows] == ['0', '0', '420', '0']
-    optimum = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, STEPS).total_cost
+    optimum = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, STEPS,
+                                   optimum_solver).total_cost
     for r in rows:
         cost = float(r['cost'])
         assert cost >= optimum - 1e-6
@@ -95,7 +97,7 @@ def test_sequential_mode_sweeps_tau_at_rho0_then_rho_at_the_best_tau(tmp_path, c
 
 
 def test_default_lipschitz_is_the_rule_policy_bound(scenario):
-    from pgmpc_ros.core.theory import rule_policy_lipschitz_bound
+    from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
     L = lipschitz_bound(scenario)
     assert L == pytest.approx(rule_policy_lipschitz_bound(
         scenario.params, scenario.prices[:STEPS + scenario.N], 1.0))

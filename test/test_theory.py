@@ -26,11 +26,12 @@ import functools
 from hypothesis import given, HealthCheck, settings, strategies as st
 import numpy as np
 from pgmpc_ros.core import theory
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, RulePolicy
 from pgmpc_ros.core.pgmpc import PolicyGuidedMPC, predict, x_f0, x_f_update
 from pgmpc_ros.core.policy import phi_pi
-from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.core.problem import TerminalIngredients
+from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, RulePolicy
+from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
 from pgmpc_ros.solvers.factory import make_solver
 import pytest
@@ -126,7 +127,7 @@ def test_d_zero_for_tau_zero_or_rho_above_L_positive_otherwise(estimate):
 
 
 def test_sampled_L_is_below_the_analytic_bound_and_reproducible(estimate):
-    bound = theory.rule_policy_lipschitz_bound(PARAMS, W[:END, 0], GAMMA, STEPS + N)
+    bound = rule_policy_lipschitz_bound(PARAMS, W[:END, 0], GAMMA, STEPS + N)
     assert 0.5 < estimate.L_sampled <= bound + 1e-9
     pair = (estimate.worst_x1, estimate.worst_x2)
     slope = abs(theory.J_pi_at(OCP, POLICY, pair[0], W, estimate.worst_step, END)
@@ -147,7 +148,7 @@ def test_sampled_L_is_below_the_analytic_bound_and_reproducible(estimate):
     slope = abs(theory.J_pi_at(OCP, POLICY, a, W, k, END)
                 - theory.J_pi_at(OCP, POLICY, b, W, k, END)) / 10.0
     assert slope == pytest.approx(PARAMS.eta2 * W[k, 0], rel=1e-9)
-    assert slope <= theory.rule_policy_lipschitz_bound(PARAMS, W[:END, 0], GAMMA) + 1e-9
+    assert slope <= rule_policy_lipschitz_bound(PARAMS, W[:END, 0], GAMMA) + 1e-9
 
 
 @pytest.mark.parametrize('setting, backend', [
@@ -257,8 +258,8 @@ def test_guarantees_hold_for_random_prices_and_initial_states(
     if use_region:
         # rho at the rule policy's analytic bound on L: d = 0 is guaranteed.
         end = theory.tail_end(w.shape[0], H_STEPS, H_N, GAMMA)
-        rho = max(1e-3, theory.rule_policy_lipschitz_bound(PARAMS, w[:end, 0], GAMMA,
-                                                           H_STEPS + H_N))
+        rho = max(1e-3, rule_policy_lipschitz_bound(PARAMS, w[:end, 0], GAMMA,
+                                                    H_STEPS + H_N))
         terminal = TerminalIngredients(TAU, rho)
     else:
         terminal = TerminalIngredients(0.0, 1.0)

@@ -20,7 +20,7 @@ import numpy as np
 from pgmpc_ros.cli.bench import IterationCounter, pgmpc_loop
 from pgmpc_ros.core.pgmpc import plan_violation
 from pgmpc_ros.core.problem import TerminalIngredients
-from pgmpc_ros.core.scenario import default_scenario
+from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.solvers.clarabel_solver import (ClarabelSolver, warm_row_weights,
                                                WARM_START_MIN_N)
 import pytest

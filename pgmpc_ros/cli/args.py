@@ -36,8 +36,9 @@ from typing import List, Optional, Sequence, Type
 
 import numpy as np
 
-from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
-from pgmpc_ros.core.scenario import load_prices, ScenarioError
+from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
+from pgmpc_ros.energy.prices import load_prices
+from pgmpc_ros.energy.scenario import ScenarioError
 from pgmpc_ros.solvers.factory import BACKENDS
 
 #: Exit status of a command given bad input.
@@ -168,7 +169,7 @@ def prices_from_arg(path: Optional[str]) -> np.ndarray:
     Raises
     ------
     ScenarioError
-        The file is missing or malformed (see :func:`pgmpc_ros.core.scenario.load_prices`).
+        The file is missing or malformed (see :func:`pgmpc_ros.energy.scenario.load_prices`).
 
     """
     return default_prices() if path is None else load_prices(path)

@@ -46,9 +46,9 @@ from pgmpc_ros.cli.fleet import rss_bytes, run_fleet
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum, simulate
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
-from pgmpc_ros.core.runs import build_controller
-from pgmpc_ros.core.scenario import default_scenario, Scenario
-from pgmpc_ros.solvers.base import Plan
+from pgmpc_ros.core.solver import Plan
+from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.scenario import default_scenario, Scenario
 from pgmpc_ros.solvers.factory import make_solver
 
 #: Paths of the latency table, in order, with their labels.

@@ -34,9 +34,9 @@ from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_pri
                                 parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs
 from pgmpc_ros.core.closed_loop import ClosedLoopResult
-from pgmpc_ros.core.runs import CONTROLLERS
-from pgmpc_ros.core.scenario import (make_terminal, PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO,
-                                     PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)
+from pgmpc_ros.energy.runs import CONTROLLERS
+from pgmpc_ros.energy.scenario import (make_terminal, PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO,
+                                       PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)
 
 #: The paper's totals (section IV), printed beside ours on the paper's settings.
 PAPER_TOTALS = {'optimum': 50527.0, 'pgmpc': 53245.0, 'policy': 70532.0, 'mpc': 78104.0}

@@ -57,7 +57,8 @@ from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_pri
 from pgmpc_ros.cli.compare import summary
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import trajectory_violation
-from pgmpc_ros.core.scenario import PAPER_STEPS, Scenario, ScenarioError, write_prices
+from pgmpc_ros.energy.prices import write_prices
+from pgmpc_ros.energy.scenario import PAPER_STEPS, Scenario, ScenarioError
 
 #: Controllers the demo runs through ROS (``policy`` is policy_node in mode control).
 ROS_CONTROLLERS = ('pgmpc', 'mpc', 'policy')
@@ -197,13 +198,12 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
         ``states``, ``inputs``, ``stage_costs``.
 
     """
-    import rclpy
-    from rclpy.context import Context
-
     from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
     from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
     from pgmpc_ros.nodes.policy_node import PolicyNode
     from pgmpc_ros.nodes.spinning import BackgroundSpinner, make_executor, stop_executor
+    import rclpy
+    from rclpy.context import Context
 
     if controller not in ROS_CONTROLLERS:
         raise DemoError(f'controller must be one of {", ".join(ROS_CONTROLLERS)}, '

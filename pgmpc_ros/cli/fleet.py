@@ -34,7 +34,8 @@ from typing import Optional, Sequence
 import numpy as np
 
 from pgmpc_ros.cli.demo import as_parameters, discovery_range, node_parameters
-from pgmpc_ros.core.scenario import Scenario, write_prices
+from pgmpc_ros.energy.prices import write_prices
+from pgmpc_ros.energy.scenario import Scenario
 
 #: Node arguments that give a site its own sim clock (``/clock`` -> ``<namespace>/clock``).
 SITE_CLOCK_REMAP = ('--ros-args', '-r', '/clock:=clock')
@@ -81,12 +82,11 @@ def run_fleet(scenarios: Sequence[Scenario], backend: str = 'production',
         ``states``, ``inputs`` and ``cost`` of its plant.
 
     """
-    import rclpy
-    from rclpy.context import Context
-
     from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
     from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
     from pgmpc_ros.nodes.spinning import make_executor, stop_executor
+    import rclpy
+    from rclpy.context import Context
 
     steps = {int(sc.steps) for sc in scenarios}
     if len(steps) != 1:

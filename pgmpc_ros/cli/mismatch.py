@@ -33,9 +33,9 @@ from typing import List
 from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, json_line,
                                 make_parser, parse_names, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
-from pgmpc_ros.core.mismatch import (config_dict, format_mismatch_table,
-                                     MISMATCH_CONTROLLERS, mismatch_table, MismatchConfig)
-from pgmpc_ros.core.scenario import default_scenario, ScenarioError
+from pgmpc_ros.energy.mismatch import (config_dict, format_mismatch_table,
+                                       MISMATCH_CONTROLLERS, mismatch_table, MismatchConfig)
+from pgmpc_ros.energy.scenario import default_scenario, ScenarioError
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -15,7 +15,7 @@
 """
 ``pgmpc_nonlinear``: PG-MPC on the nonlinear battery that only the CasADi backend solves.
 
-The large battery of :mod:`pgmpc_ros.core.soc_battery` charges less well the fuller it is,
+The large battery of :mod:`pgmpc_ros.energy.soc_battery` charges less well the fuller it is,
 ``eta2c(x2) = 0.99 - 0.08 x2 / 33600``, so the dynamics are bilinear. PG-MPC and standard
 MPC are solved with CasADi/IPOPT; the guiding policy is the state-of-charge aware rule
 policy. Prices and ``x(0)`` are the default scenario's.
@@ -37,11 +37,11 @@ from pgmpc_ros.cli.args import (add_json_argument, add_prices_argument, add_x0_a
                                 json_line, make_parser, parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, simulate
-from pgmpc_ros.core.energy import grid_only_input
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
-from pgmpc_ros.core.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
-                                     PAPER_TAU, ScenarioError)
-from pgmpc_ros.core.soc_battery import soc_battery_ocp, SocBatteryParams, SocRulePolicy
+from pgmpc_ros.energy.model import grid_only_input
+from pgmpc_ros.energy.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
+                                       PAPER_TAU, ScenarioError)
+from pgmpc_ros.energy.soc_battery import soc_battery_ocp, SocBatteryParams, SocRulePolicy
 from pgmpc_ros.solvers.casadi_solver import CasadiSolver
 
 PROG = 'pgmpc_nonlinear'

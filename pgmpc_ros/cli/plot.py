@@ -36,9 +36,9 @@ import sys
 from pgmpc_ros.cli.args import (add_backend_argument, add_prices_argument, add_x0_argument,
                                 make_parser, parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs as run_core
-from pgmpc_ros.core.runs import CONTROLLERS
-from pgmpc_ros.core.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
-                                     PAPER_TAU, Scenario, ScenarioError)
+from pgmpc_ros.energy.runs import CONTROLLERS
+from pgmpc_ros.energy.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
+                                       PAPER_TAU, Scenario, ScenarioError)
 
 IMAGE_SUFFIXES = ('.png', '.pdf', '.svg')
 

@@ -128,9 +128,9 @@ def core_runs(names: Sequence[str], scenario, backend: str = 'production',
     Parameters
     ----------
     names : sequence of str
-        Controllers of :data:`pgmpc_ros.core.runs.CONTROLLERS`; ``optimum`` (one open-loop
+        Controllers of :data:`pgmpc_ros.energy.runs.CONTROLLERS`; ``optimum`` (one open-loop
         solve) adds no steps to the bar.
-    scenario : pgmpc_ros.core.scenario.Scenario
+    scenario : pgmpc_ros.energy.scenario.Scenario
         The scenario.
     backend : str
         Solver backend.
@@ -145,7 +145,7 @@ def core_runs(names: Sequence[str], scenario, backend: str = 'production',
         Name -> ``ClosedLoopResult``, in the order of ``names``.
 
     """
-    from pgmpc_ros.core.runs import run
+    from pgmpc_ros.energy.runs import run
     closed_loop = [name for name in names if name != 'optimum']
     results = {}
     with progress_bar(len(closed_loop) * scenario.steps, desc, quiet=quiet) as bar:

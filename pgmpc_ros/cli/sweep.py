@@ -22,7 +22,7 @@ reports the same sequential pick (read off the grid) beside the grid's best cell
 Cells run in parallel worker processes. Writes ``sweep.csv`` and ``sweep.png`` (heatmaps
 of total cost and % above the full-horizon optimum; cells with ``d = 0`` hatched: ``tau = 0``
 always, ``rho >= L`` for a bound ``L`` on the Lipschitz constant of ``J_pi``: ``--lipschitz
-L``, or by default the rule policy's analytic bound from :mod:`pgmpc_ros.core.theory`).
+L``, or by default the rule policy's analytic bound from :mod:`pgmpc_ros.energy.lipschitz`).
 
 Example::
 
@@ -48,9 +48,10 @@ from pgmpc_ros.cli.args import (add_backend_argument, add_prices_argument, add_x
                                 make_parser, parse_x0, prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
-from pgmpc_ros.core.runs import run
-from pgmpc_ros.core.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
-                                     Scenario, ScenarioError)
+from pgmpc_ros.energy.runs import run
+from pgmpc_ros.energy.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
+                                       Scenario, ScenarioError)
+from pgmpc_ros.solvers.factory import optimum_solver
 
 DEFAULT_TAUS = '0,420,840,1680,3360'
 DEFAULT_RHOS = '0.5,1,1.5,2,3,4'
@@ -135,7 +136,8 @@ def evaluate(scenario: Scenario, tau: float, rho: float, stage: str = 'grid',
 
 def optimum_cost(scenario: Scenario) -> float:
     """Return the full-horizon optimum's total cost (one worker task)."""
-    return full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps).total_cost
+    return full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps,
+                                optimum_solver).total_cost
 
 
 def pct_above(cost: float, optimum: Optional[float]) -> float:
@@ -359,12 +361,12 @@ def lipschitz_bound(scenario: Scenario) -> Optional[float]:
     """
     Return an upper bound on ``L`` of ``J_pi`` for the rule policy on ``scenario``, or None.
 
-    Uses :func:`pgmpc_ros.core.theory.rule_policy_lipschitz_bound` over the episode's data
+    Uses :func:`pgmpc_ros.energy.lipschitz.rule_policy_lipschitz_bound` over the episode's data
     window ``p(0..steps+N-1)`` (a sampled estimate would be a lower bound: useless for
     ``d = 0``); None when that module is not available.
     """
     try:
-        from pgmpc_ros.core.theory import rule_policy_lipschitz_bound
+        from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
     except ImportError:
         return None
     return float(rule_policy_lipschitz_bound(scenario.params, scenario.w[:, 0],

@@ -154,7 +154,7 @@ def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps:
 
 
 def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps: int,
-                         solver_factory: Optional[Callable] = None) -> ClosedLoopResult:
+                         solver_factory: Callable) -> ClosedLoopResult:
     """
     Solve the whole episode as one program: the benchmark of the paper's table.
 
@@ -174,8 +174,9 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
         Step data, at least ``steps`` rows.
     steps : int
         Episode length.
-    solver_factory : callable, optional
-        ``solver_factory(ocp) -> HorizonSolver``; defaults to the cvxpy solver.
+    solver_factory : callable
+        ``solver_factory(ocp) -> HorizonSolver`` (for example
+        :func:`pgmpc_ros.solvers.factory.optimum_solver`).
 
     Returns
     -------
@@ -183,9 +184,6 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
         The optimal trajectory (``solve_s`` empty: nothing is solved per step).
 
     """
-    if solver_factory is None:
-        from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
-        solver_factory = CvxpySolver
     w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)[:steps]
     if w.shape[0] < steps:
         raise ValueError(f'need {steps} rows of step data, got {w.shape[0]}')

@@ -36,8 +36,8 @@ from pgmpc_ros.core.policy import phi_pi, Policy
 from pgmpc_ros.core.problem import (EconomicOCP, input_violation, inputs_violation, snap_input,
                                     state_violation, states_violation, TerminalIngredients)
 from pgmpc_ros.core.safety import repair_input
+from pgmpc_ros.core.solver import HorizonSolver, Plan
 from pgmpc_ros.core.terminal import terminal_distance
-from pgmpc_ros.solvers.base import HorizonSolver, Plan
 
 # Fallback levels, in the order they are tried (see PolicyGuidedMPC.step).
 SOLVED, RECENTRED, CANDIDATE, POLICY, SAFE = 0, 1, 2, 3, 4

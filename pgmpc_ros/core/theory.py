@@ -28,7 +28,7 @@ The closed-loop guarantees of PG-MPC as executable checks (paper, section III).
   (eq. perf_bound) checked at every step (:func:`check_cost_decrease`,
   :func:`check_transient_bound`), with per-step margins in frozen dataclasses.
 
-``python -m pgmpc_ros.core.theory`` prints the sampled ``L`` on the default scenario.
+``python -m pgmpc_ros.cli.theory`` prints the sampled ``L`` on the default scenario.
 
 Time-augmented state and truncation. The price is part of the state ``(x, k)``, so
 ``J_pi`` of a state at step ``j`` is the policy rollout on the prices ``w(j), w(j+1), ...``;
@@ -44,10 +44,8 @@ differs from the untruncated one by at most ``rtol`` times the largest stage cos
 profile has ``K`` rows beyond ``steps + N``.
 """
 
-import argparse
 from dataclasses import dataclass
 import math
-import sys
 from typing import Optional, Sequence
 
 import numpy as np
@@ -435,50 +433,6 @@ def policy_approximation_error(estimate, terminal: TerminalIngredients) -> float
     return d(L, terminal)
 
 
-def rule_policy_lipschitz_bound(params, prices: Sequence[float], gamma: float = 1.0,
-                                k_max: Optional[int] = None) -> float:
-    """
-    Return an upper bound on ``L`` of ``J_pi`` for the energy example's rule policy.
-
-    ``L <= max_{k <= k_max} B(k)`` with ``B(k) = max_{j >= 0} gamma^j c(p(k + j))``,
-    ``c(p) = p / eta2`` if ``p < p_bar`` else ``c(p) = eta2 p``.
-    Proof: ``J_pi`` depends on ``x2`` only; the policy's maps ``x2 -> min(x2 + eta2 u3_bar,
-    x2_max)`` and ``x2 -> max(x2 - E_ref / eta2, 0)`` are monotone and 1-Lipschitz, so for
-    two rollouts from step ``k`` the gap ``delta_j = x2a(j) - x2b(j) >= 0`` never increases.
-    A charging step changes the cost gap by ``-p (delta_j - delta_{j+1}) / eta2``, a
-    discharging one by ``-p eta2 (delta_j - delta_{j+1})``; with the weights ``gamma^j``
-    the total is at most ``B(k) sum_j (delta_j - delta_{j+1}) <= B(k) |xa - xb|``. It holds
-    for every truncation of the sum too.
-
-    Parameters
-    ----------
-    params : EnergyParams
-        Gives ``eta2`` and ``p_bar``.
-    prices : sequence of float
-        The prices ``p(0), p(1), ...`` the rollouts can see (up to the truncation).
-    gamma : float
-        Discount factor.
-    k_max : int, optional
-        Largest step of a state the bound must cover; default: every step.
-
-    Returns
-    -------
-    float
-        The bound.
-
-    """
-    p = np.asarray(prices, dtype=float).reshape(-1)
-    if not p.size:
-        return 0.0
-    c = np.where(p < params.p_bar, p / params.eta2, params.eta2 * p)
-    B = np.empty_like(c)
-    B[-1] = c[-1]
-    for k in range(c.size - 2, -1, -1):
-        B[k] = max(c[k], gamma * B[k + 1])
-    k_max = c.size - 1 if k_max is None else min(int(k_max), c.size - 1)
-    return float(np.max(B[:k_max + 1]))
-
-
 @dataclass(frozen=True)
 class PGMPCTrace:
     """
@@ -802,44 +756,3 @@ def check_transient_bound(ocp: EconomicOCP, policy: Policy, x0: np.ndarray,
                                discounted_cost=_frozen(lhs),
                                bound=_frozen(rhs), J_pi_x0=float(j0), d=float(d_claim),
                                scale=max(1.0, abs(float(j0))))
-
-
-def main(args=None) -> int:
-    """Print the sampled ``L`` of ``J_pi`` on the default energy scenario."""
-    from pgmpc_ros.core.energy import RulePolicy
-    from pgmpc_ros.core.scenario import default_scenario
-    parser = argparse.ArgumentParser(
-        prog='python -m pgmpc_ros.core.theory',
-        description='Sampled Lipschitz constant of J_pi on the default energy scenario.')
-    parser.add_argument('--gamma', type=float, default=0.97)
-    parser.add_argument('--pairs', type=int, default=400)
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--steps', type=int, default=100)
-    parser.add_argument('--horizon', type=int, default=24)
-    ns = parser.parse_args(args)
-    if not (0.0 < ns.gamma < 1.0) or ns.pairs < 1 or ns.steps < 1 or ns.horizon < 1:
-        print('error: need 0 < gamma < 1, pairs >= 1, steps >= 1, horizon >= 1',
-              file=sys.stderr)
-        return 2
-    base = default_scenario()
-    ocp = base.ocp.with_horizon(ns.horizon).with_gamma(ns.gamma)
-    w = base.prices.reshape(-1, 1)
-    policy = RulePolicy(base.params)
-    end = tail_end(w.shape[0], ns.steps, ns.horizon, ns.gamma)
-    est = lipschitz_estimate(ocp, policy, w, n_pairs=ns.pairs, seed=ns.seed,
-                             k_max=ns.steps + ns.horizon, end=end)
-    bound = rule_policy_lipschitz_bound(base.params, w[:end, 0], ns.gamma,
-                                        ns.steps + ns.horizon)
-    K = truncation_length(ns.gamma)
-    print(f'gamma={ns.gamma} pairs={ns.pairs} seed={ns.seed} steps 0..{ns.steps + ns.horizon}'
-          f' K={K} end={end}')
-    print(f'L_sampled={est.L_sampled:.6f} (lower bound on L; at step {est.worst_step}, '
-          f'x1={est.worst_x1.round(1).tolist()}, x2={est.worst_x2.round(1).tolist()})')
-    print(f'analytic bound for the rule policy: L <= {bound:.6f}')
-    print(f'd(tau={base.terminal.tau:g}, rho={base.terminal.rho:g}) from L_sampled = '
-          f'{policy_approximation_error(est, base.terminal):.3f}')
-    return 0
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())

@@ -17,13 +17,13 @@ Parameter specifications of the nodes: name, default, description, range, read-o
 
 Each node declares its list once with :func:`declare`; the defaults here are the single
 source of the code defaults (``config/pgmpc.yaml`` repeats them, a test checks they agree).
-The model numbers default to :class:`~pgmpc_ros.core.energy.EnergyParams`.
+The model numbers default to :class:`~pgmpc_ros.energy.model.EnergyParams`.
 """
 
 from dataclasses import dataclass, fields
 from typing import Dict, List, Optional, Sequence
 
-from pgmpc_ros.core.energy import EnergyParams
+from pgmpc_ros.energy.model import EnergyParams
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
@@ -158,7 +158,6 @@ def init_rclpy(program: str, args=None) -> bool:
 
     """
     import sys
-
     import rclpy
     from rclpy.impl.implementation_singleton import rclpy_implementation
 

@@ -98,15 +98,15 @@ from typing import Dict, List, Optional
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.energy import energy_ocp, grid_only_input
-from pgmpc_ros.core.mismatch import pessimistic_models
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
                                   PolicyGuidedMPC, SAFE, SOLVED)
 from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import RHO_MAX, SLACK_PENALTY_MAX, TerminalIngredients
-from pgmpc_ros.core.runs import make_controller
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport, STATE_TOL
-from pgmpc_ros.core.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
+from pgmpc_ros.energy.mismatch import pessimistic_models
+from pgmpc_ros.energy.model import energy_ocp, grid_only_input
+from pgmpc_ros.energy.runs import make_controller
+from pgmpc_ros.energy.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
@@ -132,7 +132,7 @@ from std_msgs.msg import Float64MultiArray
 CONTROLLERS = ('pgmpc', 'mpc')
 POLICY_SOURCES = ('inline', 'topic')
 TRIGGERS = ('pair', 'timer')
-DEFAULT_POLICY_CLASS = 'pgmpc_ros.core.energy:RulePolicy'
+DEFAULT_POLICY_CLASS = 'pgmpc_ros.energy.model:RulePolicy'
 #: Keys of the counters every status carries after the values of its step (in this order).
 COUNTERS = (('tau', 'rho', 'solver_time_limit', 'recentre_count', 'controller_resets',
              'errors', 'input_accepted', 'input_rejected', 'last_input_error',

@@ -48,11 +48,12 @@ from typing import Callable, Dict, List, Optional
 
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.energy import energy_ocp, grid_only_input
 from pgmpc_ros.core.pgmpc import FEASIBILITY_TOL
-from pgmpc_ros.core.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.core.problem import state_violation
-from pgmpc_ros.core.scenario import load_prices, PAPER_HORIZON, PAPER_STEPS, ScenarioError
+from pgmpc_ros.energy.model import energy_ocp, grid_only_input
+from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
+from pgmpc_ros.energy.prices import load_prices
+from pgmpc_ros.energy.scenario import PAPER_HORIZON, PAPER_STEPS, ScenarioError
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos

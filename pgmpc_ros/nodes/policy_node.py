@@ -45,11 +45,11 @@ from typing import Optional
 
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.energy import energy_ocp, grid_only_input
 from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import finite_floats
 from pgmpc_ros.core.safety import (check_forecast, check_state_values, safe_command,
                                    STATE_TOL)
+from pgmpc_ros.energy.model import energy_ocp, grid_only_input
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos

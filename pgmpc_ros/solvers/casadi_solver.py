@@ -50,7 +50,7 @@ import numpy as np
 
 from pgmpc_ros.core.problem import (EconomicOCP, input_violation, snap_input,
                                     state_violation, TerminalIngredients)
-from pgmpc_ros.solvers.base import failed_plan, Plan
+from pgmpc_ros.core.solver import failed_plan, Plan
 
 #: Default smoothing length of the terminal cost, in state units.
 DEFAULT_EPS = 1e-3

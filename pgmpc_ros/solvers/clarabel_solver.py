@@ -53,7 +53,7 @@ from typing import Optional
 import clarabel
 import numpy as np
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
-from pgmpc_ros.solvers.base import failed_plan, Plan
+from pgmpc_ros.core.solver import failed_plan, Plan
 from scipy import sparse
 
 #: Clarabel status -> the status word the cvxpy reference reports for it.

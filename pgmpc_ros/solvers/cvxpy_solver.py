@@ -33,7 +33,7 @@ import cvxpy as cp
 import numpy as np
 
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
-from pgmpc_ros.solvers.base import failed_plan, Plan
+from pgmpc_ros.core.solver import failed_plan, Plan
 
 _OK = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
 

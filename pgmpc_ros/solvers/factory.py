@@ -24,6 +24,9 @@ from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 
 BACKENDS = ('production', 'clarabel', 'cvxpy', 'casadi')
 
+#: The backend of the full-horizon optimum (the benchmark row of every table).
+OPTIMUM_BACKEND = 'cvxpy'
+
 
 def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
                 backend: str = 'production', time_limit: Optional[float] = None):
@@ -57,3 +60,8 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
         from pgmpc_ros.solvers.casadi_solver import CasadiSolver
         return CasadiSolver(ocp, terminal, time_limit=time_limit)
     raise ValueError(f'unknown solver backend {backend!r}; choose one of {", ".join(BACKENDS)}')
+
+
+def optimum_solver(ocp: EconomicOCP):
+    """Return the solver of the full-horizon optimum (:data:`OPTIMUM_BACKEND`) for ``ocp``."""
+    return make_solver(ocp, None, OPTIMUM_BACKEND)

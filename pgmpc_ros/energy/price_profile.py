@@ -71,6 +71,8 @@ from typing import Tuple
 
 import numpy as np
 
+from pgmpc_ros.energy.prices import write_prices
+
 #: Seed of the default profile (level jitter first, then the noise).
 DEFAULT_SEED = 2026
 #: Default initial state ``(x1, x2)``: small battery half full, large battery 20 % full.
@@ -215,8 +217,7 @@ def default_prices() -> np.ndarray:
 
 
 def main(args=None) -> int:
-    """Write a profile as CSV: ``python -m pgmpc_ros.core.price_profile OUT [--seed S]``."""
-    from pgmpc_ros.core.scenario import write_prices
+    """Write a profile as CSV: ``python -m pgmpc_ros.energy.price_profile OUT [--seed S]``."""
     parser = argparse.ArgumentParser(
         description='Write the seeded price profile (header price, one row per 0.5 h step).')
     parser.add_argument('out', help='CSV file to write')

@@ -49,12 +49,12 @@ from typing import Callable, Dict, List, Optional, Sequence
 import numpy as np
 
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams, grid_only_input
 from pgmpc_ros.core.pgmpc import Decision, SAFE
 from pgmpc_ros.core.problem import EconomicOCP
-from pgmpc_ros.core.runs import build_controller
 from pgmpc_ros.core.safety import safe_command
-from pgmpc_ros.core.scenario import Scenario
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
+from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.scenario import Scenario
 
 #: An energy beyond its bound by more than this (kWh) counts as a physical violation.
 PHYSICAL_TOL = 1e-6
@@ -319,7 +319,7 @@ def mismatch_table(scenario: Scenario, config: MismatchConfig,
     config : MismatchConfig
         The mismatched plant; the nominal run uses :func:`nominal_config`.
     controllers : sequence of str
-        Names for :func:`pgmpc_ros.core.runs.build_controller`.
+        Names for :func:`pgmpc_ros.energy.runs.build_controller`.
     backend : str
         Solver backend.
     progress : callable, optional

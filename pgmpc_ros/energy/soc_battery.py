@@ -15,7 +15,7 @@
 """
 A nonlinear variant of the energy example: the large battery charges less well when full.
 
-Same state, inputs, cost and constraints as :mod:`pgmpc_ros.core.energy`, except that the
+Same state, inputs, cost and constraints as :mod:`pgmpc_ros.energy.model`, except that the
 charging efficiency of the large battery depends on its state of charge:
 
 * ``eta2c(x2) = eta2_max - c x2 / x2_max``, with ``eta2_max = 0.99`` and ``c = 0.08``
@@ -32,8 +32,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams
 from pgmpc_ros.core.problem import EconomicOCP, stack
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams
 
 
 @dataclass(frozen=True)

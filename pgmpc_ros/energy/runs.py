@@ -22,11 +22,11 @@ Names: ``optimum`` (full-horizon program), ``pgmpc``, ``mpc`` (standard economic
 from typing import Callable, Dict, Optional, Sequence
 
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, full_horizon_optimum, simulate
-from pgmpc_ros.core.energy import EnergyParams, grid_only_input, RulePolicy
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
-from pgmpc_ros.core.scenario import Scenario
-from pgmpc_ros.solvers.factory import make_solver
+from pgmpc_ros.energy.model import EnergyParams, grid_only_input, RulePolicy
+from pgmpc_ros.energy.scenario import Scenario
+from pgmpc_ros.solvers.factory import make_solver, optimum_solver
 
 CONTROLLERS = ('optimum', 'pgmpc', 'mpc', 'policy')
 
@@ -86,7 +86,8 @@ def run(name: str, scenario: Scenario, backend: str = 'production',
         progress: Optional[Callable[[int], None]] = None) -> ClosedLoopResult:
     """Run controller ``name`` on ``scenario`` (``optimum`` solves the whole episode once)."""
     if name == 'optimum':
-        return full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps)
+        return full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps,
+                                    optimum_solver)
     controller = build_controller(name, scenario, backend)
     return simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps,
                     progress=progress)

@@ -19,17 +19,16 @@ A :class:`Scenario` is everything a closed-loop comparison needs. Bad input rais
 :class:`ScenarioError` with a one-line message fit for a user.
 """
 
-from array import array
-import csv
 from dataclasses import dataclass, field, replace
 import math
-from pathlib import Path
-from typing import Optional, Sequence
+from typing import Optional
 
 import numpy as np
 
-from pgmpc_ros.core.energy import energy_ocp, EnergyParams
 from pgmpc_ros.core.problem import EconomicOCP, RHO_MAX, TerminalIngredients
+from pgmpc_ros.energy.errors import ScenarioError
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams
+from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
 
 #: Paper values (section IV).
 PAPER_STEPS = 1152
@@ -37,83 +36,6 @@ PAPER_HORIZON = 48
 PAPER_TAU = 1680.0
 PAPER_RHO = 1.5
 PAPER_GAMMA = 1.0
-
-
-class ScenarioError(ValueError):
-    """Bad scenario input; the message is one line meant for the user."""
-
-
-def load_prices(path) -> np.ndarray:
-    """
-    Read a price CSV: a header row with a column ``price``, then one row per step.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The CSV file.
-
-    Returns
-    -------
-    numpy.ndarray
-        The prices, finite and non-negative.
-
-    Raises
-    ------
-    ScenarioError
-        Missing or empty file, no ``price`` column, or a price that is not a finite
-        non-negative number (the message names the line).
-
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise ScenarioError(f'price file not found: {path}')
-    try:
-        # utf-8-sig: a byte-order mark (as spreadsheet programs write) is not part of the
-        # header. Read row by row into an array of doubles: a long file costs 8 bytes a
-        # price, not a Python list per row.
-        with path.open(newline='', encoding='utf-8-sig') as handle:
-            return _read_prices(csv.reader(handle), path)
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ScenarioError(f'cannot read price file {path}: {exc}') from None
-
-
-def _read_prices(reader, path: Path) -> np.ndarray:
-    """Return the ``price`` column of the CSV rows of ``reader`` (see :func:`load_prices`)."""
-    col = None
-    prices = array('d')
-    for row in reader:
-        if not any(cell.strip() for cell in row):
-            continue
-        if col is None:
-            header = [cell.strip().lower() for cell in row]
-            if 'price' not in header:
-                raise ScenarioError(f"price file has no 'price' column in its header: {path}")
-            col = header.index('price')
-            continue
-        line = reader.line_num
-        cell = row[col].strip() if col < len(row) else ''
-        try:
-            value = float(cell)
-        except ValueError:
-            raise ScenarioError(f'{path}:{line}: price {cell!r} is not a number') from None
-        if not math.isfinite(value):
-            raise ScenarioError(f'{path}:{line}: price {cell!r} is not finite')
-        if value < 0.0:
-            raise ScenarioError(f'{path}:{line}: price {value} is negative')
-        prices.append(value)
-    if col is None:
-        raise ScenarioError(f'price file is empty: {path}')
-    if not prices:
-        raise ScenarioError(f'price file has a header but no prices: {path}')
-    return np.frombuffer(prices, dtype=float).copy()
-
-
-def write_prices(path, prices: Sequence[float]) -> None:
-    """Write prices as a CSV with the header ``price`` (``repr`` precision, exact round trip)."""
-    with Path(path).open('w', newline='') as handle:
-        handle.write('price\n')
-        for value in prices:
-            handle.write(f'{float(value)!r}\n')
 
 
 @dataclass(frozen=True)
@@ -224,7 +146,6 @@ def make_terminal(tau: float, rho: float) -> TerminalIngredients:
 
 
 def default_scenario(steps: Optional[int] = None) -> Scenario:
-    """Return the embedded default 24-day scenario (see :mod:`pgmpc_ros.core.price_profile`)."""
-    from pgmpc_ros.core.price_profile import DEFAULT_X0, default_prices
+    """Return the embedded default 24-day scenario (see :mod:`pgmpc_ros.energy.price_profile`)."""
     return Scenario(prices=default_prices(), x0=np.array(DEFAULT_X0),
                     steps=PAPER_STEPS if steps is None else steps)

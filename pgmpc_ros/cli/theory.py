@@ -1,0 +1,63 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``python -m pgmpc_ros.cli.theory``: the sampled ``L`` of ``J_pi`` on the default scenario."""
+
+import argparse
+import sys
+
+from pgmpc_ros.core.theory import (lipschitz_estimate, policy_approximation_error, tail_end,
+                                   truncation_length)
+from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
+from pgmpc_ros.energy.model import RulePolicy
+from pgmpc_ros.energy.scenario import default_scenario
+
+
+def main(args=None) -> int:
+    """Print the sampled ``L`` of ``J_pi`` on the default energy scenario."""
+    parser = argparse.ArgumentParser(
+        prog='python -m pgmpc_ros.cli.theory',
+        description='Sampled Lipschitz constant of J_pi on the default energy scenario.')
+    parser.add_argument('--gamma', type=float, default=0.97)
+    parser.add_argument('--pairs', type=int, default=400)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--steps', type=int, default=100)
+    parser.add_argument('--horizon', type=int, default=24)
+    ns = parser.parse_args(args)
+    if not (0.0 < ns.gamma < 1.0) or ns.pairs < 1 or ns.steps < 1 or ns.horizon < 1:
+        print('error: need 0 < gamma < 1, pairs >= 1, steps >= 1, horizon >= 1',
+              file=sys.stderr)
+        return 2
+    base = default_scenario()
+    ocp = base.ocp.with_horizon(ns.horizon).with_gamma(ns.gamma)
+    w = base.prices.reshape(-1, 1)
+    policy = RulePolicy(base.params)
+    end = tail_end(w.shape[0], ns.steps, ns.horizon, ns.gamma)
+    est = lipschitz_estimate(ocp, policy, w, n_pairs=ns.pairs, seed=ns.seed,
+                             k_max=ns.steps + ns.horizon, end=end)
+    bound = rule_policy_lipschitz_bound(base.params, w[:end, 0], ns.gamma,
+                                        ns.steps + ns.horizon)
+    K = truncation_length(ns.gamma)
+    print(f'gamma={ns.gamma} pairs={ns.pairs} seed={ns.seed} steps 0..{ns.steps + ns.horizon}'
+          f' K={K} end={end}')
+    print(f'L_sampled={est.L_sampled:.6f} (lower bound on L; at step {est.worst_step}, '
+          f'x1={est.worst_x1.round(1).tolist()}, x2={est.worst_x2.round(1).tolist()})')
+    print(f'analytic bound for the rule policy: L <= {bound:.6f}')
+    print(f'd(tau={base.terminal.tau:g}, rho={base.terminal.rho:g}) from L_sampled = '
+          f'{policy_approximation_error(est, base.terminal):.3f}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,63 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""An analytic bound on the Lipschitz constant ``L`` of ``J_pi`` for the rule policy."""
+
+from typing import Optional, Sequence
+
+import numpy as np
+
+
+def rule_policy_lipschitz_bound(params, prices: Sequence[float], gamma: float = 1.0,
+                                k_max: Optional[int] = None) -> float:
+    """
+    Return an upper bound on ``L`` of ``J_pi`` for the energy example's rule policy.
+
+    ``L <= max_{k <= k_max} B(k)`` with ``B(k) = max_{j >= 0} gamma^j c(p(k + j))``,
+    ``c(p) = p / eta2`` if ``p < p_bar`` else ``c(p) = eta2 p``.
+    Proof: ``J_pi`` depends on ``x2`` only; the policy's maps ``x2 -> min(x2 + eta2 u3_bar,
+    x2_max)`` and ``x2 -> max(x2 - E_ref / eta2, 0)`` are monotone and 1-Lipschitz, so for
+    two rollouts from step ``k`` the gap ``delta_j = x2a(j) - x2b(j) >= 0`` never increases.
+    A charging step changes the cost gap by ``-p (delta_j - delta_{j+1}) / eta2``, a
+    discharging one by ``-p eta2 (delta_j - delta_{j+1})``; with the weights ``gamma^j``
+    the total is at most ``B(k) sum_j (delta_j - delta_{j+1}) <= B(k) |xa - xb|``. It holds
+    for every truncation of the sum too.
+
+    Parameters
+    ----------
+    params : EnergyParams
+        Gives ``eta2`` and ``p_bar``.
+    prices : sequence of float
+        The prices ``p(0), p(1), ...`` the rollouts can see (up to the truncation).
+    gamma : float
+        Discount factor.
+    k_max : int, optional
+        Largest step of a state the bound must cover; default: every step.
+
+    Returns
+    -------
+    float
+        The bound.
+
+    """
+    p = np.asarray(prices, dtype=float).reshape(-1)
+    if not p.size:
+        return 0.0
+    c = np.where(p < params.p_bar, p / params.eta2, params.eta2 * p)
+    B = np.empty_like(c)
+    B[-1] = c[-1]
+    for k in range(c.size - 2, -1, -1):
+        B[k] = max(c[k], gamma * B[k + 1])
+    k_max = c.size - 1 if k_max is None else min(int(k_max), c.size - 1)
+    return float(np.max(B[:k_max + 1]))
