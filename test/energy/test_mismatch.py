@@ -143,7 +143,7 @@ def test_pgmpc_node_with_eta2_margin_sends_only_commands_the_real_plant_accepts(
     which runs a battery empty first). Without a margin the plant rejects some commands
     (they would take x2 below 0); with ``eta2_margin: 0.03`` none.
     """
-    from test_faults_common import run_loop
+    from fault_harness import run_loop
 
     steps = 260     # the first command the real battery cannot give comes at step 241
     loop = run_loop(ros_context, tmp_path / 'bag', steps,

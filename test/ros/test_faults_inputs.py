@@ -22,13 +22,13 @@ the node did with each fault (counted by kind, reported in /diagnostics).
 """
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from fault_harness import (audit, forecast_missing, forecast_stamp, forecast_values,
+                           nothing, report, run_loop, state_inf, state_nan, state_stamp,
+                           state_unreadable, state_values)
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.core.pgmpc import CANDIDATE, SAFE, SOLVED
 from pgmpc_ros.nodes import conversions as conv
-from test_faults_common import (audit, forecast_missing, forecast_stamp, forecast_values,
-                                nothing, report, run_loop, state_inf, state_nan, state_stamp,
-                                state_unreadable, state_values)
 
 STEPS = 30
 

@@ -24,7 +24,7 @@ from pgmpc_ros.energy.runs import run, run_all
 from pgmpc_ros.energy.scenario import default_scenario, PAPER_HORIZON, PAPER_STEPS
 import pytest
 
-CSV = Path(__file__).resolve().parents[1] / 'config' / 'default_prices.csv'
+CSV = Path(__file__).resolve().parents[2] / 'config' / 'default_prices.csv'
 PAPER_TOTALS = {'optimum': 50527.0, 'pgmpc': 53245.0, 'policy': 70532.0, 'mpc': 78104.0}
 #: Six days, the first cheap and the first expensive regime: the closed loop of the
 #: structural checks (the full 1152 steps run in the slow test below).

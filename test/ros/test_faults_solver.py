@@ -22,11 +22,11 @@ outside the constraints, runs out of time or reports the problem infeasible at c
 from dataclasses import replace
 import math
 
+from fault_harness import audit, report, run_loop
 import numpy as np
 from pgmpc_ros.core.solver import failed_plan
 from pgmpc_ros.energy.runs import run
 from pgmpc_ros.energy.scenario import default_scenario
-from test_faults_common import audit, report, run_loop
 
 STEPS = 30
 

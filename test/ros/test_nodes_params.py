@@ -38,7 +38,7 @@ from rclpy.parameter_client import AsyncParameterClient
 import yaml
 
 
-CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'pgmpc.yaml'
+CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'pgmpc.yaml'
 NODES = {'plant_sim_node': (PlantSimNode, plant_sim_node.SPECS),
          'pgmpc_node': (PgmpcNode, pgmpc_node.SPECS),
          'policy_node': (PolicyNode, policy_node.SPECS)}

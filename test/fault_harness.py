@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The fault-injection harness shared by ``test_faults_*.py`` and ``test_restart.py``.
+The fault-injection harness of the ROS tests (``ros/test_faults_*.py``, ``ros/test_restart.py``).
 
 * :class:`FaultyPlant`: the real ``plant_sim_node`` whose state and forecast messages of
   chosen steps are replaced by garbage (or not published) by a fault function.
@@ -23,7 +23,7 @@ The fault-injection harness shared by ``test_faults_*.py`` and ``test_restart.py
   input bounds and the next state's bounds, and the bag against what the plant did.
 * :func:`report`: prints one line of figures (run pytest with ``-s`` to see them).
 
-The tests at the end check the harness itself: the audit does count a violating command.
+``ros/test_fault_harness.py`` checks the harness itself: the audit does count a violating command.
 """
 
 import time
@@ -32,7 +32,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.core.problem import input_violation, state_violation
-from pgmpc_ros.energy.model import energy_ocp, EnergyParams
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
@@ -328,24 +327,3 @@ def report(name, **figures):
 
 
 # Tests of the harness itself -------------------------------------------------------------
-
-def test_command_violation_counts_every_kind_of_broken_command():
-    ocp = energy_ocp(EnergyParams())
-    x, w_k = np.array([1200.0, 6720.0]), np.array([1.0])
-    good = np.array([40.0, 0.0, 0.0, 0.0, 0.0])
-    assert command_violation(ocp, x, good, w_k) == 0.0
-    assert command_violation(ocp, x, good + [1e-6, 0, 0, 0, 0], w_k) > 0.0   # balance
-    assert command_violation(ocp, x, [40.0, -1e-12, 0, 0, 0], w_k) > 0.0     # bound
-    assert command_violation(ocp, x, [np.nan, 0, 0, 0, 0], w_k) == float('inf')
-    assert command_violation(ocp, x, [40.0, 0, 0], w_k) == float('inf')
-    empty = np.array([0.0, 6720.0])
-    assert command_violation(ocp, empty, [0.0, 0, 0, 40.0, 0], w_k) > 0.0    # x1 < 0
-
-
-def test_faulty_plant_replaces_only_the_chosen_steps(ros_context, tmp_path):
-    loop = run_loop(ros_context, tmp_path / 'bag', 4, faults={2: nothing},
-                    plant={'command_timeout': 1.5})
-    assert loop.plant.injected == [2]
-    assert loop.run.missed == 1 and loop.pgmpc.steps_done == 3
-    figures = audit(loop, 4)
-    assert figures['commands'] == 3 and figures['violating'] == 0

@@ -27,9 +27,9 @@ node, and an asker takes only the answers to its own queries.
 
 import contextlib
 
+from fault_harness import audit, report, run_loop
 from pgmpc_ros.core.pgmpc import SAFE
 from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
-from test_faults_common import audit, report, run_loop
 
 STEPS = 30
 DOWN, BACK = 8, 14

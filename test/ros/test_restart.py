@@ -29,6 +29,7 @@ import re
 import signal
 import time
 
+from fault_harness import audit, DT, make_pgmpc, remove_node, report, run_loop
 from node_processes import finish, node_process
 import numpy as np
 from pgmpc_ros import bags, interface
@@ -37,7 +38,6 @@ from pgmpc_ros.energy.model import grid_only_input, RulePolicy
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes.spinning import spin_until
 import pytest
-from test_faults_common import audit, DT, make_pgmpc, remove_node, report, run_loop
 
 STEPS = 24
 DOWN, BACK = 10, 12
@@ -119,9 +119,9 @@ def test_plant_restarted_with_its_clock_back_at_zero_is_commanded_at_once(ros_co
     state was rejected as going backwards (the last accepted one was of step ``first``) and
     the plant applied grid-only after each timeout.
     """
+    from fault_harness import params
     from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
     from pgmpc_ros.nodes.spinning import make_executor, stop_executor
-    from test_faults_common import params
 
     first, second = 6, 5
     controller = make_pgmpc(ros_context)
@@ -178,6 +178,7 @@ def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
     what it applied: grid-only exactly on the steps without a command in time (its
     ``missed``), a command on every other step.
     """
+    from fault_harness import command_violation, deep
     from pgmpc_ros.energy.model import energy_ocp, EnergyParams
     from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
     from pgmpc_ros.nodes import qos
@@ -186,7 +187,6 @@ def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
     from rclpy.context import Context
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from test_faults_common import command_violation, deep
 
     context = Context()
     rclpy.init(context=context)

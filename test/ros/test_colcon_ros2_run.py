@@ -34,7 +34,7 @@ import time
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 PACKAGE = 'pgmpc_ros'
 
 pytestmark = pytest.mark.slow

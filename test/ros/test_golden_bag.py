@@ -30,7 +30,7 @@ import numpy as np
 from pgmpc_ros import bags, interface
 import pytest
 
-GOLDEN = Path(__file__).parent / 'golden' / 'demo_pgmpc_96'
+GOLDEN = Path(__file__).resolve().parents[1] / 'golden' / 'demo_pgmpc_96'
 STEPS = 96
 REGEN = 'python -m pytest test/test_golden_bag.py --regen-golden'
 
