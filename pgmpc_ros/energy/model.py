@@ -23,9 +23,21 @@ augmenting time component), input ``u = (u1, ..., u5)``:
 * ``u1 + u4 + u5 = E_ref``, ``0 <= x1 <= 2400``, ``0 <= x2 <= 33600``, ``0 <= u_i <= 100``.
 
 The per-step data ``w(k)`` is the price ``p(k)`` (``n_w = 1``).
+
+Prices may be negative (real day-ahead markets have hundreds of such hours a year). The
+stage cost is then no longer non-negative, as the paper assumes, but it is bounded below on
+the bounded input set: with ``p_min`` the lowest price and ``u1, u2, u3`` the grid imports,
+``l(x, u) >= -c`` with ``c = max(0, -p_min) (u1_max + u2_max + u3_max)``
+(:func:`cost_shift`). Adding the constant ``c`` to every stage gives a non-negative stage
+cost ``l + c`` that changes no decision: over any horizon of ``N`` steps every candidate
+input sequence gains the same ``c sum_k gamma^k``, so the minimisers, the policy's rollouts
+and the terminal ingredients are those of ``l``. The paper's results hold for the shifted
+cost, and its theory checks take ``c`` where they need ``l >= 0``; reported costs are the
+unshifted ones (what the site pays).
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -86,6 +98,9 @@ class EnergyParams:
 N_X, N_U, N_W = 2, 5, 1
 STATE_NAMES = ('x1', 'x2')
 INPUT_NAMES = ('u1', 'u2', 'u3', 'u4', 'u5')
+#: Inputs that import from the grid (``u1, u2, u3``): the stage cost is the price times
+#: their sum.
+IMPORTS = 3
 
 
 def energy_linear_structure(params: EnergyParams) -> LinearStructure:
@@ -165,6 +180,36 @@ class RulePolicy:
             return np.array([p.e_ref, 0.0, u3, 0.0, 0.0])
         u5 = min(p.e_ref, max(0.0, p.eta2 * x2))
         return np.array([p.e_ref - u5, 0.0, 0.0, 0.0, u5])
+
+
+def cost_shift(params: EnergyParams, p_min: float) -> float:
+    r"""
+    Return the constant that makes the stage cost non-negative for prices ``>= p_min``.
+
+    .. math::
+
+        c = \max(0, -p_{\min}) \sum_{i \in \{1, 2, 3\}} \bar u_i,
+        \qquad l(x, u) + c \ge 0 \quad \text{for } 0 \le u \le \bar u,
+
+    since ``l = p (u1 + u2 + u3)`` with ``0 <= u_i <= u_max``. Adding ``c`` to every stage
+    changes no decision (see the module docstring).
+
+    Parameters
+    ----------
+    params : EnergyParams
+        Model numbers (``u_max`` bounds every input).
+    p_min : float
+        The lowest price the cost may see.
+
+    Returns
+    -------
+    float
+        ``c >= 0``; 0 when no price is negative.
+
+    """
+    if not math.isfinite(p_min):
+        raise ValueError(f'p_min must be finite, got {p_min}')
+    return max(0.0, -float(p_min)) * IMPORTS * params.u_max
 
 
 def grid_only_input(params: EnergyParams) -> np.ndarray:

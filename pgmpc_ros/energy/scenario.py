@@ -124,8 +124,8 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(
             f'x0 = ({float(s.x0[0])!r}, {float(s.x0[1])!r}) is outside the battery bounds '
             f'0 <= x1 <= {x_max[0]:g}, 0 <= x2 <= {x_max[1]:g}')
-    if not np.all(np.isfinite(s.prices)) or np.any(s.prices < 0.0):
-        raise ScenarioError('prices must be finite and non-negative')
+    if not np.all(np.isfinite(s.prices)):
+        raise ScenarioError('prices must be finite')
     needed = s.steps + s.N
     if s.prices.size < needed:
         raise ScenarioError(

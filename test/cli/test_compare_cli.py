@@ -69,7 +69,6 @@ BAD_FILES = {
     'text.csv': ('price\n1.0\nabc\n', 'not a number'),
     'nan.csv': ('price\n1.0\nnan\n', 'not finite'),
     'inf.csv': ('price\ninf\n', 'not finite'),
-    'neg.csv': ('price\n1.0\n-0.5\n', 'negative'),
     'short.csv': ('price\n' + '1.0\n' * 10, 'rows but steps + N'),
 }
 
