@@ -39,6 +39,8 @@ setup(
         'rosbags>=0.10',
         'matplotlib>=3.7',
         'tqdm>=4.60',
+        # zoneinfo's time-zone database where the system has none (/usr/share/zoneinfo)
+        'tzdata',
     ],
     extras_require={
         # On a ROS 2 Jazzy machine these come from apt/rosdep instead.

@@ -192,6 +192,42 @@ class Forecaster:
         return self.series.w[self.indices(k)]
 
 
+class OnForecast:
+    """
+    A closed-loop controller that plans on the forecast instead of the realised step data.
+
+    The closed loop hands a controller the realised window ``w[k:k+N+1]`` at step ``k``; this
+    adapter passes it :meth:`Forecaster.window` ``(k)`` instead, counting the steps from
+    :meth:`reset` (the closed loop calls ``reset`` once, then ``step`` once per step in
+    order). The plant and the stage cost still use the realised data.
+
+    Parameters
+    ----------
+    controller : object
+        Has ``name``, ``reset()`` and ``step(x, w_window)``.
+    forecaster : Forecaster
+        The windows it plans on.
+
+    """
+
+    def __init__(self, controller, forecaster: Forecaster):
+        self.controller = controller
+        self.forecaster = forecaster
+        self.name = controller.name
+        self._k = 0
+
+    def reset(self) -> None:
+        """Start again at step 0."""
+        self._k = 0
+        self.controller.reset()
+
+    def step(self, x: np.ndarray, w_window: np.ndarray):
+        """Return the controller's decision on the forecast of the current step."""
+        decision = self.controller.step(x, self.forecaster.window(self._k))
+        self._k += 1
+        return decision
+
+
 def _day_and_wall(instant: datetime, zone: ZoneInfo) -> Tuple[int, int]:
     """Return the local day (ordinal) and wall-clock seconds since local midnight."""
     local = instant.astimezone(zone)

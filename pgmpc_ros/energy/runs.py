@@ -24,6 +24,7 @@ from typing import Callable, Dict, Optional, Sequence
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, full_horizon_optimum, simulate
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.energy.forecast import OnForecast
 from pgmpc_ros.energy.model import EnergyParams, grid_only_input, RulePolicy
 from pgmpc_ros.energy.scenario import Scenario
 from pgmpc_ros.solvers.factory import make_solver, optimum_solver
@@ -77,9 +78,18 @@ def make_controller(name: str, ocp: EconomicOCP, params: EnergyParams,
 
 def build_controller(name: str, scenario: Scenario, backend: str = 'production',
                      policy=None, time_limit: Optional[float] = None):
-    """Return :func:`make_controller` for the problem and terminal data of ``scenario``."""
-    return make_controller(name, scenario.ocp, scenario.params, scenario.terminal, policy,
-                           backend, time_limit)
+    """
+    Return :func:`make_controller` for the problem and terminal data of ``scenario``.
+
+    With ``scenario.forecast == 'day_ahead'`` the controller plans on the day-ahead forecast
+    (:class:`~pgmpc_ros.energy.forecast.OnForecast`). The current step's price is known in
+    either mode, so the policy alone, which looks at it only, runs alike.
+    """
+    controller = make_controller(name, scenario.ocp, scenario.params, scenario.terminal,
+                                 policy, backend, time_limit)
+    if scenario.forecast == 'perfect':
+        return controller
+    return OnForecast(controller, scenario.forecaster())
 
 
 def run(name: str, scenario: Scenario, backend: str = 'production',

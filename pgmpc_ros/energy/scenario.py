@@ -20,6 +20,7 @@ A :class:`Scenario` is everything a closed-loop comparison needs. Bad input rais
 """
 
 from dataclasses import dataclass, field, replace
+from datetime import datetime
 import math
 from typing import Optional
 
@@ -27,8 +28,10 @@ import numpy as np
 
 from pgmpc_ros.core.problem import EconomicOCP, RHO_MAX, TerminalIngredients
 from pgmpc_ros.energy.errors import ScenarioError
+from pgmpc_ros.energy.forecast import DEFAULT_TZ, forecast_mode, Forecaster, time_zone
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
+from pgmpc_ros.energy.prices import EPOCH, PriceSeries
 
 #: Paper values (section IV).
 PAPER_STEPS = 1152
@@ -58,7 +61,14 @@ class Scenario:
     terminal : TerminalIngredients
         ``tau`` and ``rho`` of PG-MPC.
     params : EnergyParams
-        Model numbers.
+        Model numbers (``params.dt``: the step length).
+    start : datetime.datetime
+        The real instant of step 0 (aware; the UNIX epoch for a profile without timestamps).
+    forecast : str
+        What the controllers plan on: ``perfect`` (the realised prices) or ``day_ahead``
+        (see :mod:`pgmpc_ros.energy.forecast`). The plant always pays the realised price.
+    tz : str
+        The market's IANA time zone (the day-ahead rule runs on its local days).
 
     """
 
@@ -70,6 +80,9 @@ class Scenario:
     terminal: TerminalIngredients = field(
         default_factory=lambda: TerminalIngredients(PAPER_TAU, PAPER_RHO))
     params: EnergyParams = EnergyParams()
+    start: datetime = EPOCH
+    forecast: str = 'perfect'
+    tz: str = DEFAULT_TZ
 
     def __post_init__(self):
         try:
@@ -86,6 +99,10 @@ class Scenario:
         x0.setflags(write=False)
         object.__setattr__(self, 'prices', prices)
         object.__setattr__(self, 'x0', x0)
+        object.__setattr__(self, 'forecast', forecast_mode(self.forecast))
+        time_zone(self.tz)
+        if not isinstance(self.start, datetime) or self.start.utcoffset() is None:
+            raise ScenarioError(f'start must be a timezone-aware instant, got {self.start!r}')
         validate(self)
 
     @property
@@ -97,6 +114,15 @@ class Scenario:
     def w(self) -> np.ndarray:
         """Return the step data of the run: rows ``(p(k),)``, shape ``(steps + N, 1)``."""
         return self.prices[:self.steps + self.N].reshape(-1, 1)
+
+    @property
+    def series(self) -> PriceSeries:
+        """Return the prices as a :class:`~pgmpc_ros.energy.prices.PriceSeries` from ``start``."""
+        return PriceSeries(self.start, self.params.dt * 3600.0, self.prices)
+
+    def forecaster(self) -> Forecaster:
+        """Return the :class:`~pgmpc_ros.energy.forecast.Forecaster` the controllers plan on."""
+        return Forecaster(self.series, self.N, self.forecast, self.tz)
 
     def replace(self, **changes) -> 'Scenario':
         """Return a copy with some fields changed (validated again)."""

@@ -65,7 +65,7 @@ def test_controller_subset_and_rows_beyond_steps_plus_n_are_ignored(capsys, tmp_
 
 BAD_FILES = {
     'empty.csv': ('', 'empty'),
-    'nocol.csv': ('cost\n1.0\n', "no 'price' column"),
+    'nocol.csv': ('cost\n1.0\n', "no 'price' or 'timestamp' column"),
     'text.csv': ('price\n1.0\nabc\n', 'not a number'),
     'nan.csv': ('price\n1.0\nnan\n', 'not finite'),
     'inf.csv': ('price\ninf\n', 'not finite'),
