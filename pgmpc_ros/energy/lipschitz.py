@@ -25,14 +25,15 @@ def rule_policy_lipschitz_bound(params, prices: Sequence[float], gamma: float = 
     Return an upper bound on ``L`` of ``J_pi`` for the energy example's rule policy.
 
     ``L <= max_{k <= k_max} B(k)`` with ``B(k) = max_{j >= 0} gamma^j c(p(k + j))``,
-    ``c(p) = p / eta2`` if ``p < p_bar`` else ``c(p) = eta2 p``.
+    ``c(p) = |p| / eta2`` if ``p < p_bar`` else ``c(p) = eta2 |p|``.
     Proof: ``J_pi`` depends on ``x2`` only; the policy's maps ``x2 -> min(x2 + eta2 u3_bar,
     x2_max)`` and ``x2 -> max(x2 - E_ref / eta2, 0)`` are monotone and 1-Lipschitz, so for
     two rollouts from step ``k`` the gap ``delta_j = x2a(j) - x2b(j) >= 0`` never increases.
     A charging step changes the cost gap by ``-p (delta_j - delta_{j+1}) / eta2``, a
     discharging one by ``-p eta2 (delta_j - delta_{j+1})``; with the weights ``gamma^j``
-    the total is at most ``B(k) sum_j (delta_j - delta_{j+1}) <= B(k) |xa - xb|``. It holds
-    for every truncation of the sum too.
+    the total is at most ``B(k) sum_j (delta_j - delta_{j+1}) <= B(k) |xa - xb|`` in
+    absolute value, whatever the signs of the prices (hence ``|p|``: a negative price makes a
+    charging step's cost gap positive). It holds for every truncation of the sum too.
 
     Parameters
     ----------
@@ -54,7 +55,7 @@ def rule_policy_lipschitz_bound(params, prices: Sequence[float], gamma: float = 
     p = np.asarray(prices, dtype=float).reshape(-1)
     if not p.size:
         return 0.0
-    c = np.where(p < params.p_bar, p / params.eta2, params.eta2 * p)
+    c = np.abs(np.where(p < params.p_bar, p / params.eta2, params.eta2 * p))
     B = np.empty_like(c)
     B[-1] = c[-1]
     for k in range(c.size - 2, -1, -1):
