@@ -36,7 +36,7 @@ X0 = np.array([1200.0, 6720.0])
 
 
 def negative_profile():
-    """A daily cycle whose nights are below zero, as on a windy day-ahead market."""
+    """Return a daily cycle whose nights are below zero, as on a windy day-ahead market."""
     k = np.arange(STEPS + N + theory.truncation_length(GAMMA))
     return (0.6 + 0.9 * np.sin(2 * np.pi * (k - 10) / 48)).reshape(-1, 1)
 
