@@ -143,8 +143,8 @@ class Forecaster:
 
     def __post_init__(self):
         object.__setattr__(self, 'mode', forecast_mode(self.mode))
-        if not isinstance(self.N, (int, np.integer)) or self.N < 1:
-            raise ScenarioError(f'horizon N must be an integer >= 1, got {self.N}')
+        if not isinstance(self.N, (int, np.integer)) or self.N < 0:
+            raise ScenarioError(f'horizon N must be an integer >= 0, got {self.N}')
         zone = time_zone(self.tz)
         object.__setattr__(self, '_zone', zone)
         by_wall, walls = {}, []

@@ -79,6 +79,10 @@ class SiteConfig:
         The market's IANA time zone.
     price_csv : str
         The plant's price file (``''``: the embedded profile).
+    price_column, price_start, price_end, price_fill : str
+        How the plant reads it (``''``: the loader's defaults).
+    price_scale : float
+        Factor on its prices.
     sections : dict
         Every node's parameters as read (``{'pgmpc_node': {...}, ...}``), for parameters
         this class does not name (an adaptive policy's settings).
@@ -99,6 +103,11 @@ class SiteConfig:
     forecast: str = 'perfect'
     tz: str = DEFAULT_TZ
     price_csv: str = ''
+    price_column: str = ''
+    price_scale: float = 1.0
+    price_start: str = ''
+    price_end: str = ''
+    price_fill: str = ''
     sections: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
     source: str = ''
 
@@ -260,6 +269,11 @@ def site_from_sections(sections: Mapping[str, Mapping[str, object]],
                            where),
         forecast=forecast, tz=_text(sections, PLANT_NODE, 'time_zone', DEFAULT_TZ, where),
         price_csv=_text(sections, PLANT_NODE, 'price_csv', '', where),
+        price_column=_text(sections, PLANT_NODE, 'price_column', '', where),
+        price_scale=_number(sections, PLANT_NODE, 'price_scale', 1.0, where),
+        price_start=_text(sections, PLANT_NODE, 'price_start', '', where),
+        price_end=_text(sections, PLANT_NODE, 'price_end', '', where),
+        price_fill=_text(sections, PLANT_NODE, 'price_fill', '', where),
         sections=sections, source=where)
 
 

@@ -101,7 +101,7 @@ def test_modes_and_zones_are_checked():
     with pytest.raises(ScenarioError, match='unknown time zone'):
         time_zone('Mars/Olympus')
     with pytest.raises(ScenarioError, match='horizon'):
-        Forecaster(series_from(MIDNIGHT, 1), 0)
+        Forecaster(series_from(MIDNIGHT, 1), -1)
 
 
 def negative_price_scenario(forecast):
