@@ -53,7 +53,7 @@ from pgmpc_ros.core.pgmpc import Decision, SAFE
 from pgmpc_ros.core.problem import EconomicOCP
 from pgmpc_ros.core.safety import safe_command
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import build_controller, on_forecast
 from pgmpc_ros.energy.scenario import Scenario
 
 #: An energy beyond its bound by more than this (kWh) counts as a physical violation.
@@ -211,8 +211,9 @@ class NoisyForecast:
         """Perturb the forecast rows ``1..`` and ask ``inner``."""
         w = np.array(w, dtype=float)
         if self.noise > 0.0:
-            w[1:] = np.maximum(0.0, w[1:] * (1.0 + self.noise * self._rng.standard_normal(
-                w[1:].shape)))
+            # relative noise keeps a price's sign but for draws below -1 / noise: prices
+            # may be negative, so nothing is clipped
+            w[1:] = w[1:] * (1.0 + self.noise * self._rng.standard_normal(w[1:].shape))
         return self.inner.step(x, w)
 
 
@@ -290,7 +291,7 @@ def run_on_plant(name: str, scenario: Scenario, config: MismatchConfig,
     inner = build_controller(name, scenario, backend)
     guarded = GuardedController(inner, ocp, grid_only_input(params),
                                 pessimistic_models(params, config.eta2_margin, scenario.N))
-    controller = NoisyForecast(guarded, config.price_noise, config.seed)
+    controller = on_forecast(NoisyForecast(guarded, config.price_noise, config.seed), scenario)
     plant = MismatchPlant(params, config.eta2_plant,
                           demand_profile(params, scenario.steps, config.demand_noise,
                                          config.seed))

@@ -78,15 +78,20 @@ def make_controller(name: str, ocp: EconomicOCP, params: EnergyParams,
 
 def build_controller(name: str, scenario: Scenario, backend: str = 'production',
                      policy=None, time_limit: Optional[float] = None):
-    """
-    Return :func:`make_controller` for the problem and terminal data of ``scenario``.
+    """Return :func:`make_controller` for the problem and terminal data of ``scenario``."""
+    return make_controller(name, scenario.ocp, scenario.params, scenario.terminal, policy,
+                           backend, time_limit)
 
-    With ``scenario.forecast == 'day_ahead'`` the controller plans on the day-ahead forecast
-    (:class:`~pgmpc_ros.energy.forecast.OnForecast`). The current step's price is known in
-    either mode, so the policy alone, which looks at it only, runs alike.
+
+def on_forecast(controller, scenario: Scenario):
     """
-    controller = make_controller(name, scenario.ocp, scenario.params, scenario.terminal,
-                                 policy, backend, time_limit)
+    Return ``controller`` planning on what ``scenario.forecast`` lets it know.
+
+    ``perfect``: the controller itself (it sees the realised window). ``day_ahead``:
+    :class:`~pgmpc_ros.energy.forecast.OnForecast`, the outermost wrapper of a closed loop's
+    controller (it replaces the window every inner wrapper sees). The current step's price
+    is known in either mode, so the policy alone, which looks at it only, runs alike.
+    """
     if scenario.forecast == 'perfect':
         return controller
     return OnForecast(controller, scenario.forecaster())
@@ -98,7 +103,7 @@ def run(name: str, scenario: Scenario, backend: str = 'production',
     if name == 'optimum':
         return full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps,
                                     optimum_solver)
-    controller = build_controller(name, scenario, backend)
+    controller = on_forecast(build_controller(name, scenario, backend), scenario)
     return simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps,
                     progress=progress)
 

@@ -22,7 +22,7 @@ from pgmpc_ros.energy.forecast import (forecast_mode, forecast_prices, Forecaste
                                        known_until, OnForecast, time_zone)
 from pgmpc_ros.energy.model import EnergyParams
 from pgmpc_ros.energy.prices import parse_instant, PriceSeries
-from pgmpc_ros.energy.runs import build_controller, run
+from pgmpc_ros.energy.runs import build_controller, on_forecast, run
 from pgmpc_ros.energy.scenario import Scenario
 import pytest
 
@@ -126,8 +126,10 @@ def test_closed_loops_on_negative_prices_are_feasible_and_pay_realised_prices(fo
 
 def test_day_ahead_controllers_plan_on_the_forecast():
     scenario = negative_price_scenario('day_ahead')
-    controller = build_controller('mpc', scenario)
+    controller = on_forecast(build_controller('mpc', scenario), scenario)
     assert isinstance(controller, OnForecast)
+    assert on_forecast(controller.controller, scenario.replace(forecast='perfect')) is \
+        controller.controller
     perfect = run('mpc', scenario.replace(forecast='perfect'))
     ahead = run('mpc', scenario)
     # the forecasts differ from the realised prices after the publication: so do the plans
