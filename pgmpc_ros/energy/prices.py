@@ -404,6 +404,24 @@ def load_prices(path) -> np.ndarray:
     return np.array(load_price_series(path).prices)
 
 
+def write_price_series(path, series: PriceSeries) -> None:
+    """
+    Write a series as a timestamped CSV (one row per step, UTC, ``repr`` precision).
+
+    :func:`load_price_series` with the series' ``dt_s`` reads it back exactly, start
+    instant, prices and demands: a process that reads price files (the plant node) sees the
+    steps a command computed.
+    """
+    with Path(path).open('w', newline='') as handle:
+        handle.write('timestamp,price' + (',demand' if series.demand is not None else '')
+                     + '\n')
+        for k, price in enumerate(series.prices.tolist()):
+            row = f'{_iso(series.epoch_s(k))},{price!r}'
+            if series.demand is not None:
+                row += f',{float(series.demand[k])!r}'
+            handle.write(row + '\n')
+
+
 def write_prices(path, prices: Sequence[float]) -> None:
     """Write prices as a CSV with the header ``price`` (``repr`` precision, exact round trip)."""
     with Path(path).open('w', newline='') as handle:

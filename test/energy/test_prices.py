@@ -19,7 +19,7 @@ from datetime import datetime, timedelta, timezone
 import numpy as np
 from pgmpc_ros.energy.errors import ScenarioError
 from pgmpc_ros.energy.prices import (EPOCH, load_price_series, load_prices, parse_instant,
-                                     PriceSeries)
+                                     PriceSeries, write_price_series)
 import pytest
 
 BRUSSELS_WINTER = timezone(timedelta(hours=1))
@@ -197,3 +197,15 @@ def test_series_is_frozen_and_checks_its_data():
         PriceSeries(EPOCH, 1800.0, [1.0, float('nan')])
     with pytest.raises(ScenarioError, match='demand has 1 steps'):
         PriceSeries(EPOCH, 1800.0, [1.0, 2.0], demand=[40.0])
+
+
+def test_written_series_reads_back_exactly(tmp_path):
+    start = parse_instant('2022-10-30T00:00:00+02:00')
+    prices = np.array([0.1, -0.0004451, 1 / 3, 2.5e-7] * 13)[:50]
+    series = PriceSeries(start, 1800.0, prices, demand=np.linspace(30.0, 45.0, 50))
+    path = tmp_path / 'series.csv'
+    write_price_series(path, series)
+    back = load_price_series(path)
+    assert back.start == series.start and back.steps == 50
+    np.testing.assert_array_equal(back.prices, series.prices)
+    np.testing.assert_array_equal(back.demand, series.demand)
