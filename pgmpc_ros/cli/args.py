@@ -38,7 +38,8 @@ import numpy as np
 
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.energy.prices import load_prices
-from pgmpc_ros.energy.scenario import ScenarioError
+from pgmpc_ros.energy.scenario import (PAPER_HORIZON, PAPER_RHO, PAPER_STEPS, PAPER_TAU,
+                                       ScenarioError)
 from pgmpc_ros.solvers.factory import BACKENDS
 
 #: Exit status of a command given bad input.
@@ -213,6 +214,69 @@ def parse_names(text: str, choices: Sequence[str], flag: str, allow_none: bool =
         raise ScenarioError(f'{flag} takes a comma list of {", ".join(choices)}'
                             f'{alternatives}, got {text!r}')
     return [n for n in choices if n in names]
+
+
+def parse_int_list(text: str, flag: str) -> List[int]:
+    """
+    Parse a comma list of integers ``>= 1`` (``24,48,96``), kept in the order given.
+
+    Parameters
+    ----------
+    text : str
+        The flag's value.
+    flag : str
+        The flag, for the error message (``--horizons``).
+
+    Returns
+    -------
+    list of int
+        The integers.
+
+    Raises
+    ------
+    ScenarioError
+        Not integers, none, or one below 1.
+
+    """
+    try:
+        values = [int(v) for v in text.split(',') if v.strip()]
+    except ValueError:
+        raise ScenarioError(f'{flag} must be a comma list of integers, got {text!r}') from None
+    if not values or min(values) < 1:
+        raise ScenarioError(f'{flag} must be a comma list of integers >= 1, got {text!r}')
+    return values
+
+
+def check_at_least(value: int, flag: str, low: int = 1) -> int:
+    """
+    Return ``value`` when it is ``>= low``.
+
+    Raises
+    ------
+    ScenarioError
+        ``FLAG must be >= LOW, got VALUE``.
+
+    """
+    if value < low:
+        raise ScenarioError(f'{flag} must be >= {low}, got {value}')
+    return value
+
+
+def add_steps_argument(parser, default: Optional[int] = PAPER_STEPS,
+                       help_text: str = 'closed-loop steps') -> None:
+    """Add ``--steps`` (default: the paper's 1152) to a parser or argument group."""
+    parser.add_argument('--steps', type=int, default=default, help=help_text)
+
+
+def add_horizon_argument(parser) -> None:
+    """Add ``--horizon N`` (default: the paper's 48) to a parser or argument group."""
+    parser.add_argument('--horizon', type=int, default=PAPER_HORIZON, help='horizon N')
+
+
+def add_terminal_arguments(parser) -> None:
+    """Add ``--tau`` and ``--rho``, the terminal ingredients (default: the paper's)."""
+    parser.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
+    parser.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
 
 
 def add_prices_argument(parser) -> None:

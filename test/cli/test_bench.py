@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 from pgmpc_ros.cli import bench
+from pgmpc_ros.cli.bench.stats import fit_exponent, percentiles
 import pytest
 
 
@@ -164,12 +165,12 @@ def test_quick_run_ros_loop_variants(quick_run):
 
 
 def test_percentiles_and_fit():
-    stats = bench.percentiles([0.001, 0.002, 0.003])
+    stats = percentiles([0.001, 0.002, 0.003])
     assert stats == {'p50_ms': pytest.approx(2.0), 'p95_ms': pytest.approx(2.9),
                      'max_ms': pytest.approx(3.0), 'n': 3}
     N = np.array([24, 48, 96])
-    assert bench._fit_exponent(N, 0.5 * N ** 1.0) == pytest.approx(1.0)
-    assert bench._fit_exponent(N, 0.5 * N ** 2.0) == pytest.approx(2.0)
+    assert fit_exponent(N, 0.5 * N ** 1.0) == pytest.approx(1.0)
+    assert fit_exponent(N, 0.5 * N ** 2.0) == pytest.approx(2.0)
 
 
 def test_tiled_scenario_is_the_default_where_it_fits():

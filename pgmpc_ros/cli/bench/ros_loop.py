@@ -1,0 +1,180 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ROS lockstep loop of ``pgmpc_demo`` timed against the core loop, in one process.
+
+"The ROS loop" is ``pgmpc_demo``'s: plant, policy (mode guide) and pgmpc nodes in one
+process and one Context with DDS discovery OFF, timed from the first to the last step
+(node set-up excluded); the core loop is ``closed_loop.simulate`` of the same PG-MPC
+controller. The ROS closed loop equals the core loop bit for bit, checked on every
+repetition (``bit_equal``).
+
+Each repetition runs the core loop and right after it each ROS variant of
+:data:`ROS_VARIANTS`: the loop itself (EventsExecutor where rclpy has it), the loop with
+the bag recorder (``pgmpc_demo --bag``; the recorder's callbacks take a ``MessageInfo``,
+so it runs on SingleThreadedExecutor), the loop on SingleThreadedExecutor without
+recorder, and the loop with ``policy_source: topic`` (every ``pi(x)`` PG-MPC evaluates is
+a round trip to policy_node). The ratios are medians over the repetitions of ROS wall
+time over the core wall time of the same repetition (CPU: the process's CPU time, all
+threads), and ``min``: the fastest ROS run over the fastest core run, the figure that
+moves least with the machine's drift. ``overhead_ms`` is what the ROS loop adds per step:
+unlike the ratio it does not move when the core step gets faster or slower.
+"""
+
+import os
+from typing import Callable, List
+
+import numpy as np
+
+from pgmpc_ros.cli.bench.problems import tiled_scenario
+from pgmpc_ros.cli.bench.stats import median_ratio as _median_ratio, p50_ms as _p50_ms
+from pgmpc_ros.core.closed_loop import simulate
+from pgmpc_ros.energy.runs import build_controller
+
+#: The ROS runs timed against the core loop, each repetition (see :func:`ros_lockstep`).
+ROS_VARIANTS = {
+    'ros': 'plant + policy + pgmpc nodes (pgmpc_demo)',
+    'recorder': 'the same + bag recorder (pgmpc_demo --bag)',
+    'single': 'the same, no recorder, SingleThreadedExecutor',
+    'topic': 'the same, policy_source: topic',
+}
+
+
+def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
+                 single: bool = True, topic: bool = True,
+                 tick: Callable[[str], None] = lambda text: None) -> dict:
+    """
+    Time the ROS lockstep loop of ``pgmpc_demo`` against the core loop, in one process.
+
+    The ROS loop is :func:`pgmpc_ros.cli.demo.run_demo`'s: plant, policy (mode guide) and
+    pgmpc nodes in one Context with DDS discovery OFF, spun by
+    :func:`pgmpc_ros.nodes.spinning.make_executor` (the EventsExecutor), timed from the
+    first to the last step (node set-up excluded). The core loop is
+    ``closed_loop.simulate`` of the same PG-MPC controller. Each repetition runs the core
+    loop, then the ROS loop, and also (``recorder``) the ROS loop with the bag recorder
+    (which needs ``MessageInfo``, so SingleThreadedExecutor), (``single``) the ROS loop
+    without recorder on SingleThreadedExecutor and (``topic``) the ROS loop with
+    ``policy_source: topic``, pgmpc_node asking policy_node for every ``pi(x)`` (the
+    policy node spun by a thread of its own); a short run of each comes first so that no
+    loop pays first-call costs. The ratios are medians over the repetitions of
+    ``ROS wall / core wall`` of the same repetition (timings drift on a shared machine).
+
+    Parameters
+    ----------
+    steps : int
+        Closed-loop steps (default scenario, N = 48).
+    reps : int
+        Repetitions.
+    notes : list of str
+        Gets a line for anything skipped or failed.
+    recorder : bool
+        Also time the loop with the bag recorder.
+    single : bool
+        Also time the loop on SingleThreadedExecutor.
+    topic : bool
+        Also time the loop with the policy asked over topics.
+    tick : callable
+        Called after each repetition.
+
+    Returns
+    -------
+    dict
+        ``core_wall_s``, ``core_cpu_s`` and, per variant of :data:`ROS_VARIANTS` timed,
+        ``<v>_wall_s`` and ``<v>_cpu_s`` (lists over the repetitions; CPU: the process's,
+        all threads), ``<v>_ratio`` and ``<v>_cpu_ratio`` (medians), ``<v>_min_ratio``
+        (the fastest repetition over the fastest core loop) and ``<v>_executor``;
+        ``core_solve_ms`` and ``<v>_solve_ms``: the p50 of the solve call inside the loop,
+        per repetition (the same call as path (a));
+        ``ratio``, ``cpu_ratio`` and ``min_ratio`` are the ``ros_`` ones; ``overhead_ms``
+        and ``min_overhead_ms``: what the ROS loop adds per step, in ms of wall time (the
+        median over the repetitions of ROS minus core, and the fastest ROS run minus the
+        fastest core run); ``bit_equal`` (the ROS states and inputs equal the core's
+        exactly), ``missed`` and ``rejected`` (summed over the ROS runs).
+
+    """
+    try:
+        from pgmpc_ros.cli import demo
+        from pgmpc_ros.nodes import spinning
+        run_demo: Callable = demo.run_demo
+    except (ImportError, AttributeError) as exc:
+        notes.append(f'ROS lockstep skipped: {exc}'.splitlines()[0])
+        return {'skipped': str(exc).splitlines()[0]}
+    import tempfile
+    scenario = tiled_scenario(steps, 48)
+    variants = (['ros'] + (['recorder'] if recorder else []) + (['single'] if single else [])
+                + (['topic'] if topic else []))
+    events = 'events' if spinning.events_executor_available() else 'single'
+    executors = {'ros': events, 'recorder': 'single', 'single': 'single', 'topic': events}
+
+    def core_loop(sc):
+        return simulate(sc.ocp, build_controller('pgmpc', sc), sc.x0, sc.w, sc.steps)
+
+    def ros_loop(sc, variant, tmp, rep):
+        kind = os.environ.get(spinning.EXECUTOR_ENV)
+        os.environ[spinning.EXECUTOR_ENV] = 'single' if variant == 'single' else 'auto'
+        try:
+            bag = os.path.join(tmp, f'{variant}{rep}') if variant == 'recorder' else None
+            return run_demo(sc, bag_dir=bag, controller='pgmpc', backend='production',
+                            discovery='OFF',
+                            policy_source='topic' if variant == 'topic' else 'inline')
+        finally:
+            if kind is None:
+                os.environ.pop(spinning.EXECUTOR_ENV, None)
+            else:
+                os.environ[spinning.EXECUTOR_ENV] = kind
+
+    out = {'steps': steps, 'reps': reps, 'core_wall_s': [], 'core_cpu_s': [],
+           'core_solve_ms': [], 'missed': 0, 'rejected': 0, 'bit_equal': True}
+    out.update({f'{v}_wall_s': [] for v in variants})
+    out.update({f'{v}_cpu_s': [] for v in variants})
+    out.update({f'{v}_solve_ms': [] for v in variants})
+    try:
+        with tempfile.TemporaryDirectory(prefix='pgmpc_bench_') as tmp:
+            warm = tiled_scenario(min(steps, 24), 48)
+            core_loop(warm)
+            for variant in variants:
+                ros_loop(warm, variant, tmp, 'warm')
+            for rep in range(reps):
+                core = core_loop(scenario)
+                out['core_wall_s'].append(core.wall_s)
+                out['core_cpu_s'].append(core.cpu_s)
+                out['core_solve_ms'].append(_p50_ms(core.solve_s))
+                for variant in variants:
+                    ros = ros_loop(scenario, variant, tmp, rep)
+                    out[f'{variant}_wall_s'].append(float(ros['wall_s']))
+                    out[f'{variant}_cpu_s'].append(float(ros['cpu_s']))
+                    out[f'{variant}_solve_ms'].append(float(ros['solve_ms_p50']))
+                    out['missed'] += int(ros.get('missed') or 0)
+                    out['rejected'] += int(ros.get('rejected') or 0)
+                    out['bit_equal'] = bool(
+                        out['bit_equal'] and np.array_equal(ros['states'], core.states)
+                        and np.array_equal(ros['inputs'], core.inputs))
+                tick(f'ROS rep {rep + 1}/{reps}')
+    except Exception as exc:  # noqa: B902 - a failed ROS run is a note, not a crash
+        notes.append(f'ROS lockstep failed: {exc}'.splitlines()[0])
+        return {'skipped': f'failed: {exc}'.splitlines()[0]}
+    for variant in variants:
+        out[f'{variant}_ratio'] = _median_ratio(out[f'{variant}_wall_s'], out['core_wall_s'])
+        out[f'{variant}_cpu_ratio'] = _median_ratio(out[f'{variant}_cpu_s'], out['core_cpu_s'])
+        out[f'{variant}_min_ratio'] = min(out[f'{variant}_wall_s']) / min(out['core_wall_s'])
+        out[f'{variant}_executor'] = executors[variant]
+    ros_wall, core_wall = np.asarray(out['ros_wall_s']), np.asarray(out['core_wall_s'])
+    out['overhead_ms'] = float(np.median(ros_wall - core_wall)) * 1e3 / steps
+    out['min_overhead_ms'] = float(ros_wall.min() - core_wall.min()) * 1e3 / steps
+    out['ratio'], out['cpu_ratio'] = out['ros_ratio'], out['ros_cpu_ratio']
+    out['min_ratio'] = out['ros_min_ratio']
+    if not out['bit_equal']:
+        notes.append('ROS closed loop differs from the core loop')
+    return out

@@ -1,0 +1,151 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The whole benchmark in one call: its configurations, its parts in order, its targets.
+
+:func:`run_bench` runs the parts one after the other in one process, so that every
+ratio compares runs made minutes apart on the same machine:
+:mod:`~pgmpc_ros.cli.bench.solve_latency` (paths (a) to (f)),
+:mod:`~pgmpc_ros.cli.bench.horizon_scaling`, :mod:`~pgmpc_ros.cli.bench.warm_start`,
+:mod:`~pgmpc_ros.cli.bench.full_horizon`, :mod:`~pgmpc_ros.cli.bench.fleet_sites` and
+:mod:`~pgmpc_ros.cli.bench.ros_loop`.
+
+The targets it checks (:func:`targets`):
+
+* the production path's p50 at least 3x faster than cvxpy DPP + Clarabel, ``(c)/(a)``
+  (wall time; the thread CPU time ratio beside it);
+* the per-step cost at most linear in ``N``: the fitted CPU exponent ``<= 1`` (wall and
+  per-iteration exponents beside it);
+* the ROS lockstep loop within 1.25x of the core loop, by all three of its ratios
+  (median wall, median CPU, fastest over fastest);
+* the full-horizon optimum over 11520 steps, in seconds (reported, no bound).
+"""
+
+from typing import Callable, List, Optional, Sequence
+
+from pgmpc_ros.cli.bench.fleet_sites import fleet
+from pgmpc_ros.cli.bench.full_horizon import full_horizon
+from pgmpc_ros.cli.bench.horizon_scaling import horizon_scaling
+from pgmpc_ros.cli.bench.ros_loop import ros_lockstep
+from pgmpc_ros.cli.bench.solve_latency import latency, ratios
+from pgmpc_ros.cli.bench.warm_start import warm_start
+
+DEFAULT_HORIZONS = (24, 48, 96, 192, 384)
+DEFAULT_SITES = (10, 100)
+FULL_STEPS = 11520
+#: The smoke configuration (``--quick``, under 30 s).
+QUICK = {'steps': 48, 'horizons': (24, 48, 96), 'sites': (2, 4), 'sample': 4,
+         'scale_steps': 6, 'scale_rounds': 2, 'full_steps': 480, 'ref_steps': 240,
+         'periods': 2, 'ros_steps': 24, 'reps': 1}
+#: The full configuration: the default scenario's 1152 steps, the horizons up to 384.
+FULL = {'steps': 1152, 'horizons': DEFAULT_HORIZONS, 'sites': DEFAULT_SITES, 'sample': 60,
+        'scale_steps': 48, 'scale_rounds': 5, 'full_steps': FULL_STEPS, 'ref_steps': 1152,
+        'periods': 24, 'ros_steps': None, 'reps': 5}
+
+
+def bench_units(rounds: int, sites: Sequence[int], with_ros: bool, reps: int) -> int:
+    """Return how many times :func:`run_bench` calls ``progress`` (a bar's total)."""
+    return 5 + rounds + 4 + len(sites) + (reps if with_ros else 0)
+
+
+def targets(lat: dict, scaling: dict, full: dict, ros: dict) -> dict:
+    """
+    Return the benchmark's targets and whether each is met, from the parts' results.
+
+    Parameters
+    ----------
+    lat, scaling, full, ros : dict
+        The results of ``latency``, ``horizon_scaling``, ``full_horizon`` and
+        ``ros_lockstep``.
+
+    Returns
+    -------
+    dict
+        The ratios and exponents checked and a bool per bound (None when the ROS loop was
+        not timed).
+
+    """
+    r = ratios(lat['paths'])
+    paths = lat['paths']
+    cpu_ratio = paths['c']['cpu_p50_ms'] / paths['a']['cpu_p50_ms']
+    ros_ratios = [ros.get(key) for key in ('ratio', 'cpu_ratio', 'min_ratio')]
+    return {
+        'c_over_a_p50': r.get('c'), 'c_over_a_p50_at_least_3': bool(r.get('c', 0.0) >= 3.0),
+        'c_over_a_cpu_p50': cpu_ratio,
+        'horizon_exponent': scaling['exponent'],
+        'horizon_cpu_exponent': scaling['cpu_exponent'],
+        'horizon_cpu_exponent_at_most_1': bool(scaling['cpu_exponent'] <= 1.0),
+        'horizon_iteration_exponent': scaling['iteration_exponent'],
+        'ros_over_core': ros_ratios[0],
+        'ros_over_core_cpu': ros_ratios[1],
+        'ros_over_core_min': ros_ratios[2],
+        'ros_over_core_at_most_1_25': (None if None in ros_ratios
+                                       else bool(max(ros_ratios) <= 1.25)),
+        'full_horizon_s': full['production_s'],
+    }
+
+
+def run_bench(steps: int, horizons: Sequence[int], sites: Sequence[int], sample: int,
+              quick: bool, with_ros: bool = True, reps: Optional[int] = None,
+              progress: Callable[[str], None] = lambda text: None) -> dict:
+    """
+    Run every part of the benchmark and return the results as one dict.
+
+    Parameters
+    ----------
+    steps : int
+        Closed-loop steps of the latency part and of the ROS loop (quick: 24 for the ROS).
+    horizons : sequence of int
+        Horizons of the scaling fit.
+    sites : sequence of int
+        Fleet sizes.
+    sample : int
+        Problems sampled for the slow paths (b), (d), (e).
+    quick : bool
+        The smoke configuration (:data:`QUICK`).
+    with_ros : bool
+        Time the ROS lockstep loop.
+    reps : int, optional
+        Repetitions of the ROS and core loops (default: quick 1, else 5).
+    progress : callable
+        Called with a label after each unit of work (:func:`bench_units` of them).
+
+    Returns
+    -------
+    dict
+        ``latency``, ``ratios``, ``horizons``, ``warm_start``, ``full_horizon``, ``fleet``,
+        ``ros``, ``targets``, ``notes``, ``quick``.
+
+    """
+    cfg = QUICK if quick else FULL
+    reps = cfg['reps'] if reps is None else reps
+    notes: List[str] = []
+    lat = latency(steps, sample, notes, tick=progress)
+    scaling = horizon_scaling(horizons, cfg['scale_steps'], cfg['scale_rounds'],
+                              tick=progress)
+    warm = warm_start(horizons, cfg['scale_steps'], tick=progress)
+    full = full_horizon(cfg['full_steps'], cfg['ref_steps'], tick=progress)
+    fleets = []
+    if with_ros and sites:
+        fleet(1, 2, notes=[])        # node set-up and first-call costs out of the figures
+    for m in sites:
+        fleets.append(fleet(m, cfg['periods'], with_ros, notes))
+        progress(f'fleet M = {m}')
+    ros = {'skipped': '--no-ros'}
+    if with_ros:
+        ros = ros_lockstep(cfg['ros_steps'] or steps, reps, notes, tick=progress)
+    return {'latency': lat, 'ratios': ratios(lat['paths']), 'horizons': scaling,
+            'warm_start': warm, 'full_horizon': full, 'fleet': fleets, 'ros': ros,
+            'targets': targets(lat, scaling, full, ros), 'notes': notes, 'quick': quick}
