@@ -114,6 +114,38 @@ def _days(n: int, steps_per_day: float) -> np.ndarray:
     return np.arange(n) / steps_per_day
 
 
+def _price_panel(ax, prices: np.ndarray, n_price: int, steps_per_day: float,
+                 p_bar: Optional[float]) -> None:
+    """Draw ``p(k)`` for ``k < n_price`` as a step line, and the policy's threshold."""
+    # p(k) holds over [k, k + 1): repeat the last price so the line reaches the end.
+    ax.step(_days(n_price + 1, steps_per_day),
+            np.append(prices[:n_price], prices[n_price - 1]), where='post',
+            color='black', linewidth=0.9, label='price p(k)')
+    if p_bar is not None:
+        ax.axhline(p_bar, color='tab:red', linestyle='--', linewidth=0.9,
+                   label=f'policy threshold p\u0304 = {p_bar:g}')
+    ax.set_ylabel('price p(k)')
+    ax.set_title('Energy price p(k)', loc='left')
+    ax.margins(y=0.12)
+    ax.grid(alpha=0.3)
+
+
+def _state_panel(ax, traj: Trajectory, x_max: Tuple[float, float], daily_ticks: bool,
+                 steps_per_day: float) -> None:
+    """Draw both batteries' charge in % of their capacities over days."""
+    t = _days(traj.x1.size, steps_per_day)
+    ax.plot(t, 100.0 * traj.x1 / x_max[0], color=_COLOURS[0], linewidth=1.0,
+            label=f'small battery 100\u00b7x\u2081/{x_max[0]:g}')
+    ax.plot(t, 100.0 * traj.x2 / x_max[1], color=_COLOURS[1], linewidth=1.4,
+            label=f'large battery 100\u00b7x\u2082/{x_max[1]:g}')
+    ax.set_ylim(-5.0, 105.0)
+    ax.set_yticks([0, 25, 50, 75, 100])
+    ax.set_ylabel('charge [%]')
+    if daily_ticks:   # a minor tick (and grid line) per day
+        ax.xaxis.set_minor_locator(MultipleLocator(1.0))
+        ax.grid(which='minor', axis='x', alpha=0.12)
+
+
 def figure1(prices: Sequence[float], runs: Mapping[str, RunLike], path=None,
             steps_per_day: float = STEPS_PER_DAY, x_max: Tuple[float, float] = X_MAX,
             p_bar: Optional[float] = 2.0, dpi: int = 120) -> Figure:
@@ -169,33 +201,10 @@ def figure1(prices: Sequence[float], runs: Mapping[str, RunLike], path=None,
                         gridspec_kw={'height_ratios': [0.8] + [1.0] * len(names)})
     axes = np.atleast_1d(axes)
     price_ax = axes[0]
-    n_price = max(steps, 1)
-    # p(k) holds over [k, k + 1): repeat the last price so the line reaches the end.
-    price_ax.step(_days(n_price + 1, steps_per_day),
-                  np.append(prices[:n_price], prices[n_price - 1]), where='post',
-                  color='black', linewidth=0.9, label='price p(k)')
-    if p_bar is not None:
-        price_ax.axhline(p_bar, color='tab:red', linestyle='--', linewidth=0.9,
-                         label=f'policy threshold p\u0304 = {p_bar:g}')
-    price_ax.set_ylabel('price p(k)')
-    price_ax.set_title('Energy price p(k)', loc='left')
-    price_ax.margins(y=0.12)
-    price_ax.grid(alpha=0.3)
-
+    _price_panel(price_ax, prices, max(steps, 1), steps_per_day, p_bar)
     for ax, name in zip(axes[1:], names):
-        traj = trajs[name]
-        t = _days(traj.x1.size, steps_per_day)
-        ax.plot(t, 100.0 * traj.x1 / x_max[0], color=_COLOURS[0], linewidth=1.0,
-                label=f'small battery 100\u00b7x\u2081/{x_max[0]:g}')
-        ax.plot(t, 100.0 * traj.x2 / x_max[1], color=_COLOURS[1], linewidth=1.4,
-                label=f'large battery 100\u00b7x\u2082/{x_max[1]:g}')
-        ax.set_ylim(-5.0, 105.0)
-        ax.set_yticks([0, 25, 50, 75, 100])
-        ax.set_ylabel('charge [%]')
-        if steps / steps_per_day <= 60:   # a minor tick (and grid line) per day
-            ax.xaxis.set_minor_locator(MultipleLocator(1.0))
-            ax.grid(which='minor', axis='x', alpha=0.12)
-        ax.set_title(panel_title(name, traj.total_cost, optimum_cost), loc='left')
+        _state_panel(ax, trajs[name], x_max, steps / steps_per_day <= 60, steps_per_day)
+        ax.set_title(panel_title(name, trajs[name].total_cost, optimum_cost), loc='left')
         ax.grid(alpha=0.3)
     handles, labels = price_ax.get_legend_handles_labels()
     more = axes[1].get_legend_handles_labels()
@@ -210,6 +219,26 @@ def figure1(prices: Sequence[float], runs: Mapping[str, RunLike], path=None,
 
 def _cell_text(value: float, fmt: str) -> str:
     return '' if not np.isfinite(value) else format(value, fmt)
+
+
+def _heatmap(fig: Figure, ax, data: np.ndarray, label: str, fmt: str, cmap: str,
+             d_zero: np.ndarray) -> None:
+    """Draw ``data`` as a heatmap with its colour bar, each cell labelled, ``d = 0`` hatched."""
+    image = ax.imshow(np.ma.masked_invalid(data), cmap=cmap + '_r', aspect='auto',
+                      origin='lower')
+    bar = fig.colorbar(image, ax=ax, label=label, shrink=0.9)
+    bar.formatter = StrMethodFormatter('{x:' + fmt.replace('.1f', '.0f') + '}')
+    bar.update_ticks()
+    for i in range(data.shape[0]):
+        for j in range(data.shape[1]):
+            if d_zero[i, j]:
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1.0, 1.0, fill=False,
+                                       hatch='/', edgecolor=(1.0, 1.0, 1.0, 0.7),
+                                       linewidth=0.0))
+            text = _cell_text(data[i, j], fmt)
+            if text:
+                ax.text(j, i, text, ha='center', va='center', fontsize='medium',
+                        color='black', bbox=_LABEL_BOX)
 
 
 def sweep_heatmaps(taus: Sequence[float], rhos: Sequence[float], cost: np.ndarray,
@@ -259,21 +288,7 @@ def sweep_heatmaps(taus: Sequence[float], rhos: Sequence[float], cost: np.ndarra
     panels = ((axes[0], cost, 'total cost', ',.0f', 'viridis'),
               (axes[1], pct, '% above full-horizon optimum', '.1f', 'magma'))
     for ax, data, label, fmt, cmap in panels:
-        masked = np.ma.masked_invalid(data)
-        image = ax.imshow(masked, cmap=cmap + '_r', aspect='auto', origin='lower')
-        bar = fig.colorbar(image, ax=ax, label=label, shrink=0.9)
-        bar.formatter = StrMethodFormatter('{x:' + fmt.replace('.1f', '.0f') + '}')
-        bar.update_ticks()
-        for i in range(shape[0]):
-            for j in range(shape[1]):
-                if d_zero[i, j]:
-                    ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1.0, 1.0, fill=False,
-                                           hatch='/', edgecolor=(1.0, 1.0, 1.0, 0.7),
-                                           linewidth=0.0))
-                text = _cell_text(data[i, j], fmt)
-                if text:
-                    ax.text(j, i, text, ha='center', va='center', fontsize='medium',
-                            color='black', bbox=_LABEL_BOX)
+        _heatmap(fig, ax, data, label, fmt, cmap, d_zero)
         if chosen is not None:
             ax.add_patch(Rectangle((chosen[1] - 0.5, chosen[0] - 0.5), 1.0, 1.0, fill=False,
                                    edgecolor='red', linewidth=2.5))

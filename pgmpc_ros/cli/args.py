@@ -15,8 +15,13 @@
 """
 Argument helpers shared by the ``pgmpc_*`` commands.
 
-Every command reports bad input as one line on stderr and exits with status 2. The
-pieces here make that uniform::
+Every command builds its parser with :func:`make_parser` and adds the flags it shares with
+other commands through the ``add_*_argument(s)`` helpers here (``--steps``, ``--horizon``,
+``--tau``/``--rho``, ``--prices``, ``--x0``, ``--controllers``, ``--backend``, ``--json``;
+``--quiet`` is :func:`pgmpc_ros.cli.progress.add_quiet_argument`), so that a flag means the
+same and reads the same everywhere. Every command reports bad input as one line on stderr
+and exits with status 2 (:func:`usage_error`); the parsers and the ``parse_*`` and
+``check_*`` helpers raise :class:`~pgmpc_ros.energy.scenario.ScenarioError` for it::
 
     parser = make_parser('pgmpc_compare', __doc__)
     add_prices_argument(parser)
@@ -277,6 +282,12 @@ def add_terminal_arguments(parser) -> None:
     """Add ``--tau`` and ``--rho``, the terminal ingredients (default: the paper's)."""
     parser.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
     parser.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
+
+
+def add_controllers_argument(parser, choices: Sequence[str]) -> None:
+    """Add ``--controllers``: a comma list of ``choices`` (default: all; :func:`parse_names`)."""
+    parser.add_argument('--controllers', default=','.join(choices),
+                        help='comma list of ' + ', '.join(choices))
 
 
 def add_prices_argument(parser) -> None:

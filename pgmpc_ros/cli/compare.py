@@ -29,9 +29,12 @@ import argparse
 import sys
 from typing import Dict, List, Optional
 
-from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
-                                add_x0_argument, json_line, make_parser, parse_names,
-                                parse_x0, prices_from_arg, usage_error)
+from pgmpc_ros.cli.args import (add_backend_argument, add_controllers_argument,
+                                add_horizon_argument, add_json_argument,
+                                add_prices_argument, add_steps_argument,
+                                add_terminal_arguments, add_x0_argument, json_line,
+                                make_parser, parse_names, parse_x0, prices_from_arg,
+                                usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs
 from pgmpc_ros.core.closed_loop import ClosedLoopResult
 from pgmpc_ros.energy.runs import CONTROLLERS
@@ -47,13 +50,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = make_parser('pgmpc_compare', __doc__)
     add_prices_argument(parser)
     add_x0_argument(parser)
-    parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
-    parser.add_argument('--horizon', type=int, default=PAPER_HORIZON, help='horizon N')
-    parser.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
-    parser.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
+    add_steps_argument(parser)
+    add_horizon_argument(parser)
+    add_terminal_arguments(parser)
     parser.add_argument('--gamma', type=float, default=PAPER_GAMMA, help='discount in (0, 1]')
-    parser.add_argument('--controllers', default=','.join(CONTROLLERS),
-                        help='comma list of ' + ', '.join(CONTROLLERS))
+    add_controllers_argument(parser, CONTROLLERS)
     add_backend_argument(parser, 'for pgmpc and mpc')
     add_json_argument(parser)
     add_quiet_argument(parser)

@@ -30,8 +30,10 @@ import math
 import sys
 from typing import List
 
-from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, json_line,
-                                make_parser, parse_names, usage_error)
+from pgmpc_ros.cli.args import (add_backend_argument, add_controllers_argument,
+                                add_json_argument, add_steps_argument,
+                                check_at_least, json_line, make_parser, parse_names,
+                                usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.energy.mismatch import (config_dict, format_mismatch_table,
                                        MISMATCH_CONTROLLERS, mismatch_table, MismatchConfig)
@@ -42,8 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_mismatch``."""
     defaults = MismatchConfig()
     parser = make_parser('pgmpc_mismatch', __doc__)
-    parser.add_argument('--steps', type=int, default=None,
-                        help='closed-loop steps (default: the 24-day scenario, 1152)')
+    add_steps_argument(parser, default=None,
+                       help_text='closed-loop steps (default: the 24-day scenario, 1152)')
     parser.add_argument('--eta2-plant', type=float, default=defaults.eta2_plant,
                         help="the plant's large-battery efficiency (model: 0.95)")
     parser.add_argument('--demand-noise', type=float, default=defaults.demand_noise,
@@ -53,8 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--eta2-margin', type=float, default=defaults.eta2_margin,
                         help='efficiency uncertainty the safety check assumes (0: none)')
     parser.add_argument('--seed', type=int, default=defaults.seed, help='noise seed')
-    parser.add_argument('--controllers', default=','.join(MISMATCH_CONTROLLERS),
-                        help='comma list of ' + ', '.join(MISMATCH_CONTROLLERS))
+    add_controllers_argument(parser, MISMATCH_CONTROLLERS)
     add_backend_argument(parser, 'for pgmpc and mpc')
     add_json_argument(parser)
     add_quiet_argument(parser)
@@ -89,8 +90,8 @@ def main(args=None) -> int:
         ns = build_parser().parse_args(args)
         config = config_from_args(ns)
         names = parse_controllers(ns.controllers)
-        if ns.steps is not None and ns.steps < 1:
-            raise ScenarioError(f'--steps must be >= 1, got {ns.steps}')
+        if ns.steps is not None:
+            check_at_least(ns.steps, '--steps')
         scenario = default_scenario(steps=ns.steps)
     except ScenarioError as exc:
         return usage_error('pgmpc_mismatch', exc)

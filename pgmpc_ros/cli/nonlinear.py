@@ -33,14 +33,15 @@ from typing import Dict
 
 import numpy as np
 
-from pgmpc_ros.cli.args import (add_json_argument, add_prices_argument, add_x0_argument,
-                                json_line, make_parser, parse_x0, prices_from_arg, usage_error)
+from pgmpc_ros.cli.args import (add_horizon_argument, add_json_argument, add_prices_argument,
+                                add_steps_argument, add_terminal_arguments, add_x0_argument,
+                                check_at_least, json_line, make_parser, parse_x0,
+                                prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, simulate
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
 from pgmpc_ros.energy.model import grid_only_input
-from pgmpc_ros.energy.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
-                                       PAPER_TAU, ScenarioError)
+from pgmpc_ros.energy.scenario import make_terminal, ScenarioError
 from pgmpc_ros.energy.soc_battery import soc_battery_ocp, SocBatteryParams, SocRulePolicy
 from pgmpc_ros.solvers.casadi_solver import CasadiSolver
 
@@ -53,10 +54,9 @@ def build_parser():
     parser = make_parser(PROG, __doc__)
     add_prices_argument(parser)
     add_x0_argument(parser)
-    parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
-    parser.add_argument('--horizon', type=int, default=PAPER_HORIZON, help='horizon N')
-    parser.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
-    parser.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
+    add_steps_argument(parser)
+    add_horizon_argument(parser)
+    add_terminal_arguments(parser)
     add_json_argument(parser)
     add_quiet_argument(parser)
     return parser
@@ -114,8 +114,8 @@ def main(args=None) -> int:
     """Run ``pgmpc_nonlinear``; return the exit status."""
     try:
         ns = build_parser().parse_args(args)
-        if ns.steps < 1 or ns.horizon < 1:
-            raise ScenarioError('--steps and --horizon must be >= 1')
+        check_at_least(ns.steps, '--steps')
+        check_at_least(ns.horizon, '--horizon')
         terminal = make_terminal(ns.tau, ns.rho)
         prices, x0 = prices_from_arg(ns.prices), parse_x0(ns.x0)
         start = time.perf_counter()

@@ -33,12 +33,12 @@ import argparse
 from pathlib import Path
 import sys
 
-from pgmpc_ros.cli.args import (add_backend_argument, add_prices_argument, add_x0_argument,
-                                make_parser, parse_x0, prices_from_arg, usage_error)
+from pgmpc_ros.cli.args import (add_backend_argument, add_prices_argument, add_steps_argument,
+                                add_terminal_arguments, add_x0_argument, make_parser, parse_x0,
+                                prices_from_arg, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs as run_core
 from pgmpc_ros.energy.runs import CONTROLLERS
-from pgmpc_ros.energy.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
-                                       PAPER_TAU, Scenario, ScenarioError)
+from pgmpc_ros.energy.scenario import make_terminal, PAPER_HORIZON, Scenario, ScenarioError
 
 IMAGE_SUFFIXES = ('.png', '.pdf', '.svg')
 
@@ -55,11 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
     core = parser.add_argument_group('--from-core: run the core controllers instead of bags')
     core.add_argument('--from-core', action='store_true',
                       help='run optimum, pgmpc, mpc and policy on the scenario below')
-    core.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
+    add_steps_argument(core)
     add_prices_argument(core)
     add_x0_argument(core)
-    core.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
-    core.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
+    add_terminal_arguments(core)
     add_backend_argument(core)
     add_quiet_argument(parser)
     return parser

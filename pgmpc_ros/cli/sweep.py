@@ -44,13 +44,14 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from pgmpc_ros.cli.args import (add_backend_argument, add_prices_argument, add_x0_argument,
-                                make_parser, parse_x0, prices_from_arg, usage_error)
+from pgmpc_ros.cli.args import (add_backend_argument, add_horizon_argument,
+                                add_prices_argument, add_steps_argument, add_x0_argument,
+                                check_at_least, make_parser, parse_x0, prices_from_arg,
+                                usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
 from pgmpc_ros.energy.runs import run
-from pgmpc_ros.energy.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
-                                       Scenario, ScenarioError)
+from pgmpc_ros.energy.scenario import make_terminal, PAPER_RHO, Scenario, ScenarioError
 from pgmpc_ros.solvers.factory import optimum_solver
 
 DEFAULT_TAUS = '0,420,840,1680,3360'
@@ -324,8 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--rho0', type=float, default=PAPER_RHO,
                         help=f'rho of the tau stage (default {PAPER_RHO:g}; in grid mode the '
                              'nearest grid rho)')
-    parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
-    parser.add_argument('--horizon', type=int, default=PAPER_HORIZON, help='horizon N')
+    add_steps_argument(parser)
+    add_horizon_argument(parser)
     add_prices_argument(parser)
     add_x0_argument(parser)
     parser.add_argument('--lipschitz', default='auto', metavar='L|auto|none',
@@ -344,8 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _validate(ns: argparse.Namespace) -> Tuple[List[float], List[float], Scenario]:
     taus = parse_values(ns.taus, '--taus', positive=False)
     rhos = parse_values(ns.rhos, '--rhos', positive=True)
-    if ns.workers < 1:
-        raise ScenarioError(f'--workers must be >= 1, got {ns.workers}')
+    check_at_least(ns.workers, '--workers')
     if not (math.isfinite(ns.rho0) and ns.rho0 > 0.0):
         raise ScenarioError(f'--rho0 must be finite and > 0, got {ns.rho0:g}')
     scenario = Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0), steps=ns.steps,

@@ -123,7 +123,8 @@ def test_paper_column_only_on_the_paper_setting():
 
 def test_shared_argument_helpers(capsys):
     """The helpers of pgmpc_ros.cli.args every command uses, and every parser uses them."""
-    from pgmpc_ros.cli import args, demo, mismatch, plot, sweep
+    from pgmpc_ros.cli import args, demo, mismatch, nonlinear, plot, sweep
+    from pgmpc_ros.cli.bench import command as bench
     from pgmpc_ros.energy.scenario import ScenarioError
     assert args.parse_names(' policy,optimum ,policy', ('optimum', 'pgmpc', 'policy'),
                             '--x') == ['optimum', 'policy']
@@ -137,9 +138,16 @@ def test_shared_argument_helpers(capsys):
     for bad in ('1', '1,2,3', 'a,b', 'nan,1', '1,inf'):
         with pytest.raises(ScenarioError, match='--x0'):
             args.parse_x0(bad)
+    assert args.parse_int_list('24, 48,96,', '--x') == [24, 48, 96]
+    for bad, words in (('a,b', 'integers, got'), ('', 'integers >= 1'), ('3,0', 'integers >= 1')):
+        with pytest.raises(ScenarioError, match=f'--x must be a comma list of {words}'):
+            args.parse_int_list(bad, '--x')
+    assert args.check_at_least(1, '--x') == 1
+    with pytest.raises(ScenarioError, match='--x must be >= 2, got 1'):
+        args.check_at_least(1, '--x', low=2)
     assert args.usage_error('pgmpc_x', ValueError('first\nsecond')) == 2
     assert capsys.readouterr().err == 'pgmpc_x: error: first\n'
-    for module in (compare, demo, mismatch, plot, sweep):
+    for module in (bench, compare, demo, mismatch, nonlinear, plot, sweep):
         parser = module.build_parser()
         required = ['-o', 'x.png'] if module is plot else []
         assert isinstance(parser, args.OneLineParser)
