@@ -30,7 +30,8 @@ The targets it checks (:func:`targets`):
   per-iteration exponents beside it);
 * the ROS lockstep loop within 1.25x of the core loop, by all three of its ratios
   (median wall, median CPU, fastest over fastest);
-* the full-horizon optimum over 11520 steps, in seconds (reported, no bound).
+* the time of the full-horizon optimum (11520 steps in the full configuration), reported
+  without a bound.
 """
 
 from typing import Callable, List, Optional, Sequence
