@@ -22,7 +22,7 @@ from typing import Optional
 
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 
-BACKENDS = ('production', 'clarabel', 'cvxpy', 'casadi')
+BACKENDS = ('production', 'clarabel', 'highs', 'cvxpy', 'casadi')
 
 #: The backend of the full-horizon optimum (the benchmark row of every table).
 OPTIMUM_BACKEND = 'cvxpy'
@@ -53,6 +53,9 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
     if backend in ('production', 'clarabel'):
         from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
         return ClarabelSolver(ocp, terminal, time_limit=time_limit)
+    if backend == 'highs':
+        from pgmpc_ros.solvers.highs_solver import HighsSolver
+        return HighsSolver(ocp, terminal, time_limit=time_limit)
     if backend == 'cvxpy':
         from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
         return CvxpySolver(ocp, terminal, time_limit=time_limit)

@@ -1,0 +1,406 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+HiGHS horizon solver: one LP, warm-started dual simplex, the terminal norm by lazy cuts.
+
+The problem is the one :class:`~pgmpc_ros.solvers.clarabel_solver.ClarabelSolver` solves
+(paper, eq. (pgmpc)), with the same input elimination ``u = u_c + T v``
+(:func:`~pgmpc_ros.solvers.clarabel_solver.eliminate_inputs`), written as a linear program
+that is built once and, per step, only changed in the costs of ``v`` (prices) and in row
+bounds (``x`` in the first dynamics rows, ``x_f`` in the cut rows). HiGHS keeps its basis
+between solves, so each step is a dual simplex started from the previous optimal basis.
+
+* The free inputs ``v`` and the states ``x(1..N)`` are columns; their bounds are column
+  bounds. A pivot input (``u1 = E_ref - u4 - u5`` in the energy example) is one ranged row
+  per step.
+* The Euclidean terminal norm is exact by lazy cutting planes. The epigraph variable
+  ``t`` (cost ``gamma^N rho``) is bounded below by cuts ``t >= g^T (x(N) - x_f)`` with unit
+  ``g``: the directions of :func:`initial_directions` and, after a solve whose
+  ``|x(N) - x_f|`` exceeds ``t`` by more than :data:`CUT_TOL`, the tangent cut at that
+  point, re-solved warm. A cut holds for every ``x_f`` (only its row bound depends on it),
+  so the cuts stay from one step to the next.
+* The hard terminal constraint ``|x(N) - x_f| <= tau`` is the column bound ``t <= tau``:
+  with the same cuts that is the region ``max_g g^T (x(N) - x_f) <= tau``, an outer
+  approximation of the ball, and the cutting stops only when the returned point is within
+  :data:`CUT_TOL` of the true norm, so the plan meets the true constraint to that.
+* A soft terminal constraint (``slack_penalty > 0``) adds the slack column ``s >= 0``
+  (cost ``slack_penalty``) and the row ``t - s <= tau``, as in the Clarabel solver:
+  ``|x(N) - x_f| <= tau + s`` once ``t`` is the norm, which it is at the optimum since
+  ``rho > 0``.
+* Without terminal ingredients (standard MPC) there is no ``t`` and no cut.
+"""
+
+import time
+from typing import Optional
+
+import highspy
+import numpy as np
+from pgmpc_ros.core.pgmpc import FEASIBILITY_TOL
+from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.core.solver import failed_plan, Plan
+from pgmpc_ros.solvers.clarabel_solver import eliminate_inputs
+from scipy import sparse
+
+_INF = highspy.kHighsInf
+_MS = highspy.HighsModelStatus
+
+#: HiGHS model status -> the status word the Clarabel solver and the cvxpy reference use.
+STATUS_WORDS = {
+    _MS.kOptimal: 'optimal',
+    _MS.kInfeasible: 'infeasible',
+    _MS.kUnbounded: 'unbounded',
+    _MS.kTimeLimit: 'time_limit',
+    _MS.kIterationLimit: 'max_iter',
+    _MS.kSolveError: 'numerical_error',
+    _MS.kUnknown: 'numerical_error',
+}
+#: Cutting stops when ``|x(N) - x_f| - t`` is at most this, in the state units. It is
+#: absolute, like the core's ``FEASIBILITY_TOL`` that the plan's terminal distance is
+#: checked against, and a tenth of it: the hard constraint ``t <= tau`` then holds for the
+#: true norm to within it, and the objective is low by at most ``gamma^N rho CUT_TOL``.
+CUT_TOL = 0.1 * FEASIBILITY_TOL
+#: Evenly spaced cut directions a terminal norm over two components starts with.
+INITIAL_CUTS = 16
+#: Re-solves with a new cut one solve may take before it reports ``max_iter``: each cut
+#: about quarters the gap of a two-dimensional norm, so 16 rounds take a gap of the whole
+#: initial polygon (``tau (1 - cos(pi / 16))``, 32 with ``tau = 1680``) to ``CUT_TOL``.
+MAX_CUT_ROUNDS = 50
+#: Simplex tolerances: tighter than the HiGHS defaults (1e-7), so that a bound or a cut
+#: row is met to well within ``CUT_TOL`` by the basic variables as well.
+HIGHS_OPTIONS = {
+    'output_flag': False,
+    'presolve': 'off',                  # keep the basis valid across the data updates
+    'solver': 'simplex',
+    'simplex_strategy': 1,              # dual simplex: the previous basis stays dual feasible
+    'primal_feasibility_tolerance': 1e-9,
+    'dual_feasibility_tolerance': 1e-9,
+}
+
+
+def initial_directions(n_t: int) -> np.ndarray:
+    """
+    Return the unit cut directions ``g`` the terminal norm starts with, one per row.
+
+    Two components: :data:`INITIAL_CUTS` directions evenly spaced on the circle. One
+    component: ``+1`` and ``-1`` (exact). More: ``+-e_i`` and the normalised sign vectors of
+    the first components (at most 64 of them); ``t`` is bounded below by every ``|x_i|``.
+    """
+    if n_t == 1:
+        return np.array([[1.0], [-1.0]])
+    if n_t == 2:
+        angles = 2.0 * np.pi * np.arange(INITIAL_CUTS) / INITIAL_CUTS
+        return np.column_stack([np.cos(angles), np.sin(angles)])
+    axes = np.vstack([np.eye(n_t), -np.eye(n_t)])
+    m = min(n_t, 6)
+    signs = np.array(np.meshgrid(*[[1.0, -1.0]] * m)).reshape(m, -1).T
+    diag = np.hstack([signs, np.zeros((signs.shape[0], n_t - m))]) / np.sqrt(m)
+    return np.vstack([axes, diag])
+
+
+def _model_status_word(h: highspy.Highs, model_status, bounded: bool) -> str:
+    """Return the status word; an LP with bounded columns cannot be unbounded."""
+    if model_status == _MS.kUnboundedOrInfeasible:
+        return 'infeasible' if bounded else 'infeasible_or_unbounded'
+    word = STATUS_WORDS.get(model_status)
+    if word is None:
+        word = h.modelStatusToString(model_status).lower().replace(' ', '_')
+    return word
+
+
+class HighsSolver:
+    """
+    The horizon problem as one LP in HiGHS, updated in place and re-solved warm each step.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        A problem with linear structure (``ocp.linear``).
+    terminal : TerminalIngredients or None
+        PG-MPC terminal ingredients; None gives the standard economic MPC problem.
+    time_limit : float or None
+        Wall-time budget of one :meth:`solve` (all its cut rounds), in seconds.
+
+    Attributes
+    ----------
+    cuts_added : int
+        Tangent cuts added to the initial directions so far (they persist across steps).
+    resolves : int
+        Solves re-run after a cut was added.
+    cold_retries : int
+        Warm solves that ended neither optimal nor infeasible and were solved again from
+        scratch.
+
+    """
+
+    def __init__(self, ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
+                 time_limit: Optional[float] = None):
+        if ocp.linear is None:
+            raise ValueError('the highs solver needs a problem with linear structure '
+                             '(EconomicOCP.linear): affine dynamics and a linear stage cost')
+        if time_limit is not None and not (float(time_limit) > 0.0):
+            raise ValueError(f'time_limit must be > 0 seconds or None, got {time_limit!r}')
+        self.ocp = ocp
+        self.terminal = terminal
+        self.elim = eliminate_inputs(ocp)
+        self._time_limit = None if time_limit is None else float(time_limit)
+        n_t = len(ocp.terminal_idx)
+        self._directions = initial_directions(n_t) if terminal is not None else None
+        self.cuts_added = 0
+        self.resolves = 0
+        self.cold_retries = 0
+        self._build()
+
+    # -- construction -------------------------------------------------------------------
+
+    def _build(self) -> None:
+        """Build the LP with the current terminal ingredients and cut directions."""
+        ocp, elim = self.ocp, self.elim
+        N, n_x = ocp.N, ocp.n_x
+        n_v = elim.T.shape[1]
+        self._n_v = n_v
+        self._x_off = N * n_v
+        self._soft = self.terminal is not None and self.terminal.soft
+        n_extra = (1 if self.terminal is not None else 0) + (1 if self._soft else 0)
+        n_col = N * (n_v + n_x) + n_extra
+        self._t_col = N * (n_v + n_x)
+        self._s_col = self._t_col + 1 if self._soft else None
+        A_rows, lower, upper = self._horizon_rows(n_col)
+        col_lower, col_upper = self._column_bounds(n_col)
+        self._bounded = bool(np.all(np.isfinite(col_lower)) and np.all(np.isfinite(col_upper)))
+        if self._soft:
+            A_rows.append(sparse.csr_matrix(([1.0, -1.0], ([0, 0], [self._t_col, self._s_col])),
+                                            shape=(1, n_col)))
+            lower.append([-_INF])
+            upper.append([0.0])       # tau: set_terminal
+        A = sparse.vstack(A_rows, format='csc')
+        A.sort_indices()
+        self._soft_row = A.shape[0] - 1 if self._soft else None
+        self._cut_start = A.shape[0]
+        lp = highspy.HighsLp()
+        lp.num_col_, lp.num_row_ = n_col, A.shape[0]
+        lp.col_cost_ = np.zeros(n_col)
+        lp.col_lower_, lp.col_upper_ = col_lower, col_upper
+        lp.row_lower_ = np.concatenate([np.asarray(v, float) for v in lower])
+        lp.row_upper_ = np.concatenate([np.asarray(v, float) for v in upper])
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = A.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = A.indices.astype(np.int32)
+        lp.a_matrix_.value_ = A.data
+        h = highspy.Highs()
+        for key, value in HIGHS_OPTIONS.items():
+            h.setOptionValue(key, value)
+        h.passModel(lp)
+        self._h = h
+        self._v_cols = np.arange(self._x_off, dtype=np.int32)
+        self._x0_rows = np.arange(n_x, dtype=np.int32)
+        self._disc = ocp.gamma ** np.arange(N)
+        self._GT = ocp.linear.G @ elim.T
+        self._G_uc = ocp.linear.G @ elim.u_c
+        self._B_uc = ocp.linear.B @ elim.u_c
+        self._xN_cols = np.array([self._x_off + (N - 1) * n_x + i for i in ocp.terminal_idx],
+                                 dtype=np.int32)
+        self.n_variables = n_col
+        if self.terminal is not None:
+            directions, self._directions = self._directions, np.zeros((0, len(self._xN_cols)))
+            for g in directions:
+                self._add_cut(g)
+            self.set_terminal(self.terminal)
+
+    def _horizon_rows(self, n_col: int):
+        """Return the dynamics, leftover equality and pivot-input rows and their bounds."""
+        ocp, elim = self.ocp, self.elim
+        N, n_x, n_v = ocp.N, ocp.n_x, self._n_v
+        A, B = ocp.linear.A, ocp.linear.B
+        eye_N = sparse.identity(N, format='csr')
+        shift = sparse.eye(N, N, k=-1, format='csr')
+        pad = sparse.csr_matrix((0, n_col - N * (n_v + n_x)))
+
+        def row_block(on_v, on_x):
+            out = sparse.hstack([on_v, on_x], format='csr')
+            return sparse.hstack([out, sparse.csr_matrix((out.shape[0], pad.shape[1]))],
+                                 format='csr')
+        # x(k+1) - A x(k) - B T v(k) = B u_c (+ A x(0) for k = 0: per step)
+        rows = [row_block(sparse.kron(eye_N, -(B @ elim.T)),
+                          sparse.kron(eye_N, sparse.identity(n_x)) - sparse.kron(shift, A))]
+        b_dyn = np.tile(B @ elim.u_c, N)
+        lower, upper = [b_dyn], [b_dyn.copy()]
+        if elim.E_rest.shape[0]:
+            rows.append(row_block(sparse.kron(eye_N, elim.E_rest),
+                                  sparse.csr_matrix((N * elim.E_rest.shape[0], N * n_x))))
+            e = np.tile(elim.e_rest, N)
+            lower.append(e)
+            upper.append(e.copy())
+        # u_lb <= u_c + T v <= u_ub for the eliminated inputs: one ranged row each
+        piv = [j for j in elim.pivots
+               if np.isfinite(ocp.u_lb[j]) or np.isfinite(ocp.u_ub[j])]
+        if piv:
+            rows.append(row_block(sparse.kron(eye_N, elim.T[piv]),
+                                  sparse.csr_matrix((N * len(piv), N * n_x))))
+            lo = np.where(np.isfinite(ocp.u_lb[piv]), ocp.u_lb[piv] - elim.u_c[piv], -_INF)
+            hi = np.where(np.isfinite(ocp.u_ub[piv]), ocp.u_ub[piv] - elim.u_c[piv], _INF)
+            lower.append(np.tile(lo, N))
+            upper.append(np.tile(hi, N))
+        return rows, lower, upper
+
+    def _column_bounds(self, n_col: int):
+        """Return the column bounds: inputs ``v``, states ``x(1..N)``, ``t``, ``s``."""
+        ocp, free = self.ocp, list(self.elim.free)
+        N = ocp.N
+
+        def finite(values, fill):
+            return np.where(np.isfinite(values), values, fill)
+        lower = np.concatenate([np.tile(finite(ocp.u_lb[free], -_INF), N),
+                                np.tile(finite(ocp.x_lb, -_INF), N), np.zeros(n_col - self._t_col)])
+        upper = np.concatenate([np.tile(finite(ocp.u_ub[free], _INF), N),
+                                np.tile(finite(ocp.x_ub, _INF), N),
+                                np.full(n_col - self._t_col, _INF)])
+        return lower, upper
+
+    def _add_cut(self, g: np.ndarray) -> None:
+        """Add the row ``t - g^T x(N) >= -g^T x_f`` (its bound set per step)."""
+        cols = np.concatenate([[self._t_col], self._xN_cols]).astype(np.int32)
+        values = np.concatenate([[1.0], -g])
+        self._h.addRow(-_INF, _INF, len(cols), cols, values)
+        self._directions = np.vstack([self._directions, g])
+
+    # -- HorizonSolver ------------------------------------------------------------------
+
+    def set_terminal(self, terminal: TerminalIngredients) -> None:
+        """
+        Change ``tau``, ``rho`` and ``slack_penalty``: bounds and costs, no rebuild.
+
+        A change between a hard (penalty 0) and a soft terminal constraint rebuilds the LP
+        (the slack column and its row come or go); the cuts found so far are kept.
+        """
+        if self.terminal is None:
+            raise ValueError('this solver was built without terminal ingredients')
+        self.terminal = terminal
+        if terminal.soft != self._soft:
+            self._build()           # calls set_terminal again
+            return
+        h = self._h
+        h.changeColCost(self._t_col, self.ocp.gamma ** self.ocp.N * terminal.rho)
+        if self._soft:
+            h.changeColBounds(self._t_col, 0.0, _INF)
+            h.changeRowBounds(self._soft_row, -_INF, terminal.tau)
+            h.changeColCost(self._s_col, terminal.slack_penalty)
+        else:
+            h.changeColBounds(self._t_col, 0.0, terminal.tau)
+
+    def solve(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray] = None,
+              warm_u: Optional[np.ndarray] = None) -> Plan:
+        """
+        Solve for state ``x``, data ``w(k..k+N-1)`` and centre ``x_f`` (see HorizonSolver).
+
+        Every solve starts from the basis the previous one ended with (``warm_u`` is not
+        needed for that and is ignored). ``Plan.solve_s`` is the wall time of the updates
+        and of all cut rounds; ``Plan.objective`` is ``V_N`` of the returned plan with the
+        true norm.
+        """
+        ocp = self.ocp
+        N, n_x = ocp.N, ocp.n_x
+        x = np.asarray(x, dtype=float).reshape(n_x)
+        w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)[:N]
+        if w.shape[0] != N:
+            raise ValueError(f'solve needs {N} rows of step data, got {w.shape[0]}')
+        centre = None
+        if self.terminal is not None:
+            if x_f is None:
+                raise ValueError('PG-MPC solve needs x_f')
+            centre = np.asarray(x_f, dtype=float)[list(ocp.terminal_idx)]
+        start = time.perf_counter()
+        h = self._h
+        costs = (self._disc[:, None] * (w @ self._GT)).ravel()
+        h.changeColsCost(len(self._v_cols), self._v_cols, costs)
+        b0 = self._B_uc + ocp.linear.A @ x
+        h.changeRowsBounds(n_x, self._x0_rows, b0, b0)
+        if centre is not None:
+            self._set_cut_bounds(centre)
+        status, t_gap = self._solve_with_cuts(centre, start)
+        elapsed = time.perf_counter() - start
+        if status != 'optimal':
+            return failed_plan(status, N, n_x, ocp.n_u, elapsed)
+        return self._plan(x, w, t_gap, elapsed)
+
+    # -- solving ------------------------------------------------------------------------
+
+    def _set_cut_bounds(self, centre: np.ndarray) -> None:
+        n_cuts = self._directions.shape[0]
+        rows = np.arange(self._cut_start, self._cut_start + n_cuts, dtype=np.int32)
+        self._h.changeRowsBounds(n_cuts, rows, -(self._directions @ centre),
+                                 np.full(n_cuts, _INF))
+
+    def _solve_with_cuts(self, centre: Optional[np.ndarray], start: float):
+        """
+        Run the simplex, adding tangent cuts until ``t`` is the norm to :data:`CUT_TOL`.
+
+        Returns ``(status word, |x(N) - x_f| - t)`` (the gap 0 without a terminal norm).
+        """
+        for rounds in range(MAX_CUT_ROUNDS + 1):
+            status = self._run(start)
+            if status != 'optimal' or centre is None:
+                return status, 0.0
+            values = self._h.getSolution().col_value
+            diff = np.array([values[c] for c in self._xN_cols]) - centre
+            distance = float(np.linalg.norm(diff))
+            gap = distance - values[self._t_col]
+            if gap <= CUT_TOL:
+                return status, max(gap, 0.0)
+            if rounds == MAX_CUT_ROUNDS:
+                break
+            g = diff / distance
+            self._add_cut(g)
+            self._h.changeRowBounds(self._h.getNumRow() - 1, -float(g @ centre), _INF)
+            self.cuts_added += 1
+            self.resolves += 1
+        return 'max_iter', 0.0
+
+    def _run(self, start: float) -> str:
+        """Run HiGHS warm within the time left; a failed warm run is run again cold."""
+        h = self._h
+        for cold in (False, True):
+            if cold:
+                h.clearSolver()
+                self.cold_retries += 1
+            if self._time_limit is not None:
+                left = self._time_limit - (time.perf_counter() - start)
+                if left <= 0.0:
+                    return 'time_limit'
+                h.setOptionValue('time_limit', left)
+            h.run()
+            status = _model_status_word(h, h.getModelStatus(), self._bounded)
+            if status in ('optimal', 'infeasible', 'time_limit'):
+                return status
+        h.clearSolver()         # the next solve starts from scratch, not from this basis
+        return status
+
+    def _plan(self, x: np.ndarray, w: np.ndarray, t_gap: float, elapsed: float) -> Plan:
+        """Return the plan of the optimal LP solution in the solver."""
+        ocp, elim = self.ocp, self.elim
+        N, n_x = ocp.N, ocp.n_x
+        h = self._h
+        z = np.asarray(h.getSolution().col_value, dtype=float)
+        v = z[:self._x_off].reshape(N, self._n_v)
+        u = elim.u_c[None, :] + v @ elim.T.T
+        xs = np.vstack([x[None, :], z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)])
+        objective = float(h.getInfo().objective_function_value) + float(
+            self._disc @ (w @ self._G_uc))
+        if self.terminal is not None:
+            objective += ocp.gamma ** N * self.terminal.rho * t_gap
+        if not (np.all(np.isfinite(z)) and np.isfinite(objective)):
+            return failed_plan('numerical_error', N, n_x, ocp.n_u, elapsed)
+        slack = max(0.0, float(z[self._s_col])) if self._soft else 0.0
+        return Plan(ok=True, status='optimal', u=u, x=xs, objective=objective, solve_s=elapsed,
+                    terminal_slack=slack)
