@@ -50,8 +50,13 @@ setup(
         'bench': [
             'do-mpc>=4.6',
         ],
+        # The HiGHS backend (solvers/highs_solver.py).
+        'highs': [
+            'highspy>=1.7',
+        ],
         'test': [
             'do-mpc>=4.6',
+            'highspy>=1.7',
             'pytest>=7',
             'hypothesis>=6',
             'ros-jazzy-ament-flake8',

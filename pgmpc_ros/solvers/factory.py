@@ -15,7 +15,9 @@
 """
 One place that builds a horizon solver by backend name.
 
-``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use.
+``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use. ``highs``
+(:class:`~pgmpc_ros.solvers.highs_solver.HighsSolver`) needs the optional ``highspy``
+(extra ``highs``).
 """
 
 from typing import Optional
@@ -54,7 +56,11 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
         from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
         return ClarabelSolver(ocp, terminal, time_limit=time_limit)
     if backend == 'highs':
-        from pgmpc_ros.solvers.highs_solver import HighsSolver
+        try:
+            from pgmpc_ros.solvers.highs_solver import HighsSolver
+        except ImportError as exc:
+            raise ImportError(f'the highs backend needs highspy (pip install '
+                              f'pgmpc_ros[highs]): {exc}') from exc
         return HighsSolver(ocp, terminal, time_limit=time_limit)
     if backend == 'cvxpy':
         from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver

@@ -262,7 +262,8 @@ class HighsSolver:
         def finite(values, fill):
             return np.where(np.isfinite(values), values, fill)
         lower = np.concatenate([np.tile(finite(ocp.u_lb[free], -_INF), N),
-                                np.tile(finite(ocp.x_lb, -_INF), N), np.zeros(n_col - self._t_col)])
+                                np.tile(finite(ocp.x_lb, -_INF), N),
+                                np.zeros(n_col - self._t_col)])
         upper = np.concatenate([np.tile(finite(ocp.u_ub[free], _INF), N),
                                 np.tile(finite(ocp.x_ub, _INF), N),
                                 np.full(n_col - self._t_col, _INF)])
