@@ -30,7 +30,8 @@ between solves, so each step is a dual simplex started from the previous optimal
   ``g``: the directions of :func:`initial_directions` and, after a solve whose
   ``|x(N) - x_f|`` exceeds ``t`` by more than :data:`CUT_TOL`, the tangent cut at that
   point, re-solved warm. A cut holds for every ``x_f`` (only its row bound depends on it),
-  so the cuts stay from one step to the next.
+  so the cuts stay from one step to the next; beyond :data:`MAX_ADDED_CUTS` the ones not
+  binding are dropped.
 * The hard terminal constraint ``|x(N) - x_f| <= tau`` is the column bound ``t <= tau``:
   with the same cuts that is the region ``max_g g^T (x(N) - x_f) <= tau``, an outer
   approximation of the ball, and the cutting stops only when the returned point is within
@@ -77,6 +78,14 @@ INITIAL_CUTS = 16
 #: about quarters the gap of a two-dimensional norm, so 16 rounds take a gap of the whole
 #: initial polygon (``tau (1 - cos(pi / 16))``, 32 with ``tau = 1680``) to ``CUT_TOL``.
 MAX_CUT_ROUNDS = 50
+#: Cuts kept beyond the initial ones. A run over the paper's profile needs 25 to 60 in all
+#: (they repeat from day to day); random states and centres add about one per solve, and
+#: with 1500 rows the 48-step LP took 2.6 ms instead of 0.3. At this count the added cuts
+#: that are not binding at the current solution are dropped before a new one goes in.
+MAX_ADDED_CUTS = 48
+#: Largest miss of a bound by the returned column values (the rows recomputed from them)
+#: that a solve may have; a tenth of the core's ``FEASIBILITY_TOL``.
+RESIDUAL_TOL = 0.1 * FEASIBILITY_TOL
 #: Simplex tolerances: tighter than the HiGHS defaults (1e-7), so that a bound or a cut
 #: row is met to well within ``CUT_TOL`` by the basic variables as well.
 HIGHS_OPTIONS = {
@@ -135,12 +144,14 @@ class HighsSolver:
     Attributes
     ----------
     cuts_added : int
-        Tangent cuts added to the initial directions so far (they persist across steps).
+        Tangent cuts added to the initial directions so far. They persist across steps,
+        up to :data:`MAX_ADDED_CUTS` at a time (see :attr:`n_cuts`).
     resolves : int
         Solves re-run after a cut was added.
-    cold_retries : int
-        Warm solves that ended neither optimal nor infeasible and were solved again from
-        scratch.
+    reinversions, cold_retries : int
+        Warm solves that ended neither optimal nor infeasible (or optimal with values off
+        their bounds, see :data:`RESIDUAL_TOL`) and were run again from the same basis
+        factorised afresh; and those run again from scratch after that.
 
     """
 
@@ -159,8 +170,14 @@ class HighsSolver:
         self._directions = initial_directions(n_t) if terminal is not None else None
         self.cuts_added = 0
         self.resolves = 0
+        self.reinversions = 0
         self.cold_retries = 0
         self._build()
+
+    @property
+    def n_cuts(self) -> int:
+        """Return the number of cut rows in the LP now (initial and added)."""
+        return 0 if self._directions is None else int(self._directions.shape[0])
 
     # -- construction -------------------------------------------------------------------
 
@@ -203,6 +220,10 @@ class HighsSolver:
             h.setOptionValue(key, value)
         h.passModel(lp)
         self._h = h
+        # the plan rows and all bounds as numbers too: the check of the returned values
+        self._A_plan = A.tocsr()
+        self._row_lower, self._row_upper = np.array(lp.row_lower_), np.array(lp.row_upper_)
+        self._col_lower, self._col_upper = col_lower.copy(), col_upper.copy()
         self._v_cols = np.arange(self._x_off, dtype=np.int32)
         self._x0_rows = np.arange(n_x, dtype=np.int32)
         self._disc = ocp.gamma ** np.arange(N)
@@ -212,7 +233,9 @@ class HighsSolver:
         self._xN_cols = np.array([self._x_off + (N - 1) * n_x + i for i in ocp.terminal_idx],
                                  dtype=np.int32)
         self.n_variables = n_col
+        self._n_initial = 0
         if self.terminal is not None:
+            self._n_initial = len(initial_directions(len(self._xN_cols)))
             directions, self._directions = self._directions, np.zeros((0, len(self._xN_cols)))
             for g in directions:
                 self._add_cut(g)
@@ -276,6 +299,18 @@ class HighsSolver:
         self._h.addRow(-_INF, _INF, len(cols), cols, values)
         self._directions = np.vstack([self._directions, g])
 
+    def _drop_slack_cuts(self) -> None:
+        """Delete the added cuts whose rows are basic (not binding) in the current basis."""
+        status = self._h.getBasis().row_status
+        first = self._cut_start + self._n_initial
+        rows = [r for r in range(first, self._cut_start + self._directions.shape[0])
+                if status[r] == highspy.HighsBasisStatus.kBasic]
+        if rows:
+            self._h.deleteRows(len(rows), np.array(rows, dtype=np.int32))
+            keep = np.ones(self._directions.shape[0], dtype=bool)
+            keep[np.array(rows) - self._cut_start] = False
+            self._directions = self._directions[keep]
+
     # -- HorizonSolver ------------------------------------------------------------------
 
     def set_terminal(self, terminal: TerminalIngredients) -> None:
@@ -294,11 +329,13 @@ class HighsSolver:
         h = self._h
         h.changeColCost(self._t_col, self.ocp.gamma ** self.ocp.N * terminal.rho)
         if self._soft:
-            h.changeColBounds(self._t_col, 0.0, _INF)
+            self._col_upper[self._t_col] = _INF
+            self._row_upper[self._soft_row] = terminal.tau
             h.changeRowBounds(self._soft_row, -_INF, terminal.tau)
             h.changeColCost(self._s_col, terminal.slack_penalty)
         else:
-            h.changeColBounds(self._t_col, 0.0, terminal.tau)
+            self._col_upper[self._t_col] = terminal.tau
+        h.changeColBounds(self._t_col, 0.0, self._col_upper[self._t_col])
 
     def solve(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray] = None,
               warm_u: Optional[np.ndarray] = None) -> Plan:
@@ -327,6 +364,7 @@ class HighsSolver:
         h.changeColsCost(len(self._v_cols), self._v_cols, costs)
         b0 = self._B_uc + ocp.linear.A @ x
         h.changeRowsBounds(n_x, self._x0_rows, b0, b0)
+        self._row_lower[:n_x] = self._row_upper[:n_x] = b0
         if centre is not None:
             self._set_cut_bounds(centre)
         status, t_gap = self._solve_with_cuts(centre, start)
@@ -362,6 +400,8 @@ class HighsSolver:
             if rounds == MAX_CUT_ROUNDS:
                 break
             g = diff / distance
+            if self._directions.shape[0] - self._n_initial >= MAX_ADDED_CUTS:
+                self._drop_slack_cuts()
             self._add_cut(g)
             self._h.changeRowBounds(self._h.getNumRow() - 1, -float(g @ centre), _INF)
             self.cuts_added += 1
@@ -369,10 +409,21 @@ class HighsSolver:
         return 'max_iter', 0.0
 
     def _run(self, start: float) -> str:
-        """Run HiGHS warm within the time left; a failed warm run is run again cold."""
+        """
+        Run HiGHS warm within the time left; on a failure, reinvert the basis, then go cold.
+
+        A solve that HiGHS calls optimal but whose column values miss a row or column bound
+        by more than :data:`RESIDUAL_TOL` (updates of the basis factors drift: measured
+        1.3e-6 on random problems, above ``FEASIBILITY_TOL``) counts as failed: the same
+        basis factorised afresh gives accurate values without a simplex iteration.
+        """
         h = self._h
-        for cold in (False, True):
-            if cold:
+        status = 'numerical_error'
+        for attempt in ('warm', 'reinvert', 'cold'):
+            if attempt == 'reinvert':
+                h.setBasis(h.getBasis())
+                self.reinversions += 1
+            elif attempt == 'cold':
                 h.clearSolver()
                 self.cold_retries += 1
             if self._time_limit is not None:
@@ -382,10 +433,21 @@ class HighsSolver:
                 h.setOptionValue('time_limit', left)
             h.run()
             status = _model_status_word(h, h.getModelStatus(), self._bounded)
+            if status == 'optimal' and self._bound_miss() > RESIDUAL_TOL:
+                status = 'numerical_error'
             if status in ('optimal', 'infeasible', 'time_limit'):
                 return status
         h.clearSolver()         # the next solve starts from scratch, not from this basis
         return status
+
+    def _bound_miss(self) -> float:
+        """Return how far the column values miss the bounds of the columns and plan rows."""
+        z = np.asarray(self._h.getSolution().col_value, dtype=float)
+        r = self._A_plan @ z
+        return float(max(np.max(self._row_lower - r, initial=0.0),
+                         np.max(r - self._row_upper, initial=0.0),
+                         np.max(self._col_lower - z, initial=0.0),
+                         np.max(z - self._col_upper, initial=0.0)))
 
     def _plan(self, x: np.ndarray, w: np.ndarray, t_gap: float, elapsed: float) -> Plan:
         """Return the plan of the optimal LP solution in the solver."""

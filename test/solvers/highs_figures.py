@@ -41,7 +41,7 @@ from pgmpc_ros.energy.runs import build_controller
 from pgmpc_ros.energy.scenario import default_scenario
 
 #: Run in a fresh process per variant: what pgmpc_compare imports, then one optimum.
-_OPTIMUM_CHILD = r'''
+_OPTIMUM_CHILD = r"""
 import json, sys, time
 import numpy as np
 import pgmpc_ros.cli.compare
@@ -72,7 +72,7 @@ result = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, steps, fact
 print(json.dumps({'s': time.perf_counter() - start, 'cost': result.total_cost,
                   'violation': result.max_violation, 'base_mb': rss_base,
                   'peak_mb': status('VmHWM')}))
-'''
+"""
 
 
 def tiled(steps: int, N: int):

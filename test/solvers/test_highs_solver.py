@@ -145,6 +145,33 @@ def test_the_returned_plan_meets_the_true_norm():
     assert solver.cuts_added == cuts and again.objective == pytest.approx(plan.objective)
 
 
+def test_random_states_and_centres_give_feasible_plans_and_bounded_cuts():
+    """
+    Jumps between unrelated problems: many simplex iterations and a new cut nearly each time.
+
+    The values stay within the core's tolerance (drifting basis factors are refactorised)
+    and the cut rows stay bounded (the ones not binding go beyond MAX_ADDED_CUTS).
+    """
+    ocp = energy_ocp(PARAMS, N=48)
+    prices = default_scenario().prices
+    terminal = TerminalIngredients(tau=300.0, rho=0.3)
+    mine, ref = HighsSolver(ocp, terminal), ClarabelSolver(ocp, terminal)
+    rng = np.random.default_rng(0)
+    most = 16 + highs_solver.MAX_ADDED_CUTS
+    for i in range(800):
+        x = rng.uniform(ocp.x_lb, ocp.x_ub)
+        k = int(rng.integers(0, prices.size - ocp.N - 1))
+        w = (prices[k:k + ocp.N + 1] * rng.uniform(0.3, 3.0)).reshape(-1, 1)
+        x_f = x_f0(ocp, PI, x, w)
+        plan = mine.solve(x, w[:-1], x_f)
+        assert plan.ok
+        assert plan_violation(ocp, x, plan.u, w[:-1], x_f, terminal.tau) <= FEASIBILITY_TOL
+        assert mine.n_cuts <= most
+        if i % 8 == 0:
+            assert close(plan.objective, ref.solve(x, w[:-1], x_f).objective, w[:-1])
+    assert mine.cuts_added > most                  # some were dropped
+
+
 def test_initial_directions_are_unit_and_bound_the_norm():
     rng = np.random.default_rng(2)
     for n_t in (1, 2, 3, 8):
