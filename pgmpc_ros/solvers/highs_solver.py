@@ -119,7 +119,7 @@ def initial_directions(n_t: int) -> np.ndarray:
 
 
 def _model_status_word(h: highspy.Highs, model_status, bounded: bool) -> str:
-    """Return the status word; an LP with bounded columns cannot be unbounded."""
+    """Return the status word; a ``bounded`` LP reported infeasible or unbounded is infeasible."""
     if model_status == _MS.kUnboundedOrInfeasible:
         return 'infeasible' if bounded else 'infeasible_or_unbounded'
     word = STATUS_WORDS.get(model_status)
@@ -162,6 +162,9 @@ class HighsSolver:
                              '(EconomicOCP.linear): affine dynamics and a linear stage cost')
         if time_limit is not None and not (float(time_limit) > 0.0):
             raise ValueError(f'time_limit must be > 0 seconds or None, got {time_limit!r}')
+        if terminal is not None and not ocp.terminal_idx:
+            raise ValueError('PG-MPC needs terminal components (EconomicOCP.terminal_idx) '
+                             'to take |x(N) - x_f| over')
         self.ocp = ocp
         self.terminal = terminal
         self.elim = eliminate_inputs(ocp)
@@ -195,7 +198,9 @@ class HighsSolver:
         self._s_col = self._t_col + 1 if self._soft else None
         A_rows, lower, upper = self._horizon_rows(n_col)
         col_lower, col_upper = self._column_bounds(n_col)
-        self._bounded = bool(np.all(np.isfinite(col_lower)) and np.all(np.isfinite(col_upper)))
+        # x is fixed by x(0) and v; t, s >= 0 have positive costs: finite v bounds => bounded
+        v_bounds = np.concatenate([col_lower[:self._x_off], col_upper[:self._x_off]])
+        self._bounded = bool(np.all(np.isfinite(v_bounds)))
         if self._soft:
             A_rows.append(sparse.csr_matrix(([1.0, -1.0], ([0, 0], [self._t_col, self._s_col])),
                                             shape=(1, n_col)))
@@ -248,11 +253,10 @@ class HighsSolver:
         A, B = ocp.linear.A, ocp.linear.B
         eye_N = sparse.identity(N, format='csr')
         shift = sparse.eye(N, N, k=-1, format='csr')
-        pad = sparse.csr_matrix((0, n_col - N * (n_v + n_x)))
+        n_extra = n_col - N * (n_v + n_x)       # t and s: not in these rows
 
         def row_block(on_v, on_x):
-            out = sparse.hstack([on_v, on_x], format='csr')
-            return sparse.hstack([out, sparse.csr_matrix((out.shape[0], pad.shape[1]))],
+            return sparse.hstack([on_v, on_x, sparse.csr_matrix((on_v.shape[0], n_extra))],
                                  format='csr')
         # x(k+1) - A x(k) - B T v(k) = B u_c (+ A x(0) for k = 0: per step)
         rows = [row_block(sparse.kron(eye_N, -(B @ elim.T)),
