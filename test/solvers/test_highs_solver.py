@@ -17,12 +17,14 @@
 from dataclasses import replace
 
 import numpy as np
+from pgmpc_ros.core import theory
 from pgmpc_ros.core.closed_loop import full_horizon_optimum, simulate
-from pgmpc_ros.core.pgmpc import (FEASIBILITY_TOL, plan_violation, SOLVED, x_f0,
-                                  x_f_update)
+from pgmpc_ros.core.pgmpc import (FEASIBILITY_TOL, plan_violation, PolicyGuidedMPC, SOLVED,
+                                  x_f0, x_f_update)
 from pgmpc_ros.core.problem import EconomicOCP, LinearStructure, TerminalIngredients
 from pgmpc_ros.core.terminal import terminal_distance
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, RulePolicy
+from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.energy.runs import build_controller
 from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.energy.soc_battery import soc_battery_ocp
@@ -170,6 +172,28 @@ def test_random_states_and_centres_give_feasible_plans_and_bounded_cuts():
         if i % 8 == 0:
             assert close(plan.objective, ref.solve(x, w[:-1], x_f).objective, w[:-1])
     assert mine.cuts_added > most                  # some were dropped
+
+
+@pytest.mark.parametrize('tau', [0.0, 1680.0])
+def test_the_paper_guarantees_hold_with_highs(tau):
+    """Cost decrease and transient bound at every step (section III), d = 0, gamma = 0.97."""
+    ocp = energy_ocp(PARAMS, N=24, gamma=0.97)
+    w = default_prices().reshape(-1, 1)
+    steps, x0 = 80, np.array(DEFAULT_X0)
+    end = theory.tail_end(w.shape[0], steps, ocp.N, ocp.gamma)
+    estimate = theory.lipschitz_estimate(ocp, PI, w, n_pairs=150, seed=3, margin=0.5,
+                                         k_max=steps + ocp.N, end=end)
+    terminal = TerminalIngredients(tau, 1.5 if tau == 0.0 else estimate.L)
+    d_claim = theory.policy_approximation_error(estimate, terminal)
+    assert d_claim == 0.0
+    controller = PolicyGuidedMPC(ocp, PI, HighsSolver(ocp, terminal), terminal)
+    trace = theory.trace_pgmpc(controller, x0, w, steps)
+    assert np.all(trace.levels == SOLVED)
+    decrease = theory.check_cost_decrease(ocp, PI, terminal, trace, w, d_claim, end)
+    transient = theory.check_transient_bound(ocp, PI, x0, trace.stage_costs, w, d_claim, end,
+                                             Vbar=decrease.Vbar)
+    assert decrease.holds() and transient.holds()
+    assert np.max(decrease.objective_gap) <= theory.CHECK_RTOL * decrease.scale
 
 
 def test_initial_directions_are_unit_and_bound_the_norm():
