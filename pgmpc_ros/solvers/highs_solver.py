@@ -78,10 +78,11 @@ INITIAL_CUTS = 16
 #: about quarters the gap of a two-dimensional norm, so 16 rounds take a gap of the whole
 #: initial polygon (``tau (1 - cos(pi / 16))``, 32 with ``tau = 1680``) to ``CUT_TOL``.
 MAX_CUT_ROUNDS = 50
-#: Cuts kept beyond the initial ones. A run over the paper's profile needs 25 to 60 in all
-#: (they repeat from day to day); random states and centres add about one per solve, and
-#: with 1500 rows the 48-step LP took 2.6 ms instead of 0.3. At this count the added cuts
-#: that are not binding at the current solution are dropped before a new one goes in.
+#: Cuts kept beyond the initial ones. A closed loop over the paper's profile adds 25 to 60
+#: in all (the directions repeat from day to day, 25 over 17,520 steps); solves of random
+#: states and centres add about one each, and with 1537 of them the 48-step LP took 2.6 ms
+#: at the median instead of 1.0. At this count the added cuts that are not binding at the
+#: current solution are dropped before a new one goes in.
 MAX_ADDED_CUTS = 48
 #: Largest miss of a bound by the returned column values (the rows recomputed from them)
 #: that a solve may have; a tenth of the core's ``FEASIBILITY_TOL``.
@@ -92,7 +93,7 @@ HIGHS_OPTIONS = {
     'output_flag': False,
     'presolve': 'off',                  # keep the basis valid across the data updates
     'solver': 'simplex',
-    'simplex_strategy': 1,              # dual simplex: the previous basis stays dual feasible
+    'simplex_strategy': 1,              # dual (primal measured no faster on these steps)
     'primal_feasibility_tolerance': 1e-9,
     'dual_feasibility_tolerance': 1e-9,
 }
