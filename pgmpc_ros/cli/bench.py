@@ -47,7 +47,7 @@ from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum, simulate
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.core.solver import Plan
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 from pgmpc_ros.energy.scenario import default_scenario, Scenario
 from pgmpc_ros.solvers.factory import make_solver
 
@@ -159,11 +159,11 @@ def pgmpc_loop(scenario: Scenario, solver=None):
     """
     Run a PG-MPC closed loop on ``scenario`` through a :class:`RecordingSolver`.
 
-    The recorder wraps ``solver`` (default: the one ``build_controller`` gives, the
+    The recorder wraps ``solver`` (default: the one ``scenario_controller`` gives, the
     production solver). Returns ``(loop, recorder)``: the closed-loop result and the
     recorder with every solve call of the loop.
     """
-    controller = build_controller('pgmpc', scenario)
+    controller = scenario_controller('pgmpc', scenario)
     recorder = RecordingSolver(controller.solver if solver is None else solver)
     controller.solver = recorder
     loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
@@ -602,7 +602,7 @@ def fleet(sites: int, periods: int, with_ros: bool = True,
     scenarios = site_scenarios(sites, periods)
     rss0 = rss_bytes()
     tracemalloc.start()
-    members = [[sc, build_controller('pgmpc', sc), [sc.x0.copy()]] for sc in scenarios]
+    members = [[sc, scenario_controller('pgmpc', sc), [sc.x0.copy()]] for sc in scenarios]
     py_bytes = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     N = scenarios[0].N
@@ -719,7 +719,7 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     executors = {'ros': events, 'recorder': 'single', 'single': 'single', 'topic': events}
 
     def core_loop(sc):
-        return simulate(sc.ocp, build_controller('pgmpc', sc), sc.x0, sc.w, sc.steps)
+        return simulate(sc.ocp, scenario_controller('pgmpc', sc), sc.x0, sc.w, sc.steps)
 
     def ros_loop(sc, variant, tmp, rep):
         kind = os.environ.get(spinning.EXECUTOR_ENV)

@@ -24,11 +24,12 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from pgmpc_ros.core.pgmpc import Decision
-from pgmpc_ros.core.problem import (EconomicOCP, inputs_violation, snap_input,
-                                    states_violation)
+from pgmpc_ros.core.pgmpc import applied_input, Decision
+from pgmpc_ros.core.problem import (EconomicOCP, input_sequence_violation,
+                                    state_sequence_violation)
 
 ProgressHook = Optional[Callable[[int], None]]
+DecisionHook = Optional[Callable[[int, Decision], None]]
 
 
 @dataclass(frozen=True)
@@ -83,12 +84,12 @@ class ClosedLoopResult:
 
 def trajectory_violation(ocp: EconomicOCP, states: np.ndarray, inputs: np.ndarray) -> float:
     """Return the largest input or state constraint violation along a trajectory."""
-    return max(inputs_violation(ocp, inputs), states_violation(ocp, states))
+    return max(input_sequence_violation(ocp, inputs), state_sequence_violation(ocp, states))
 
 
 def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps: int,
-             plant: Optional[Callable] = None, progress: ProgressHook = None
-             ) -> ClosedLoopResult:
+             plant: Optional[Callable] = None, progress: ProgressHook = None,
+             on_decision: DecisionHook = None) -> ClosedLoopResult:
     """
     Run ``controller`` in closed loop for ``steps`` steps.
 
@@ -108,6 +109,10 @@ def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps:
         ``plant(k, x, u, w_k) -> x+``; defaults to ``ocp.f(x, u, w_k)``.
     progress : callable, optional
         Called with the step index after each step.
+    on_decision : callable, optional
+        ``on_decision(k, decision)``, called with each step's :class:`Decision` right after
+        the controller returned it (before the plant moves): for callers that need more of
+        a step than the result keeps (the theory trace, a recording solver's last plan).
 
     Returns
     -------
@@ -130,6 +135,8 @@ def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps:
     start, cpu_start = time.perf_counter(), time.process_time()
     for k in range(steps):
         decision: Decision = controller.step(states[k], w[k:k + N + 1])
+        if on_decision is not None:
+            on_decision(k, decision)
         inputs[k] = decision.u
         levels[k] = decision.level
         if decision.status:
@@ -194,7 +201,7 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
     plan = solver_factory(full).solve(np.asarray(x0, float), w)
     if not plan.ok:
         raise RuntimeError(f'full-horizon optimum not solved: {plan.status}')
-    inputs = np.array([snap_input(ocp, u) for u in plan.u])
+    inputs = np.array([applied_input(ocp, u) for u in plan.u])
     states = np.empty((steps + 1, ocp.n_x))
     states[0] = x0
     for k in range(steps):

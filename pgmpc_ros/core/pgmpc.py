@@ -12,15 +12,23 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
+r"""
 Policy-guided MPC (paper, sections II-C and III).
 
-The closed loop of the pair ``z = (x, x_f)``:
+The closed loop of the pair ``z = (x, x_f)`` (paper, eq. (x,x_f)_cl):
 
-* ``x_f(0) = phi_pi(N; x(0))``                                  (:func:`x_f0`)
-* ``kappa(x, x_f) = u0(0; x, x_f)``, the first optimal input     (:meth:`PolicyGuidedMPC.step`)
-* ``x_f+ = f(x0(N), pi(x0(N)))`` from the optimal trajectory     (:func:`x_f_update`)
-* ``zeta(z) = (u0(1), ..., u0(N-1), pi(x0(N)))``, the candidate  (:func:`zeta`)
+.. math::
+
+    x_f(0) &= \phi_\pi(N; x(0)), \\
+    \kappa(x, x_f) &= u^0(0; x, x_f), \\
+    x^+ &= f(x, \kappa(x, x_f)), \\
+    x_f^+ &= f\bigl(x^0(N), \pi(x^0(N))\bigr), \quad
+    x^0(N) = \hat\phi(N; x, \mathbf{u}^0(x, x_f)), \\
+    \zeta(z) &= \bigl(u^0(1; z), \dots, u^0(N-1; z), \pi(x^0(N))\bigr).
+
+:func:`x_f0` gives ``x_f(0)``, :meth:`PolicyGuidedMPC.step` the first optimal input
+``kappa``, :func:`x_f_update` the next centre from the optimal trajectory and
+:func:`zeta` the candidate.
 
 Each function takes the step data window ``w`` of the solve: ``w[j] = w(k + j)``,
 ``j = 0..N``; the row ``w[N]`` is the data of step ``k + N`` where ``pi(x0(N))`` acts.
@@ -33,9 +41,9 @@ from typing import Callable, Optional, Tuple
 import numpy as np
 
 from pgmpc_ros.core.policy import phi_pi, Policy
-from pgmpc_ros.core.problem import (EconomicOCP, input_violation, inputs_violation, snap_input,
-                                    state_violation, states_violation, TerminalIngredients)
-from pgmpc_ros.core.safety import repair_input
+from pgmpc_ros.core.problem import (EconomicOCP, exact_input, input_sequence_violation,
+                                    input_violation, state_sequence_violation, state_violation,
+                                    TerminalIngredients)
 from pgmpc_ros.core.solver import HorizonSolver, Plan
 from pgmpc_ros.core.terminal import terminal_distance
 
@@ -52,8 +60,12 @@ INFEASIBLE_STATUSES = ('infeasible', 'infeasible_inaccurate')
 
 
 def x_f0(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """
-    Return the initial centre ``x_f(0) := phi_pi(N; x(0))``.
+    r"""
+    Return the initial centre ``x_f(0)``: the policy rolled out ``N`` steps from ``x(0)``.
+
+    .. math::
+
+        x_f(0) := \phi_\pi(N; x(0))
 
     Parameters
     ----------
@@ -78,8 +90,14 @@ def x_f0(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> np.n
 
 def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
                w_N: np.ndarray) -> np.ndarray:
-    """
-    Return the next centre ``x_f+ := f(x0(N), pi(x0(N)))`` (paper, eq. (x,x_f)_cl).
+    r"""
+    Return the next centre from the last predicted state of the optimal trajectory.
+
+    .. math::
+
+        x_f^+ := f\bigl(x^0(N), \pi(x^0(N))\bigr)
+
+    (paper, eq. (x,x_f)_cl): one policy step from ``x0(N)``, not from the old ``x_f``.
 
     Parameters
     ----------
@@ -102,13 +120,16 @@ def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
 
 
 def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> np.ndarray:
-    """
-    Return the candidate ``(u0(1), ..., u0(N-1), pi(x0(N)))`` (paper, eq. warm_start).
+    r"""
+    Return the candidate input sequence for the next step (paper, eq. warm_start).
 
-    ``zeta(z) := (u0(1; z), ..., u0(N-1; z), pi(phi_hat(N; x, u0(z))))``.
+    .. math::
 
-    It is feasible for ``z+`` in the nominal case, so it serves as warm start and as the
-    first fallback.
+        \zeta(z) := \Bigl(u^0(1; z), \dots, u^0(N-1; z),
+        \pi\bigl(\hat\phi(N; x, \mathbf{u}^0(z))\bigr)\Bigr)
+
+    It is in ``U_N(z+)`` in the nominal case (paper, Lemma 1), so it serves as warm start
+    and as the first fallback.
 
     Parameters
     ----------
@@ -131,10 +152,15 @@ def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> n
 
 
 def predict(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """
-    Return ``phi_hat(j; x, u)`` for ``j = 0..len(u)``, shape ``(len(u) + 1, n_x)``.
+    r"""
+    Return the predicted states ``phi_hat(j; x, u)``, ``j = 0..len(u)``.
 
-    ``phi_hat(0) = x``, ``phi_hat(j + 1) = f(phi_hat(j), u(j), w(j))``. A problem with a
+    .. math::
+
+        \hat\phi(0; x, \mathbf{u}) = x, \qquad
+        \hat\phi(j + 1; x, \mathbf{u}) = f\bigl(\hat\phi(j; x, \mathbf{u}), u(j), w(j)\bigr),
+
+    shape ``(len(u) + 1, n_x)``. A problem with a
     :class:`~pgmpc_ros.core.problem.LinearStructure` (``f(x, u) = A x + B u``) is predicted
     with its matrices, in one pass when ``A = I`` (``x + sum_{i<j} B u(i)``, a cumulative
     sum): equal to the recursion through ``f`` up to rounding, and more than ten times
@@ -158,14 +184,21 @@ def predict(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np
 
 def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
                    x_f: Optional[np.ndarray], tau: Optional[float]) -> float:
-    """
+    r"""
     Return how far ``u`` is from ``U_N(x, x_f)`` (0 when it is a member).
 
-    The worst of: input bounds and equalities, the state bounds along the prediction and,
-    with a centre, the terminal distance beyond ``tau``.
+    .. math::
+
+        \mathcal{U}_N(x, x_f) := \{\mathbf{u} \in U^N :
+        \hat\phi(k; x, \mathbf{u}) \in X, \ k = 1..N-1, \
+        \hat\phi(N; x, \mathbf{u}) \in X_f(x_f)\}
+
+    The worst of: input bounds and equalities, the state bounds along the prediction
+    (``k = 1..N``) and, with a centre, the terminal distance beyond ``tau``; without a
+    centre (standard MPC) the terminal condition is the state bounds only.
     """
     states = predict(ocp, x, u, w)
-    worst = max(inputs_violation(ocp, u), states_violation(ocp, states[1:]))
+    worst = max(input_sequence_violation(ocp, u), state_sequence_violation(ocp, states[1:]))
     if x_f is not None:
         worst = max(worst, terminal_distance(ocp, states[-1], x_f) - tau)
     return worst
@@ -395,16 +428,18 @@ def _policy_or_safe(ocp: EconomicOCP, policy: Policy, safe_input, x: np.ndarray,
 
 def applied_input(ocp: EconomicOCP, u: np.ndarray) -> np.ndarray:
     """
-    Return the solved first input ``u0(0)`` without its round-off, as it is applied.
+    Return a solved input without its round-off, as it is applied.
 
-    :func:`~pgmpc_ros.core.problem.snap_input` removes the solver's round-off, then
-    :func:`~pgmpc_ros.core.safety.repair_input` makes ``E u = e`` hold to float precision, so
-    that the final check :func:`~pgmpc_ros.core.safety.safe_command` passes the input
-    unchanged (the ROS node applies that check; the core loop then equals it bit for bit).
+    :func:`~pgmpc_ros.core.problem.exact_input` puts it in ``U`` to float precision, so
+    that the final check :func:`~pgmpc_ros.core.safety.safe_command` passes it unchanged
+    (the ROS node applies that check; the core loop then equals it bit for bit). When no
+    input of ``U`` is that near (not expected of a plan within ``FEASIBILITY_TOL`` of
+    ``U_N``), the input clipped to its bounds, which the final check then replaces.
     """
-    snapped = snap_input(ocp, u)
-    exact = repair_input(ocp, snapped)
-    return snapped if exact is None else exact
+    exact = exact_input(ocp, u)
+    if exact is not None:
+        return exact
+    return np.clip(np.asarray(u, dtype=float), ocp.u_lb, ocp.u_ub)
 
 
 def _try_solve(solver: HorizonSolver, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray],

@@ -32,10 +32,15 @@ Policy = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 def phi_pi(ocp: EconomicOCP, policy: Policy, x: np.ndarray,
            w: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """
+    r"""
     Roll the closed loop ``x+ = f(x, pi(x))`` out for ``len(w)`` steps.
 
-    ``phi_pi(k; x)`` is the state at step ``k`` of that trajectory.
+    ``phi_pi(k; x)`` is the state at step ``k`` of that trajectory:
+
+    .. math::
+
+        \phi_\pi(0; x) = x, \qquad
+        \phi_\pi(k + 1; x) = f\bigl(\phi_\pi(k; x), \pi(\phi_\pi(k; x))\bigr).
 
     Parameters
     ----------
@@ -67,20 +72,31 @@ def phi_pi(ocp: EconomicOCP, policy: Policy, x: np.ndarray,
 
 
 def ell_pi(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Return ``l_pi(j, x) := l(phi_pi(j; x), pi(phi_pi(j; x)))`` for ``j = 0..len(w)-1``."""
+    r"""
+    Return the stage costs along the policy's rollout, for ``j = 0..len(w)-1``.
+
+    .. math::
+
+        \ell_\pi(j, x) := \ell\bigl(\phi_\pi(j; x), \pi(\phi_\pi(j; x))\bigr)
+    """
     w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)
     states, inputs = phi_pi(ocp, policy, x, w)
     return np.array([float(ocp.l(states[j], inputs[j], w[j])) for j in range(w.shape[0])])
 
 
 def J_pi(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> float:
-    """
-    Return the value of the policy, ``sum_k gamma^k l_pi(k, x)``.
+    r"""
+    Return the value of the policy from ``x``, truncated after ``len(w)`` steps.
 
-    ``J_pi(x) := sum_{k>=0} gamma^k l(phi_pi(k; x), pi(phi_pi(k; x)))``.
+    .. math::
 
-    The infinite sum is truncated after ``len(w)`` steps; with ``gamma < 1`` choose ``w``
-    long enough that ``gamma^len(w)`` times the largest stage cost is negligible.
+        J_\pi(x) := \sum_{k=0}^{\infty} \gamma^k \ell_\pi(k, x)
+        \approx \sum_{k=0}^{K-1} \gamma^k \ell_\pi(k, x), \qquad K = \mathrm{len}(w).
+
+    With ``gamma < 1`` choose ``w`` long enough that ``gamma^K`` times the largest stage
+    cost is negligible (:func:`pgmpc_ros.core.theory.truncation_length`); the truncated sum
+    satisfies the Bellman equation ``J_pi(x) = l(x, pi(x)) + gamma J_pi(f(x, pi(x)))``
+    exactly when each side is cut at the same absolute step.
 
     Parameters
     ----------

@@ -25,7 +25,7 @@ components named by :attr:`EconomicOCP.terminal_idx` only.
 
 from dataclasses import dataclass, field, replace
 import math
-from typing import Callable, NamedTuple, Optional, Sequence
+from typing import Callable, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -225,6 +225,9 @@ class EconomicOCP:
         return replace(self, gamma=gamma)
 
 
+#: ``|E u - e|`` an input in ``U`` may keep, relative to ``max(1, |e|, |E| |u|)``
+#: (:func:`balance_residual`): float round-off only.
+BALANCE_RTOL = 1e-12
 #: Largest ``rho`` the nodes and commands accept. Weights far above the price scale gain
 #: nothing (``rho >= L`` already gives ``d = 0``; ``L`` is about 3 in the example) and break
 #: the solvers' numerics: at 1e9 the reference solver reported bounded problems unbounded,
@@ -331,7 +334,7 @@ def state_violation(ocp: EconomicOCP, x: np.ndarray) -> float:
     return bounds_excess(values, ocp.scalar.x_lb, ocp.scalar.x_ub)
 
 
-def inputs_violation(ocp: EconomicOCP, inputs: np.ndarray) -> float:
+def input_sequence_violation(ocp: EconomicOCP, inputs: np.ndarray) -> float:
     """
     Return the largest :func:`input_violation` over the rows of ``inputs`` (0 if none).
 
@@ -349,7 +352,7 @@ def inputs_violation(ocp: EconomicOCP, inputs: np.ndarray) -> float:
     return worst
 
 
-def states_violation(ocp: EconomicOCP, states: np.ndarray) -> float:
+def state_sequence_violation(ocp: EconomicOCP, states: np.ndarray) -> float:
     """
     Return the largest :func:`state_violation` over the rows of ``states`` (0 if none).
 
@@ -364,35 +367,151 @@ def states_violation(ocp: EconomicOCP, states: np.ndarray) -> float:
     return max(0.0, float(np.maximum(ocp.x_lb - X, X - ocp.x_ub).max()))
 
 
-def snap_input(ocp: EconomicOCP, u: Sequence[float]) -> np.ndarray:
-    """
-    Remove solver round-off from an input: clip to the bounds, then restore ``E u = e``.
+def balance_residual(ocp: EconomicOCP, u: np.ndarray) -> float:
+    r"""
+    Return ``max |E u - e|`` relative to its round-off scale (inf when not finite).
 
-    The equality is restored by the least-norm correction ``u - E^T (E E^T)^-1 (E u - e)``
-    (the matrix kept as ``ocp.least_norm``) followed by one more clip. This is meant for
-    residuals of the order of the solver tolerance; the caller decides whether what remains
-    is acceptable.
+    .. math::
+
+        r(u) = \frac{\max_i |E_i u - e_i|}{\max(1, \max_i |e_i|, \max_i |E_i| |u|)}
+
+    where ``|E_i| |u|`` is the sum of the absolute products of row ``i``: the size of the
+    terms the float sum ``E_i u`` adds up. 0 without rows.
+    """
+    values = finite_floats(u, ocp.n_u)
+    if values is None:
+        return float('inf')
+    return _balance_residual(ocp.scalar, values)
+
+
+def _balance_residual(data: ScalarData, values: Sequence[float]) -> float:
+    if not data.E:
+        return 0.0
+    scale = max(1.0, max(map(abs, data.e)),
+                max(sum([abs(c * values[j]) for j, c in row]) for row in data.E))
+    return balance_excess(data, values) / scale
+
+
+def is_exact_input(ocp: EconomicOCP, u: np.ndarray) -> bool:
+    """
+    Return whether ``u`` is in ``U`` to float precision.
+
+    That is: ``n_u`` finite numbers, ``u_lb <= u <= u_ub`` exactly and
+    :func:`balance_residual` at most :data:`BALANCE_RTOL`.
+    """
+    values = finite_floats(u, ocp.n_u)
+    return values is not None and _exact_values(ocp.scalar, values)
+
+
+def _exact_values(data: ScalarData, values: Sequence[float]) -> bool:
+    """Return :func:`is_exact_input` for a list of ``n_u`` finite floats."""
+    return (bounds_excess(values, data.u_lb, data.u_ub) == 0.0
+            and _balance_residual(data, values) <= BALANCE_RTOL)
+
+
+def pivot_columns(E: np.ndarray) -> Tuple[int, ...]:
+    """
+    Return one pivot column per row of ``E`` (Gauss-Jordan, largest entry, lowest index).
+
+    :func:`exact_input` recomputes the pivot inputs from the others when a bound stops
+    its least-norm correction; for the energy example ``E = [1, 0, 0, 1, 1]`` and the pivot
+    is the grid input ``u1``.
+
+    Raises
+    ------
+    ValueError
+        When ``E`` has dependent rows.
+
+    """
+    A = np.array(E, dtype=float)
+    cols = []
+    for r in range(A.shape[0]):
+        j = int(np.argmax(np.abs(A[r])))
+        if abs(A[r, j]) <= 1e-12 * max(1.0, float(np.max(np.abs(E)))):
+            raise ValueError(f'E has dependent rows: no pivot for row {r}')
+        cols.append(j)
+        for i in range(A.shape[0]):
+            if i != r:
+                A[i] -= A[i, j] / A[r, j] * A[r]
+    return tuple(cols)
+
+
+def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
+    r"""
+    Return an input near ``u`` that is in ``U`` to float precision, or None.
+
+    The one way the package restores ``u_lb <= u <= u_ub`` and ``E u = e``: the result
+    has :func:`is_exact_input`. It is meant for inputs that are round-off away from ``U``
+    (a solver's first input, a blend of two inputs in ``U``); the caller judges how far the
+    result moved. Three stages, each only when the one before left a residual:
+
+    1. clip to the bounds and take the least-norm correction onto ``E u = e``, then clip
+       again (``ocp.least_norm`` holds :math:`E^T (E E^T)^{-1}`):
+
+       .. math::
+
+           u \leftarrow \operatorname{clip}\bigl(u - E^T (E E^T)^{-1} (E u - e)\bigr);
+
+    2. where a bound stopped that correction, recompute the pivot inputs
+       (:func:`pivot_columns`; for the energy example the grid input
+       ``u1 = E_ref - u4 - u5``) from the others;
+    3. where a recomputed pivot falls outside its bounds, clip it and spread the residual
+       (least squares) over the other inputs of the balance that are strictly inside their
+       bounds.
 
     Parameters
     ----------
     ocp : EconomicOCP
-        The problem whose input set is used.
+        Gives the bounds and ``E u = e``.
     u : sequence of float
-        The input as solved.
+        The input, ``n_u`` numbers.
 
     Returns
     -------
-    numpy.ndarray
-        The corrected input.
+    numpy.ndarray or None
+        The input in ``U``; None when ``u`` is not ``n_u`` finite numbers or these stages
+        find no input of ``U``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When ``E`` has dependent rows (``E E^T`` is singular).
 
     """
+    u = np.asarray(u, dtype=float)
+    if u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
+        return None
     # minimum/maximum: np.clip's argument handling costs more than the clipping of 5 numbers
-    u = np.minimum(np.maximum(np.asarray(u, dtype=float), ocp.u_lb), ocp.u_ub)
-    if ocp.E.shape[0]:
-        residual = ocp.E @ u - ocp.e
-        if ocp.least_norm is not None:
-            u = u - ocp.least_norm @ residual
-        else:   # dependent rows: as before, numpy says why
-            u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
-        u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
+    u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
+    if not ocp.E.shape[0]:
+        return u
+    residual = ocp.E @ u - ocp.e
+    if ocp.least_norm is not None:
+        u = u - ocp.least_norm @ residual
+    else:   # nearly dependent rows: a direct solve, or numpy's error for dependent ones
+        u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
+    u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
+    if is_exact_input(ocp, u):
+        return u
+    u = _pivot_repair(ocp, u)
+    return u if u is not None and is_exact_input(ocp, u) else None
+
+
+def _pivot_repair(ocp: EconomicOCP, u: np.ndarray) -> Optional[np.ndarray]:
+    """Return :func:`exact_input`'s stages 2 and 3 on a clipped ``u`` (None: no free input)."""
+    u = u.copy()
+    pivots = list(pivot_columns(ocp.E))
+    others = [j for j in range(ocp.n_u) if j not in pivots]
+    for _ in range(2):
+        u[pivots] = np.linalg.solve(ocp.E[:, pivots], ocp.e - ocp.E[:, others] @ u[others])
+        if np.all(u[pivots] >= ocp.u_lb[pivots]) and np.all(u[pivots] <= ocp.u_ub[pivots]):
+            break
+        u[pivots] = np.clip(u[pivots], ocp.u_lb[pivots], ocp.u_ub[pivots])
+        free = [j for j in others if ocp.u_lb[j] < u[j] < ocp.u_ub[j]
+                and np.any(ocp.E[:, j] != 0.0)]
+        if not free:
+            return None
+        residual = ocp.e - ocp.E @ u
+        delta, *_ = np.linalg.lstsq(ocp.E[:, free], residual, rcond=None)
+        u[free] = np.clip(u[free] + delta, ocp.u_lb[free], ocp.u_ub[free])
     return u

@@ -12,41 +12,90 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
+r"""
 Input validation and the one final check of every command before it is published.
 
-* :func:`check_state` and :func:`check_forecast` decide whether a received state or price
-  forecast may be used at all (finite, right size, within the bounds, fresh, in order);
-  :func:`check_state_values` and :func:`check_stamp_ahead` are their parts that a receiver
-  without a step clock (or a forecast's stamp) needs.
-* :func:`safe_command` is the single place, just before publishing, that guarantees
-  ``u_lb <= u <= u_ub`` exactly, ``E u = e`` to float round-off and ``f(x, u)`` within the
-  state bounds (for the model and for any extra pessimistic models). A command that is only
-  round-off away from ``U`` is repaired: clipped to the bounds, then the pivot inputs (one
-  per row of ``E``, for the energy example the grid input ``u1 = E_ref - u4 - u5``) are
-  recomputed from the others. A command further away, not finite or of the wrong size is
-  replaced by the fallback. A command that is in ``U`` but whose next state would leave the
-  bounds is moved toward the fallback, ``u = u_fb + alpha (u - u_fb)`` with the largest
-  ``alpha`` in ``[0, 1]`` found by bisection: ``U`` is convex, so the blend stays in ``U``.
+Received messages
+-----------------
+:func:`check_state` and :func:`check_forecast` decide whether a received state or price
+forecast may be used at all (finite, right size, within the bounds, fresh, in order);
+:func:`check_state_values` and :func:`check_stamp_ahead` are their parts for a receiver
+without a step clock (or a forecast's stamp). A state a hair outside the bounds (within
+the receiver's tolerance, :data:`STATE_TOL` by default) is accepted as it is: refusing it
+would stop the commands for good, since the safe input holds the batteries where they are.
+
+The safety filter
+-----------------
+:class:`SafetyFilter` (and :func:`safe_command`, one call of it) is the single place, just
+before publishing, that decides what is sent. For the state ``x``, the step data ``w(k)``
+and the controller's command ``u`` it returns a command ``u_out`` and a
+:class:`SafetyReport`. When ``report.safe``, ``u_out``
+
+* is in ``U`` to float precision (:func:`~pgmpc_ros.core.problem.is_exact_input`):
+  ``u_lb <= u_out <= u_ub`` exactly and ``|E u_out - e|`` at most
+  :data:`~pgmpc_ros.core.problem.BALANCE_RTOL` relative to its round-off scale;
+* has its next state within the state bounds up to ``x_tol`` for the model ``ocp.f`` and
+  for every extra model the filter was given (for example the battery with the lowest
+  plausible efficiency), where
+
+  .. math::
+
+      x_{tol} = \max\bigl(tol, \; \operatorname{excess}(x)\bigr),
+
+  ``excess(x)`` being how far the state itself is outside the bounds: from a state
+  already a hair outside, the command may not take it further out.
+
+The rules, in the order they are applied:
+
+1. **passed**: a command in ``U`` to float precision whose next states are within
+   ``x_tol`` is returned unchanged (bit for bit; the filter never moves such a command).
+2. **repaired**: any other finite command of the right size is restored into ``U`` by
+   :func:`~pgmpc_ros.core.problem.exact_input`, the package's one restoration of the
+   bounds and ``E u = e`` (least-norm correction; where a bound stops it, the pivot
+   inputs, for the energy example the grid input ``u1 = E_ref - u4 - u5``). The repair
+   is accepted when it moves no entry by more than ``tol`` (:data:`REPAIR_TOL`: solver
+   round-off, not a new command) and the next states are within ``x_tol``.
+3. **blended**: a command in ``U`` (as repaired) whose next state would leave the bounds
+   is moved toward the first fallback that passes these checks,
+
+   .. math::
+
+       u_{out} = u_{fb} + \alpha (u - u_{fb}),
+
+   with the largest ``alpha`` in ``[0, 1]`` (bisection, :data:`BLEND_STEPS` halvings, to
+   ``2^-50``) whose next states leave the bounds by no more than the fallback's. ``U`` is
+   convex, so the blend is in ``U`` up to round-off, which the restoration removes.
+   ``alpha = 0`` means the fallback itself (rule 4). ``blend=False`` skips this rule.
+4. **fallback**: a command that is not finite, of the wrong size, further than ``tol``
+   from ``U`` or not blendable is replaced by the first fallback (tried in order, e.g.
+   ``pi(x)``, then grid only) that passes rule 1 or 2. The energy example's grid-only
+   input is safe for every ``x`` in ``X`` since ``f(x, u) = x``.
+5. **unsafe**: no fallback passes (or the state is not finite or of the wrong size, so no
+   next state can be checked): ``report.safe`` is False and the caller must not publish
+   ``u_out`` (the nodes publish nothing for that step; the plant applies grid only after
+   its command timeout).
+
+The plant checks every command again (bounds, exact balance, next state) and applies grid
+only to one that fails: the controller does not trust its inputs, the plant does not trust
+the controller.
 
 Everything here is a pure function of numpy arrays and frozen dataclasses (no ROS).
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
-from typing import Callable, Optional, Sequence, Tuple
+from typing import Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from pgmpc_ros.core.problem import (balance_excess, bounds_excess, EconomicOCP,
-                                    finite_floats, input_violation, state_violation)
+from pgmpc_ros.core.problem import (balance_excess, bounds_excess, EconomicOCP, exact_input,
+                                    finite_floats, input_violation, is_exact_input,
+                                    state_violation)
 
 #: Largest change a repair may make to a command: solver round-off, not a new command.
 REPAIR_TOL = 1e-6
 #: Allowance on the state bounds, for received states and for the next predicted state.
 STATE_TOL = 1e-6
-#: ``|E u - e|`` allowed, relative to ``max(1, |e|, |E| |u|)``: float round-off only.
-BALANCE_RTOL = 1e-12
 #: Bisection steps of the blend toward the fallback (``alpha`` to 2^-50).
 BLEND_STEPS = 50
 
@@ -272,95 +321,6 @@ def check_forecast(prices, needed_len: int, n_w: int = 1,
     return Verdict(True)
 
 
-def pivot_columns(E: np.ndarray) -> Tuple[int, ...]:
-    """
-    Return one pivot column per row of ``E`` (Gauss-Jordan, largest entry, lowest index).
-
-    The pivot inputs are recomputed from the others so that ``E u = e`` holds; for the
-    energy example ``E = [1, 0, 0, 1, 1]`` and the pivot is the grid input ``u1``.
-
-    Raises
-    ------
-    ValueError
-        When ``E`` has dependent rows.
-
-    """
-    A = np.array(E, dtype=float)
-    cols = []
-    for r in range(A.shape[0]):
-        j = int(np.argmax(np.abs(A[r])))
-        if abs(A[r, j]) <= 1e-12 * max(1.0, float(np.max(np.abs(E)))):
-            raise ValueError(f'E has dependent rows: no pivot for row {r}')
-        cols.append(j)
-        for i in range(A.shape[0]):
-            if i != r:
-                A[i] -= A[i, j] / A[r, j] * A[r]
-    return tuple(cols)
-
-
-def balance_residual(ocp: EconomicOCP, u: np.ndarray) -> float:
-    """Return ``max |E u - e|`` relative to the round-off scale ``max(1, |e|, |E| |u|)``."""
-    values = finite_floats(u, ocp.n_u)
-    if values is None:
-        return float('inf')
-    return _balance_residual(ocp, values)
-
-
-def _balance_residual(ocp: EconomicOCP, values: list) -> float:
-    data = ocp.scalar
-    if not data.E:
-        return 0.0
-    scale = max(1.0, max(map(abs, data.e)),
-                max(sum([abs(c * values[j]) for j, c in row]) for row in data.E))
-    return balance_excess(data, values) / scale
-
-
-def input_exact(ocp: EconomicOCP, u: np.ndarray) -> bool:
-    """Return whether ``u`` is finite, in the bounds exactly and balanced to round-off."""
-    values = finite_floats(u, ocp.n_u)
-    return bool(values is not None
-                and bounds_excess(values, ocp.scalar.u_lb, ocp.scalar.u_ub) == 0.0
-                and _balance_residual(ocp, values) <= BALANCE_RTOL)
-
-
-def repair_input(ocp: EconomicOCP, u: np.ndarray) -> Optional[np.ndarray]:
-    """
-    Return ``u`` clipped to its bounds with the pivot inputs recomputed from ``E u = e``.
-
-    When a recomputed pivot falls outside its bounds it is clipped and the remaining
-    residual is spread (least norm) over the non-pivot inputs strictly inside their bounds.
-    The result may differ from ``u`` by much; the caller judges the change.
-
-    Returns
-    -------
-    numpy.ndarray or None
-        An input with :func:`input_exact`, or None when none was found this way.
-
-    """
-    u = np.asarray(u, dtype=float)
-    if input_exact(ocp, u):
-        return u.copy()     # already exact: the check must not move a controller's input
-    u = np.clip(u, ocp.u_lb, ocp.u_ub)
-    if ocp.E.shape[0]:
-        pivots = list(pivot_columns(ocp.E))
-        others = [j for j in range(ocp.n_u) if j not in pivots]
-        for _ in range(2):
-            u[pivots] = np.linalg.solve(ocp.E[:, pivots],
-                                        ocp.e - ocp.E[:, others] @ u[others])
-            if np.all(u[pivots] >= ocp.u_lb[pivots]) and np.all(u[pivots] <= ocp.u_ub[pivots]):
-                break
-            u[pivots] = np.clip(u[pivots], ocp.u_lb[pivots], ocp.u_ub[pivots])
-            free = [j for j in others if ocp.u_lb[j] < u[j] < ocp.u_ub[j]
-                    and np.any(ocp.E[:, j] != 0.0)]
-            if not free:
-                return None
-            E_free = ocp.E[:, free]
-            residual = ocp.e - ocp.E @ u
-            delta, *_ = np.linalg.lstsq(E_free, residual, rcond=None)
-            u[free] = np.clip(u[free] + delta, ocp.u_lb[free], ocp.u_ub[free])
-    return u if input_exact(ocp, u) else None
-
-
 def next_state_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w_k: np.ndarray,
                          models: Sequence[Dynamics] = ()) -> float:
     """Return how far ``f(x, u)`` leaves the state bounds, worst over ``ocp.f`` and ``models``."""
@@ -372,25 +332,24 @@ def next_state_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w_k: np
     return worst
 
 
-def safe_command(ocp: EconomicOCP, x, u, w_k, fallback_u,
-                 models: Sequence[Dynamics] = (), tol: float = REPAIR_TOL,
-                 blend: bool = True) -> Tuple[np.ndarray, SafetyReport]:
+@dataclass(frozen=True)
+class _Step:
+    """What one check is about: the state (None if unusable), data, allowance, fallbacks."""
+
+    x: Optional[np.ndarray]
+    w_k: np.ndarray
+    x_tol: float
+    fallbacks: List[Optional[np.ndarray]]
+
+
+class SafetyFilter:
     """
-    Return the command to publish for state ``x`` and a report of what was done to ``u``.
+    The final check of every command (the rules are in the module docstring).
 
     Parameters
     ----------
     ocp : EconomicOCP
         Gives ``U`` (bounds and ``E u = e``), ``f`` and ``X``.
-    x : array_like
-        The current state (validated with :func:`check_state` first).
-    u : array_like
-        The controller's command.
-    w_k : array_like
-        The step data ``w(k)``.
-    fallback_u : array_like or sequence of array_like
-        The safe command(s), tried in order (e.g. ``pi(x)``, then grid only). The energy
-        example's grid-only input is safe for every ``x`` in ``X`` since ``f(x, u) = x``.
     models : sequence of callable
         More dynamics ``f(x, u, w)`` the next state must stay in bounds for (e.g. the model
         with the lowest plausible efficiency); ``ocp.f`` is always checked.
@@ -400,148 +359,193 @@ def safe_command(ocp: EconomicOCP, x, u, w_k, fallback_u,
         Move a command in ``U`` whose next state leaves the bounds toward the fallback
         instead of replacing it.
 
-    Returns
-    -------
-    u_out : numpy.ndarray
-        The command: when ``report.safe`` it has :func:`input_exact` and its next state is
-        within the bounds up to ``tol`` for every model; for a state ``x`` already outside
-        them (a reading its receiver accepted within a tolerance), no further outside than
-        ``x`` is (grid-only, which keeps the state, stays safe; a plan may bring it back).
-    report : SafetyReport
-        What was done and why.
-
     """
-    passed = _passed(ocp, x, u, w_k, models, tol)
-    if passed is not None:
-        return passed
-    return _checked_command(ocp, x, u, w_k, fallback_u, models, tol,
-                            _next_state_tol(ocp, x, tol), blend)
 
+    def __init__(self, ocp: EconomicOCP, models: Sequence[Dynamics] = (),
+                 tol: float = REPAIR_TOL, blend: bool = True):
+        self.ocp = ocp
+        self.models = tuple(models)
+        self.tol = tol
+        self.blend = blend
 
-def _next_state_tol(ocp, x, tol: float) -> float:
-    """Return how far the next state may leave the bounds: ``tol``, or ``x``'s own excess."""
-    try:
-        excess = state_violation(ocp, np.asarray(x, dtype=float).reshape(-1))
-    except (TypeError, ValueError):
-        return tol
-    return max(tol, excess) if math.isfinite(excess) else tol
+    def command(self, x, u, w_k, fallback_u) -> Tuple[np.ndarray, SafetyReport]:
+        """
+        Return the command to publish for state ``x`` and a report of what was done to ``u``.
 
+        Parameters
+        ----------
+        x : array_like
+            The current state (validated with :func:`check_state` first).
+        u : array_like
+            The controller's command.
+        w_k : array_like
+            The step data ``w(k)``.
+        fallback_u : array_like or sequence of array_like
+            The safe command(s), tried in order (e.g. ``pi(x)``, then grid only).
 
-def _checked_command(ocp, x, u, w_k, fallback_u, models, tol, x_tol,
-                     blend) -> Tuple[np.ndarray, SafetyReport]:
-    """Return :func:`safe_command`'s result by the full path: repair, blend, fall back."""
-    x = _vector(x)
-    w_k = np.asarray(w_k, dtype=float).reshape(-1)
-    fallbacks = _fallback_list(fallback_u)
-    arr = _vector(u)
-    if x is None or x.shape != (ocp.n_x,) or not np.all(np.isfinite(x)):
-        return _use_fallback(ocp, None, w_k, fallbacks, models, tol, x_tol, arr,
-                             'state not finite or wrong size: next state unchecked',
-                             float('inf'), float('nan'))
-    if arr is None or arr.shape != (ocp.n_u,):
-        size = 'not numbers' if arr is None else f'{arr.size} entries, expected {ocp.n_u}'
-        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, None,
-                             f'command has {size}', float('inf'), float('nan'))
-    if finite_floats(arr, ocp.n_u) is None:
-        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, arr,
-                             f'command is not finite: {_fmt(arr)}', float('inf'), float('nan'))
-    given_violation = input_violation(ocp, arr)
-    repaired = repair_input(ocp, arr)
-    change = float('inf') if repaired is None else _change(arr, repaired)
-    if repaired is None or change > tol:
-        return _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, arr,
-                             f'command violates the input constraints by '
-                             f'{given_violation:.3g}', given_violation, float('nan'))
-    state_violation = next_state_violation(ocp, x, repaired, w_k, models)
-    if state_violation <= x_tol:
-        action = 'passed' if change == 0.0 else 'repaired'
-        return repaired, SafetyReport(action, True, '', given_violation, state_violation, change)
-    reason = f'next state would leave the bounds by {state_violation:.3g}'
-    if blend:
-        for index, fb in enumerate(fallbacks):
-            fb_ok = _checked(ocp, x, w_k, fb, models, tol, x_tol)
+        Returns
+        -------
+        u_out : numpy.ndarray
+            The command: when ``report.safe`` it is in ``U`` to float precision and its
+            next state is within the bounds up to ``x_tol`` (module docstring) for every
+            model.
+        report : SafetyReport
+            What was done and why.
+
+        """
+        unchanged = self._unchanged_if_safe(x, u, w_k)
+        if unchanged is not None:
+            return unchanged
+        return self._full_check(x, u, w_k, fallback_u)
+
+    def next_state_tol(self, x) -> float:
+        """Return how far the next state may leave the bounds: ``tol``, or ``x``'s own excess."""
+        try:
+            excess = state_violation(self.ocp, np.asarray(x, dtype=float).reshape(-1))
+        except (TypeError, ValueError):
+            return self.tol
+        return max(self.tol, excess) if math.isfinite(excess) else self.tol
+
+    def _next_violation(self, x: np.ndarray, u: np.ndarray, w_k: np.ndarray) -> float:
+        return next_state_violation(self.ocp, x, u, w_k, self.models)
+
+    def _unchanged_if_safe(self, x, u, w_k) -> Optional[Tuple[np.ndarray, SafetyReport]]:
+        """
+        Return rule 1's result when ``u`` passes unchanged, else None (the full check).
+
+        The common case, checked without a restoration: ``u`` in ``U`` to float precision,
+        a finite state of the right size and every next state within ``x_tol``.
+        """
+        ocp = self.ocp
+        try:
+            values, x_values = finite_floats(u, ocp.n_u), finite_floats(x, ocp.n_x)
+        except (TypeError, ValueError):
+            return None
+        if values is None or x_values is None or not is_exact_input(ocp, values):
+            return None
+        u_out = np.array(values)
+        violation = self._next_violation(np.array(x_values), u_out,
+                                         np.asarray(w_k, dtype=float).reshape(-1))
+        if violation > self.tol and violation > self.next_state_tol(x_values):
+            return None
+        return u_out, SafetyReport('passed', True, '', balance_excess(ocp.scalar, values),
+                                   violation, 0.0)
+
+    def _full_check(self, x, u, w_k, fallback_u) -> Tuple[np.ndarray, SafetyReport]:
+        """Return :meth:`command`'s result by rules 2 to 5: repair, blend, fall back."""
+        ocp = self.ocp
+        x_tol = self.next_state_tol(x)
+        x = _vector(x)
+        step = _Step(x, np.asarray(w_k, dtype=float).reshape(-1), x_tol,
+                     _fallback_list(fallback_u))
+        arr = _vector(u)
+        if x is None or x.shape != (ocp.n_x,) or not np.all(np.isfinite(x)):
+            return self._fallback(replace(step, x=None), arr,
+                                  'state not finite or wrong size: next state unchecked',
+                                  float('inf'), float('nan'))
+        if arr is None or arr.shape != (ocp.n_u,):
+            size = 'not numbers' if arr is None else f'{arr.size} entries, expected {ocp.n_u}'
+            return self._fallback(step, None, f'command has {size}', float('inf'),
+                                  float('nan'))
+        if finite_floats(arr, ocp.n_u) is None:
+            return self._fallback(step, arr, f'command is not finite: {_fmt(arr)}',
+                                  float('inf'), float('nan'))
+        given_violation = input_violation(ocp, arr)
+        repaired = self._restored(arr)
+        change = float('inf') if repaired is None else _change(arr, repaired)
+        if repaired is None or change > self.tol:
+            return self._fallback(step, arr, f'command violates the input constraints by '
+                                             f'{given_violation:.3g}', given_violation,
+                                  float('nan'))
+        violation = self._next_violation(x, repaired, step.w_k)
+        if violation <= x_tol:
+            action = 'passed' if change == 0.0 else 'repaired'
+            return repaired, SafetyReport(action, True, '', given_violation, violation, change)
+        reason = f'next state would leave the bounds by {violation:.3g}'
+        blended = self._blended(step, arr, repaired, reason, given_violation, violation)
+        if blended is not None:
+            return blended
+        return self._fallback(step, arr, reason, given_violation, violation)
+
+    def _restored(self, u: np.ndarray) -> Optional[np.ndarray]:
+        """Return ``u`` itself when it is in ``U`` to float precision, else :func:`exact_input`."""
+        if is_exact_input(self.ocp, u):
+            return u.copy()     # already in U: the check must not move a controller's input
+        return exact_input(self.ocp, u)
+
+    def _restored_if_safe(self, step: _Step, u: Optional[np.ndarray]) -> Optional[np.ndarray]:
+        """Return ``u`` restored (within ``tol``) when its next state is within ``x_tol``."""
+        if u is None or u.shape != (self.ocp.n_u,) or not np.all(np.isfinite(u)):
+            return None
+        restored = self._restored(u)
+        if restored is None or float(np.max(np.abs(restored - u))) > self.tol:
+            return None
+        if step.x is not None and self._next_violation(step.x, restored, step.w_k) > step.x_tol:
+            return None
+        return restored
+
+    def _blended(self, step: _Step, given: np.ndarray, u: np.ndarray, reason: str,
+                 input_violation: float, state_violation: float
+                 ) -> Optional[Tuple[np.ndarray, SafetyReport]]:
+        """Return rule 3's result with the first fallback that passes, None if none blends."""
+        if not self.blend:
+            return None
+        for index, fb in enumerate(step.fallbacks):
+            fb_ok = self._restored_if_safe(step, fb)
             if fb_ok is None:
                 continue
-            alpha, blended = _blend(ocp, x, w_k, fb_ok, repaired, models)
+            alpha, blended = self._blend(step, fb_ok, u)
             if alpha > 0.0:
                 return blended, SafetyReport(
                     'blended', True, f'{reason}; moved toward fallback {index} '
-                    f'(alpha = {alpha:.6f})', given_violation, state_violation,
-                    float(np.max(np.abs(blended - arr))), alpha, index)
+                    f'(alpha = {alpha:.6f})', input_violation, state_violation,
+                    float(np.max(np.abs(blended - given))), alpha, index)
             break
-    return _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, arr, reason,
-                         given_violation, state_violation)
+        return None
+
+    def _blend(self, step: _Step, fb: np.ndarray, u: np.ndarray) -> Tuple[float, np.ndarray]:
+        """Return the largest ``alpha`` (bisection) and ``fb + alpha (u - fb)`` that stays safe."""
+        target = max(0.0, self._next_violation(step.x, fb, step.w_k))
+        lo, hi, best = 0.0, 1.0, fb
+        for _ in range(BLEND_STEPS):
+            mid = 0.5 * (lo + hi)
+            cand = self._restored(fb + mid * (u - fb))
+            if cand is not None and self._next_violation(step.x, cand, step.w_k) <= target:
+                lo, best = mid, cand
+            else:
+                hi = mid
+        return lo, best
+
+    def _fallback(self, step: _Step, given: Optional[np.ndarray], reason: str,
+                  input_violation: float, state_violation: float
+                  ) -> Tuple[np.ndarray, SafetyReport]:
+        """Return rule 4's result (the first fallback that passes), else rule 5's."""
+        for index, fb in enumerate(step.fallbacks):
+            checked = self._restored_if_safe(step, fb)
+            if checked is not None:
+                return checked, SafetyReport(
+                    'fallback' if step.x is not None else 'unsafe', step.x is not None,
+                    f'{reason}; fallback {index} used', input_violation, state_violation,
+                    _change(given, checked), 0.0, index)
+        last = step.fallbacks[-1] if step.fallbacks else None
+        out = None if last is None else self._restored(np.nan_to_num(last))
+        if out is None:
+            out = np.clip(np.nan_to_num(last if last is not None else np.zeros(self.ocp.n_u)),
+                          self.ocp.u_lb, self.ocp.u_ub)
+        return out, SafetyReport('unsafe', False, f'{reason}; no fallback passed the check',
+                                 input_violation, state_violation, _change(given, out), 0.0,
+                                 len(step.fallbacks) - 1)
 
 
-def _passed(ocp, x, u, w_k, models, tol) -> Optional[Tuple[np.ndarray, SafetyReport]]:
+def safe_command(ocp: EconomicOCP, x, u, w_k, fallback_u,
+                 models: Sequence[Dynamics] = (), tol: float = REPAIR_TOL,
+                 blend: bool = True) -> Tuple[np.ndarray, SafetyReport]:
     """
-    Return what :func:`safe_command` returns for a command that passes unchanged, else None.
+    Return ``SafetyFilter(ocp, models, tol, blend).command(x, u, w_k, fallback_u)``.
 
-    The common case, checked without the repair: ``u`` in ``U`` exactly (bounds, and
-    ``E u = e`` to round-off), a finite state of the right size and every next state
-    within the bounds up to ``tol`` (or no further outside than ``x``, see
-    :func:`_next_state_tol`). Anything else takes the full path.
+    See :class:`SafetyFilter` and the module docstring for the parameters and the rules.
     """
-    try:
-        values, x_values = finite_floats(u, ocp.n_u), finite_floats(x, ocp.n_x)
-    except (TypeError, ValueError):
-        return None
-    if (values is None or x_values is None
-            or bounds_excess(values, ocp.scalar.u_lb, ocp.scalar.u_ub) != 0.0
-            or _balance_residual(ocp, values) > BALANCE_RTOL):
-        return None
-    u_out = np.array(values)
-    violation = next_state_violation(ocp, np.array(x_values), u_out,
-                                     np.asarray(w_k, dtype=float).reshape(-1), models)
-    if violation > tol and violation > _next_state_tol(ocp, x_values, tol):
-        return None
-    return u_out, SafetyReport('passed', True, '', balance_excess(ocp.scalar, values),
-                               violation, 0.0)
-
-
-def _checked(ocp, x, w_k, u, models, tol, x_tol) -> Optional[np.ndarray]:
-    """Return ``u`` repaired (within ``tol``) when its next state is within ``x_tol``."""
-    if u is None or u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
-        return None
-    repaired = repair_input(ocp, u)
-    if repaired is None or float(np.max(np.abs(repaired - u))) > tol:
-        return None
-    if x is not None and next_state_violation(ocp, x, repaired, w_k, models) > x_tol:
-        return None
-    return repaired
-
-
-def _blend(ocp, x, w_k, fb, u, models) -> Tuple[float, np.ndarray]:
-    """Return the largest ``alpha`` (bisection) and ``fb + alpha (u - fb)`` that stays safe."""
-    target = max(0.0, next_state_violation(ocp, x, fb, w_k, models))
-    lo, hi, best = 0.0, 1.0, fb
-    for _ in range(BLEND_STEPS):
-        mid = 0.5 * (lo + hi)
-        cand = repair_input(ocp, fb + mid * (u - fb))
-        if cand is not None and next_state_violation(ocp, x, cand, w_k, models) <= target:
-            lo, best = mid, cand
-        else:
-            hi = mid
-    return lo, best
-
-
-def _use_fallback(ocp, x, w_k, fallbacks, models, tol, x_tol, given, reason,
-                  input_violation, state_violation) -> Tuple[np.ndarray, SafetyReport]:
-    for index, fb in enumerate(fallbacks):
-        checked = _checked(ocp, x, w_k, fb, models, tol, x_tol)
-        if checked is not None:
-            return checked, SafetyReport(
-                'fallback' if x is not None else 'unsafe', x is not None,
-                f'{reason}; fallback {index} used', input_violation, state_violation,
-                _change(given, checked), 0.0, index)
-    last = fallbacks[-1] if fallbacks else None
-    out = None if last is None else repair_input(ocp, np.nan_to_num(last))
-    if out is None:
-        out = np.clip(np.nan_to_num(last if last is not None else np.zeros(ocp.n_u)),
-                      ocp.u_lb, ocp.u_ub)
-    return out, SafetyReport('unsafe', False, f'{reason}; no fallback passed the check',
-                             input_violation, state_violation, _change(given, out), 0.0,
-                             len(fallbacks) - 1)
+    return SafetyFilter(ocp, models, tol, blend).command(x, u, w_k, fallback_u)
 
 
 def _fallback_list(fallback_u) -> list:

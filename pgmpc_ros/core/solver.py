@@ -20,10 +20,14 @@ PG-MPC, a :class:`~pgmpc_ros.core.problem.TerminalIngredients`; each step it sol
 ``min V_N(x, x_f, u)`` over ``U_N(x, x_f)`` (paper, eq. (pgmpc)) for new ``x``, step data
 and ``x_f``. Built without terminal ingredients it solves the standard economic MPC
 problem (same horizon and constraints, no terminal cost or region).
+
+:class:`RecordingSolver` wraps any solver and keeps every call (the theory trace reads the
+objectives from it, the benchmarks re-solve the recorded problems).
 """
 
 from dataclasses import dataclass
-from typing import Optional, Protocol
+import time
+from typing import List, NamedTuple, Optional, Protocol
 
 import numpy as np
 
@@ -110,3 +114,69 @@ class HorizonSolver(Protocol):
         change between a hard (penalty 0) and a soft (penalty > 0) terminal constraint
         rebuilds the problem; a change of a positive penalty is a data update.
         """
+
+
+class SolveCall(NamedTuple):
+    """
+    One call of :meth:`HorizonSolver.solve`, as :class:`RecordingSolver` keeps it.
+
+    Attributes
+    ----------
+    x, w : numpy.ndarray
+        The state and the step data passed (copies).
+    x_f, warm_u : numpy.ndarray or None
+        The centre and the warm start passed (copies; None when not given).
+    plan : Plan
+        What the solver returned.
+
+    """
+
+    x: np.ndarray
+    w: np.ndarray
+    x_f: Optional[np.ndarray]
+    warm_u: Optional[np.ndarray]
+    plan: Plan
+
+
+class RecordingSolver:
+    """
+    A :class:`HorizonSolver` that passes each call on to ``inner`` and keeps it.
+
+    Parameters
+    ----------
+    inner : HorizonSolver
+        The solver that solves.
+
+    Attributes
+    ----------
+    calls : list of SolveCall
+        Every solve, in order.
+    cpu_s : list of float
+        The CPU time of the calling thread in each solve (``time.thread_time``).
+
+    """
+
+    def __init__(self, inner: HorizonSolver):
+        self.inner = inner
+        self.calls: List[SolveCall] = []
+        self.cpu_s: List[float] = []
+
+    @property
+    def last(self) -> Optional[Plan]:
+        """Return the plan of the latest call (None before the first)."""
+        return self.calls[-1].plan if self.calls else None
+
+    def solve(self, x: np.ndarray, w: np.ndarray, x_f: Optional[np.ndarray] = None,
+              warm_u: Optional[np.ndarray] = None) -> Plan:
+        """Solve with ``inner`` and record the call (see :meth:`HorizonSolver.solve`)."""
+        start = time.thread_time()
+        plan = self.inner.solve(x, w, x_f, warm_u)
+        self.cpu_s.append(time.thread_time() - start)
+        self.calls.append(SolveCall(np.array(x), np.array(w),
+                                    None if x_f is None else np.array(x_f),
+                                    None if warm_u is None else np.array(warm_u), plan))
+        return plan
+
+    def set_terminal(self, terminal: TerminalIngredients) -> None:
+        """Pass the change on to ``inner``."""
+        self.inner.set_terminal(terminal)

@@ -12,12 +12,20 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
+r"""
 PG-MPC terminal ingredients (paper, section II-C).
 
-``V_f(x, x_f) = rho |x - x_f|``, ``X_f(x_f) = {x in X : |x - x_f| <= tau}`` and the policy
-approximation error ``d = max{0, (L - rho) tau}``. The norm is Euclidean over the state
-components ``EconomicOCP.terminal_idx`` (the time components of ``x`` and ``x_f`` coincide).
+The terminal cost :func:`V_f`, the terminal region :func:`X_f` and the policy
+approximation error :func:`d`:
+
+.. math::
+
+    V_f(x, x_f) = \rho \, |x - x_f|, \qquad
+    X_f(x_f) = \{x \in X : |x - x_f| \le \tau\}, \qquad
+    d = \max\{0, (L - \rho) \tau\}.
+
+The norm is Euclidean over the state components ``EconomicOCP.terminal_idx`` (the time
+components of ``x`` and ``x_f`` coincide).
 """
 
 import numpy as np
@@ -33,10 +41,12 @@ def terminal_distance(ocp: EconomicOCP, x: np.ndarray, x_f: np.ndarray) -> float
 
 def V_f(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray,
         x_f: np.ndarray) -> float:
-    """
-    Return the terminal cost ``rho |x - x_f|``.
+    r"""
+    Return the terminal cost of ``x`` for the centre ``x_f``.
 
-    ``V_f(x, x_f) := rho |x - x_f|``.
+    .. math::
+
+        V_f(x, x_f) := \rho \, |x - x_f|
 
     Parameters
     ----------
@@ -58,8 +68,12 @@ def V_f(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray,
 
 def X_f(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray, x_f: np.ndarray,
         tol: float = 1e-6) -> bool:
-    """
-    Return whether ``x`` lies in the terminal region ``{x in X : |x - x_f| <= tau}``.
+    r"""
+    Return whether ``x`` lies in the terminal region of the centre ``x_f``.
+
+    .. math::
+
+        X_f(x_f) := \{x \in X : |x - x_f| \le \tau\}
 
     Parameters
     ----------
@@ -83,8 +97,15 @@ def X_f(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray, x_f: np.
 
 
 def d(L: float, terminal: TerminalIngredients) -> float:
-    """
-    Return the policy approximation error ``d := max{0, (L - rho) tau}``.
+    r"""
+    Return the policy approximation error ``d``.
+
+    .. math::
+
+        d := \max\{0, (L - \rho) \tau\}
+
+    It bounds what replacing ``J_pi`` by ``V_f`` can cost at the end of the horizon: for
+    ``x`` in ``X_f(x_f)``, ``J_pi(x) - J_pi(x_f) - V_f(x, x_f) <= (L - rho) |x - x_f|``.
 
     Parameters
     ----------

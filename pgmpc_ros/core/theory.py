@@ -12,23 +12,36 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
+r"""
 The closed-loop guarantees of PG-MPC as executable checks (paper, section III).
 
-* ``V_N(x, x_f, u) = sum_{k<N} gamma^k l(phi_hat(k), u(k)) + gamma^N V_f(phi_hat(N), x_f)``
-  (:func:`V_N`) and ``V_N^0 = min V_N`` (:func:`V_N0`, the solver's ``Plan.objective``);
-* the shifted cost ``Vbar_N^0(x, x_f) = V_N^0(x, x_f) + gamma^N J_pi(x_f)`` (:func:`Vbar_N0`);
-* a sampled estimate of the Lipschitz constant ``L`` of ``J_pi`` (:func:`lipschitz_estimate`)
-  and the policy approximation error ``d = max{0, (L - rho) tau}`` it implies
-  (:func:`policy_approximation_error`);
-* an analytic upper bound on ``L`` for the energy example's rule policy
-  (:func:`rule_policy_lipschitz_bound`), to bracket the sampled estimate;
-* a recorded closed-loop run of PG-MPC (:func:`trace_pgmpc`) and, along it, the
-  cost-decrease inequality (eq. cost_decrease) and the transient performance bound
-  (eq. perf_bound) checked at every step (:func:`check_cost_decrease`,
-  :func:`check_transient_bound`), with per-step margins in frozen dataclasses.
+The quantities, with ``phi_hat`` the prediction (:func:`~pgmpc_ros.core.pgmpc.predict`):
 
-``python -m pgmpc_ros.cli.theory`` prints the sampled ``L`` on the default scenario.
+.. math::
+
+    V_N(x, x_f, \mathbf{u}) &:= \sum_{k=0}^{N-1} \gamma^k \ell(\hat\phi(k; x, \mathbf{u}), u(k))
+        + \gamma^N V_f(\hat\phi(N; x, \mathbf{u}), x_f), \\
+    V_N^0(x, x_f) &:= \min_{\mathbf{u} \in \mathcal{U}_N(x, x_f)} V_N(x, x_f, \mathbf{u}), \\
+    \bar V_N^0(x, x_f) &:= V_N^0(x, x_f) + \gamma^N J_\pi(x_f),
+
+and the two inequalities the paper proves for the closed loop ``(x, x_f)+ = h(x, x_f)``,
+the cost decrease (eq. cost_decrease) and the transient performance bound (eq.
+perf_bound) for every ``T >= 1``:
+
+.. math::
+
+    \gamma \bar V_N^0(x^+, x_f^+) &\le \bar V_N^0(x, x_f) - \ell(x, \kappa(x, x_f))
+        + \gamma^N d, \\
+    \sum_{k=0}^{T-1} \gamma^k \ell_\kappa(k, x) &\le J_\pi(x)
+        + \gamma^N \sum_{k=0}^{T-1} \gamma^k d.
+
+Here: :func:`V_N`, :func:`V_N0` (the solver's ``Plan.objective``), :func:`Vbar_N0`; a
+sampled estimate of the Lipschitz constant ``L`` of ``J_pi`` (:func:`lipschitz_estimate`)
+and the ``d = max{0, (L - rho) tau}`` it implies (:func:`policy_approximation_error`); a
+recorded closed-loop run of PG-MPC (:func:`trace_pgmpc`) and, along it, both inequalities
+checked at every step (:func:`check_cost_decrease`, :func:`check_transient_bound`), with
+per-step margins in frozen dataclasses. The energy example's analytic upper bound on
+``L`` for its rule policy is :func:`pgmpc_ros.energy.lipschitz.rule_policy_lipschitz_bound`.
 
 Time-augmented state and truncation. The price is part of the state ``(x, k)``, so
 ``J_pi`` of a state at step ``j`` is the policy rollout on the prices ``w(j), w(j+1), ...``;
@@ -42,17 +55,40 @@ stage cost. Summing to a fixed absolute step keeps the Bellman equation
 so the inequalities checked here are exact statements about that problem; each ``J_pi``
 differs from the untruncated one by at most ``rtol`` times the largest stage cost when the
 profile has ``K`` rows beyond ``steps + N``.
+
+What the tests check (``test/core/test_theory.py``). With ``gamma = 0.97`` and ``d = 0``
+(``tau = 0``, or ``rho`` set to the sampled ``L``) both inequalities hold at every
+closed-loop step of the energy example, with the production, the reference (cvxpy) and the
+CasADi solver, within :data:`CHECK_RTOL` of the run's cost scale; a hypothesis test runs
+them over random price profiles and initial states; two tests make sure the checker fails
+on a wrong centre update and on a controller worse than the policy.
+
+``python -m pgmpc_ros.cli.theory`` prints the sampled ``L`` on the default scenario::
+
+    gamma=0.97 pairs=400 seed=0 steps 0..124 K=796 end=920
+    L_sampled=1.886455 (lower bound on L; at step 40, x1=[6.6, 33597.9], x2=[0.0, 33555.6])
+    analytic bound for the rule policy: L <= 1.909081
+    d(tau=1680, rho=1.5) from L_sampled = 649.244
+
+So the paper's ``rho = 1.5`` is below ``L`` for this policy and scenario: with its
+``tau = 1680``, ``d > 0`` and the guarantees hold up to the ``gamma^N d`` terms;
+``rho >= 1.91`` (or ``tau = 0``) makes ``d = 0``. These figures are for this setting:
+``gamma = 0.97``, whose weights make ``J_pi`` a sum over about 800 steps, from the steps
+``0..124``. Over the whole 24-day episode with ``gamma = 1`` (``J_pi`` over the rest of
+the episode, as ``pgmpc_sweep --lipschitz auto`` uses it) the analytic bound is 3.32.
 """
 
 from dataclasses import dataclass
 import math
-from typing import Optional, Sequence
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from pgmpc_ros.core.closed_loop import simulate
 from pgmpc_ros.core.pgmpc import predict, SOLVED
 from pgmpc_ros.core.policy import J_pi, Policy
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.core.solver import RecordingSolver
 from pgmpc_ros.core.terminal import d, terminal_distance, V_f
 
 #: Relative size of the dropped tail of ``J_pi`` (see :func:`truncation_length`).
@@ -135,8 +171,12 @@ def tail_end(rows: int, steps: int, N: int, gamma: float,
 
 def J_pi_at(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray, k: int,
             end: int) -> float:
-    """
-    Return ``J_pi((x, k)) = sum_{j=0}^{end-k-1} gamma^j l_pi(j, (x, k))``, truncated at ``end``.
+    r"""
+    Return ``J_pi`` of the time-augmented state ``(x, k)``, truncated at step ``end``.
+
+    .. math::
+
+        J_\pi((x, k)) = \sum_{j=0}^{end - k - 1} \gamma^j \ell_\pi(j, (x, k))
 
     The time-augmented state ``(x, k)`` sees the prices ``w(k), ..., w(end - 1)``.
 
@@ -167,11 +207,14 @@ def J_pi_at(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray, k: i
 
 def V_N(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray, x_f: np.ndarray,
         u: np.ndarray, w: np.ndarray) -> float:
-    """
+    r"""
     Return the PG-MPC objective of an input sequence.
 
-    ``V_N(x, x_f, u) := sum_{k=0}^{N-1} gamma^k l(phi_hat(k; x, u), u(k))
-    + gamma^N V_f(phi_hat(N; x, u), x_f)``.
+    .. math::
+
+        V_N(x, x_f, \mathbf{u}) := \sum_{k=0}^{N-1} \gamma^k
+        \ell\bigl(\hat\phi(k; x, \mathbf{u}), u(k)\bigr)
+        + \gamma^N V_f\bigl(\hat\phi(N; x, \mathbf{u}), x_f\bigr)
 
     Parameters
     ----------
@@ -201,8 +244,12 @@ def V_N(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray, x_f: np.
 
 
 def V_N0(solver, x: np.ndarray, x_f: np.ndarray, w: np.ndarray) -> float:
-    """
-    Return the optimal value ``V_N^0(x, x_f) := min_{u in U_N(x, x_f)} V_N(x, x_f, u)``.
+    r"""
+    Return the optimal value of the horizon problem (paper, eq. (pgmpc)).
+
+    .. math::
+
+        V_N^0(x, x_f) := \min_{\mathbf{u} \in \mathcal{U}_N(x, x_f)} V_N(x, x_f, \mathbf{u})
 
     It is the solver's ``Plan.objective`` (for the cvxpy solver: the discounted stages plus
     ``gamma^N rho t`` with the epigraph ``t >= |x(N) - x_f|``, which is tight at the optimum
@@ -236,8 +283,12 @@ def V_N0(solver, x: np.ndarray, x_f: np.ndarray, w: np.ndarray) -> float:
 
 def Vbar_N0(ocp: EconomicOCP, policy: Policy, V_N0_value: float, x_f: np.ndarray,
             w: np.ndarray, k: int, end: int) -> float:
-    """
-    Return the shifted cost ``Vbar_N^0(x, x_f) := V_N^0(x, x_f) + gamma^N J_pi(x_f)``.
+    r"""
+    Return the shifted cost (paper, eq. shifted_cost).
+
+    .. math::
+
+        \bar V_N^0(x, x_f) := V_N^0(x, x_f) + \gamma^N J_\pi(x_f)
 
     The centre ``x_f`` of the solve at step ``k`` belongs to step ``k + N``, so its
     ``J_pi`` sees the prices from ``w(k + N)`` on (cut at ``end``, see :func:`tail_end`).
@@ -369,51 +420,80 @@ def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs:
         K = truncation_length(ocp.gamma)
         end = rows if K is None else min(rows, k_max + K)
     idx = list(ocp.terminal_idx)
-    lo, hi = ocp.x_lb, ocp.x_ub
     if radius is None:
-        radius = 0.05 * float(np.linalg.norm((hi - lo)[idx]))
+        radius = 0.05 * float(np.linalg.norm((ocp.x_ub - ocp.x_lb)[idx]))
     rng = np.random.default_rng(seed)
-    best = (0.0, 0, lo.copy(), lo.copy())
+    best = (0.0, 0, ocp.x_lb.copy(), ocp.x_lb.copy())
     for i in range(n_pairs):
         k = int(rng.integers(0, k_max + 1))
-        x1 = rng.uniform(lo, hi)
-        x2 = x1.copy()
-        if i % 3 == 0:
-            x2[idx] = rng.uniform(lo[idx], hi[idx])
-        else:
-            if i % 3 == 2:
-                j = idx[int(rng.integers(len(idx)))]
-                gap = radius * 10.0 ** rng.uniform(-3.0, 0.0)
-                x1[j] = lo[j] + gap if rng.uniform() < 0.5 else hi[j] - gap
-                x1 = np.clip(x1, lo, hi)
-            step = rng.standard_normal(len(idx))
-            length = radius * 10.0 ** rng.uniform(-3.0, 0.0)
-            step *= length / max(float(np.linalg.norm(step)), 1e-300)
-            x2 = x1.copy()
-            x2[idx] = np.clip(x1[idx] + step, lo[idx], hi[idx])
+        x1, x2 = _sample_pair(ocp, rng, i % 3, radius)
         dist = terminal_distance(ocp, x1, x2)
         if dist <= 1e-9:
             continue
-        slope = abs(J_pi_at(ocp, policy, x1, w, k, end)
-                    - J_pi_at(ocp, policy, x2, w, k, end)) / dist
+        slope = _slope(ocp, policy, x1, x2, w, k, end, dist)
         if slope > best[0]:
             best = (slope, k, x1, x2)
     if refine and best[0] > 0.0:
-        _, _, x1, x2 = best
-        dist = terminal_distance(ocp, x1, x2)
-        for k in np.unique(np.linspace(0, k_max, min(k_max + 1, 200)).round().astype(int)):
-            slope = abs(J_pi_at(ocp, policy, x1, w, int(k), end)
-                        - J_pi_at(ocp, policy, x2, w, int(k), end)) / dist
-            if slope > best[0]:
-                best = (slope, int(k), x1, x2)
+        best = _refine(ocp, policy, best, w, k_max, end)
     return LipschitzEstimate(L_sampled=float(best[0]), margin=float(margin),
                              n_pairs=int(n_pairs), seed=int(seed), worst_step=best[1],
                              worst_x1=_frozen(best[2]), worst_x2=_frozen(best[3]))
 
 
-def policy_approximation_error(estimate, terminal: TerminalIngredients) -> float:
+def _sample_pair(ocp: EconomicOCP, rng: np.random.Generator, kind: int,
+                 radius: float) -> Tuple[np.ndarray, np.ndarray]:
     """
-    Return ``d := max{0, (L - rho) tau}`` for an estimate of ``L`` (paper, section II-C).
+    Return one sampled pair of states of :func:`lipschitz_estimate`.
+
+    Kind 0: both states uniform in ``X``. Kind 1: a uniform state and a neighbour at a
+    log-uniform distance in ``[radius / 1000, radius]``. Kind 2: as 1 from a state with one
+    component at such a distance from one of its bounds.
+    """
+    idx = list(ocp.terminal_idx)
+    lo, hi = ocp.x_lb, ocp.x_ub
+    x1 = rng.uniform(lo, hi)
+    x2 = x1.copy()
+    if kind == 0:
+        x2[idx] = rng.uniform(lo[idx], hi[idx])
+        return x1, x2
+    if kind == 2:
+        j = idx[int(rng.integers(len(idx)))]
+        gap = radius * 10.0 ** rng.uniform(-3.0, 0.0)
+        x1[j] = lo[j] + gap if rng.uniform() < 0.5 else hi[j] - gap
+        x1 = np.clip(x1, lo, hi)
+    step = rng.standard_normal(len(idx))
+    length = radius * 10.0 ** rng.uniform(-3.0, 0.0)
+    step *= length / max(float(np.linalg.norm(step)), 1e-300)
+    x2 = x1.copy()
+    x2[idx] = np.clip(x1[idx] + step, lo[idx], hi[idx])
+    return x1, x2
+
+
+def _slope(ocp: EconomicOCP, policy: Policy, x1: np.ndarray, x2: np.ndarray, w: np.ndarray,
+           k: int, end: int, dist: float) -> float:
+    """Return ``|J_pi((x1, k)) - J_pi((x2, k))| / dist``."""
+    return abs(J_pi_at(ocp, policy, x1, w, k, end) - J_pi_at(ocp, policy, x2, w, k, end)) / dist
+
+
+def _refine(ocp: EconomicOCP, policy: Policy, best: tuple, w: np.ndarray, k_max: int,
+            end: int) -> tuple:
+    """Return ``best`` (slope, step, x1, x2) after trying its pair at up to 200 steps."""
+    _, _, x1, x2 = best
+    dist = terminal_distance(ocp, x1, x2)
+    for k in np.unique(np.linspace(0, k_max, min(k_max + 1, 200)).round().astype(int)):
+        slope = _slope(ocp, policy, x1, x2, w, int(k), end, dist)
+        if slope > best[0]:
+            best = (slope, int(k), x1, x2)
+    return best
+
+
+def policy_approximation_error(estimate, terminal: TerminalIngredients) -> float:
+    r"""
+    Return the policy approximation error for an estimate of ``L`` (paper, section II-C).
+
+    .. math::
+
+        d := \max\{0, (L - \rho) \tau\}
 
     Parameters
     ----------
@@ -472,27 +552,14 @@ class PGMPCTrace:
         return int(self.stage_costs.size)
 
 
-class _RecordingSolver:
-    """Pass solves through to a solver and keep the last plan (for ``Plan.objective``)."""
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.last = None
-
-    def solve(self, *args, **kwargs):
-        self.last = self.inner.solve(*args, **kwargs)
-        return self.last
-
-    def set_terminal(self, terminal):
-        self.inner.set_terminal(terminal)
-
-
 def trace_pgmpc(controller, x0: np.ndarray, w: np.ndarray, steps: int) -> PGMPCTrace:
     """
     Run a :class:`~pgmpc_ros.core.pgmpc.PolicyGuidedMPC` on its model and record the trace.
 
-    The controller's solver is wrapped for the run to read each ``Plan.objective``
-    (restored afterwards); the plant is the model ``ocp.f``.
+    The run is :func:`~pgmpc_ros.core.closed_loop.simulate` (the plant is the model
+    ``ocp.f``); the controller's solver is wrapped in a
+    :class:`~pgmpc_ros.core.solver.RecordingSolver` for the run (restored afterwards) to
+    read each step's ``Plan.objective``.
 
     Parameters
     ----------
@@ -513,50 +580,46 @@ def trace_pgmpc(controller, x0: np.ndarray, w: np.ndarray, steps: int) -> PGMPCT
     """
     ocp = controller.ocp
     N = ocp.N
-    w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)
-    if w.shape[0] < steps + N:
-        raise ValueError(f'need {steps + N} rows of step data, got {w.shape[0]}')
-    states = np.empty((steps + 1, ocp.n_x))
-    inputs = np.empty((steps, ocp.n_u))
-    costs = np.empty(steps)
     centres = np.full((steps + 1, ocp.n_x), np.nan)
     objectives = np.full(steps, np.nan)
     plan_u = np.full((steps, N, ocp.n_u), np.nan)
-    levels = np.empty(steps, dtype=int)
-    states[0] = x0
-    recorder = _RecordingSolver(controller.solver)
+    recorder = RecordingSolver(controller.solver)
+    solves_before = 0
+
+    def record(k: int, decision) -> None:
+        nonlocal solves_before
+        if decision.x_f is not None:
+            centres[k] = decision.x_f
+        plan = recorder.last if len(recorder.calls) > solves_before else None
+        solves_before = len(recorder.calls)
+        if decision.plan_u is not None and plan is not None and plan.ok:
+            objectives[k] = plan.objective
+            plan_u[k] = plan.u
+
     inner, controller.solver = controller.solver, recorder
     try:
-        controller.reset()
-        for k in range(steps):
-            recorder.last = None
-            decision = controller.step(states[k], w[k:k + N + 1])
-            inputs[k], levels[k] = decision.u, decision.level
-            if decision.x_f is not None:
-                centres[k] = decision.x_f
-            plan = recorder.last
-            if decision.plan_u is not None and plan is not None and plan.ok:
-                objectives[k] = plan.objective
-                plan_u[k] = plan.u
-            costs[k] = float(ocp.l(states[k], inputs[k], w[k]))
-            states[k + 1] = ocp.f(states[k], inputs[k], w[k])
+        run = simulate(ocp, controller, x0, w, steps, on_decision=record)
         if controller.x_f is not None:
             centres[steps] = controller.x_f
     finally:
         controller.solver = inner
-    return PGMPCTrace(states=_frozen(states), inputs=_frozen(inputs),
-                      stage_costs=_frozen(costs), centres=_frozen(centres),
+    return PGMPCTrace(states=_frozen(run.states), inputs=_frozen(run.inputs),
+                      stage_costs=_frozen(run.stage_costs), centres=_frozen(centres),
                       objectives=_frozen(objectives), plan_u=_frozen(plan_u),
-                      levels=_frozen(levels, int))
+                      levels=_frozen(run.levels, int))
 
 
 @dataclass(frozen=True)
 class CostDecreaseCheck:
-    """
+    r"""
     The cost-decrease inequality along a run (paper, eq. cost_decrease).
 
-    ``gamma Vbar_N^0(x(k+1), x_f(k+1)) <= Vbar_N^0(x(k), x_f(k)) - l(x(k), kappa(k))
-    + gamma^N d`` for ``k = 0..T-2``; ``margins[k]`` is the right side minus the left side.
+    .. math::
+
+        \gamma \bar V_N^0(x(k+1), x_f(k+1)) \le \bar V_N^0(x(k), x_f(k))
+        - \ell(x(k), \kappa(k)) + \gamma^N d
+
+    for ``k = 0..T-2``; ``margins[k]`` is the right side minus the left side.
 
     Attributes
     ----------
@@ -597,10 +660,14 @@ class CostDecreaseCheck:
 def check_cost_decrease(ocp: EconomicOCP, policy: Policy, terminal: TerminalIngredients,
                         trace: PGMPCTrace, w: np.ndarray, d_claim: float,
                         end: Optional[int] = None) -> CostDecreaseCheck:
-    """
+    r"""
     Evaluate the cost-decrease inequality at every step of a run.
 
-    ``gamma Vbar_N^0(x+, x_f+) <= Vbar_N^0(x, x_f) - l(x, kappa(x, x_f)) + gamma^N d``,
+    .. math::
+
+        \gamma \bar V_N^0(x^+, x_f^+) \le \bar V_N^0(x, x_f) - \ell(x, \kappa(x, x_f))
+        + \gamma^N d,
+
     with ``Vbar_N^0`` from :func:`Vbar_N0` and ``V_N^0`` the solver's objective.
 
     Parameters
@@ -646,14 +713,22 @@ def check_cost_decrease(ocp: EconomicOCP, policy: Policy, terminal: TerminalIngr
 
 @dataclass(frozen=True)
 class TransientBoundCheck:
-    """
+    r"""
     The transient performance bound along a run (paper, eq. perf_bound).
 
-    ``sum_{k<T} gamma^k l_kappa(k, x) <= J_pi(x) + gamma^N sum_{k<T} gamma^k d`` for
-    ``T = 1..steps``; ``margins[T-1]`` is the right side minus the left side. Optionally
-    also the sharper inequality of the proof, ``sum_{k<T} gamma^k l_kappa(k, x)
-    + gamma^T Vbar_N^0(psi(T; x)) <= J_pi(x) + gamma^N sum_{k<T} gamma^k d``, whose left
-    side does not drop the cost still to come.
+    .. math::
+
+        \sum_{k=0}^{T-1} \gamma^k \ell_\kappa(k, x) \le J_\pi(x)
+        + \gamma^N \sum_{k=0}^{T-1} \gamma^k d
+
+    for ``T = 1..steps``; ``margins[T-1]`` is the right side minus the left side.
+    Optionally also the sharper inequality of the proof, whose left side does not drop the
+    cost still to come:
+
+    .. math::
+
+        \sum_{k=0}^{T-1} \gamma^k \ell_\kappa(k, x) + \gamma^T \bar V_N^0(\psi(T; x))
+        \le J_\pi(x) + \gamma^N \sum_{k=0}^{T-1} \gamma^k d.
 
     Attributes
     ----------
@@ -707,10 +782,13 @@ def check_transient_bound(ocp: EconomicOCP, policy: Policy, x0: np.ndarray,
                           stage_costs: Sequence[float], w: np.ndarray, d_claim: float,
                           end: Optional[int] = None, Vbar: Optional[Sequence[float]] = None
                           ) -> TransientBoundCheck:
-    """
+    r"""
     Evaluate the transient bound for every ``T`` along a run.
 
-    ``sum_{k=0}^{T-1} gamma^k l_kappa(k, x) <= J_pi(x) + gamma^N sum_{k=0}^{T-1} gamma^k d``.
+    .. math::
+
+        \sum_{k=0}^{T-1} \gamma^k \ell_\kappa(k, x) \le J_\pi(x)
+        + \gamma^N \sum_{k=0}^{T-1} \gamma^k d
 
     Parameters
     ----------

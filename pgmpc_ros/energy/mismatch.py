@@ -53,7 +53,7 @@ from pgmpc_ros.core.pgmpc import Decision, SAFE
 from pgmpc_ros.core.problem import EconomicOCP
 from pgmpc_ros.core.safety import safe_command
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 from pgmpc_ros.energy.scenario import Scenario
 
 #: An energy beyond its bound by more than this (kWh) counts as a physical violation.
@@ -287,7 +287,7 @@ def run_on_plant(name: str, scenario: Scenario, config: MismatchConfig,
                  progress: Optional[Callable[[int], None]] = None) -> MismatchRun:
     """Run controller ``name`` on the plant ``config`` describes (``progress(k)`` each step)."""
     ocp, params = scenario.ocp, scenario.params
-    inner = build_controller(name, scenario, backend)
+    inner = scenario_controller(name, scenario, backend)
     guarded = GuardedController(inner, ocp, grid_only_input(params),
                                 pessimistic_models(params, config.eta2_margin, scenario.N))
     controller = NoisyForecast(guarded, config.price_noise, config.seed)
@@ -319,7 +319,7 @@ def mismatch_table(scenario: Scenario, config: MismatchConfig,
     config : MismatchConfig
         The mismatched plant; the nominal run uses :func:`nominal_config`.
     controllers : sequence of str
-        Names for :func:`pgmpc_ros.energy.runs.build_controller`.
+        Names for :func:`pgmpc_ros.energy.runs.scenario_controller`.
     backend : str
         Solver backend.
     progress : callable, optional

@@ -31,9 +31,9 @@ from pgmpc_ros.solvers.factory import make_solver, optimum_solver
 CONTROLLERS = ('optimum', 'pgmpc', 'mpc', 'policy')
 
 
-def make_controller(name: str, ocp: EconomicOCP, params: EnergyParams,
-                    terminal: TerminalIngredients, policy=None, backend: str = 'production',
-                    time_limit: Optional[float] = None):
+def energy_controller(name: str, ocp: EconomicOCP, params: EnergyParams,
+                      terminal: TerminalIngredients, policy=None, backend: str = 'production',
+                      time_limit: Optional[float] = None):
     """
     Return the closed-loop controller ``name`` (``pgmpc``, ``mpc`` or ``policy``).
 
@@ -75,11 +75,11 @@ def make_controller(name: str, ocp: EconomicOCP, params: EnergyParams,
     raise ValueError(f'unknown controller {name!r}; choose from {", ".join(CONTROLLERS)}')
 
 
-def build_controller(name: str, scenario: Scenario, backend: str = 'production',
-                     policy=None, time_limit: Optional[float] = None):
-    """Return :func:`make_controller` for the problem and terminal data of ``scenario``."""
-    return make_controller(name, scenario.ocp, scenario.params, scenario.terminal, policy,
-                           backend, time_limit)
+def scenario_controller(name: str, scenario: Scenario, backend: str = 'production',
+                        policy=None, time_limit: Optional[float] = None):
+    """Return :func:`energy_controller` for the problem and terminal data of ``scenario``."""
+    return energy_controller(name, scenario.ocp, scenario.params, scenario.terminal, policy,
+                             backend, time_limit)
 
 
 def run(name: str, scenario: Scenario, backend: str = 'production',
@@ -88,7 +88,7 @@ def run(name: str, scenario: Scenario, backend: str = 'production',
     if name == 'optimum':
         return full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps,
                                     optimum_solver)
-    controller = build_controller(name, scenario, backend)
+    controller = scenario_controller(name, scenario, backend)
     return simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps,
                     progress=progress)
 

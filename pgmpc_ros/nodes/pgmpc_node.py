@@ -105,7 +105,7 @@ from pgmpc_ros.core.problem import RHO_MAX, SLACK_PENALTY_MAX, TerminalIngredien
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport, STATE_TOL
 from pgmpc_ros.energy.mismatch import pessimistic_models
 from pgmpc_ros.energy.model import energy_ocp, grid_only_input
-from pgmpc_ros.energy.runs import make_controller
+from pgmpc_ros.energy.runs import energy_controller
 from pgmpc_ros.energy.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
@@ -234,9 +234,9 @@ class PgmpcNode(Node):
                 raise NodeConfigError(str(exc)) from None
         time_limit = values['solver_time_limit'] or None
         try:
-            self.controller = make_controller(self.controller_name, self.ocp, self.params,
-                                              self.terminal, policy,
-                                              values['solver_backend'], time_limit)
+            self.controller = energy_controller(self.controller_name, self.ocp, self.params,
+                                                self.terminal, policy,
+                                                values['solver_backend'], time_limit)
         except ValueError as exc:
             raise NodeConfigError(str(exc)) from None
         self.safe_input = grid_only_input(self.params)

@@ -48,7 +48,7 @@ from typing import Dict, Optional
 import casadi
 import numpy as np
 
-from pgmpc_ros.core.problem import (EconomicOCP, input_violation, snap_input,
+from pgmpc_ros.core.problem import (EconomicOCP, exact_input, input_violation,
                                     state_violation, TerminalIngredients)
 from pgmpc_ros.core.solver import failed_plan, Plan
 
@@ -83,6 +83,13 @@ _IPOPT_DEFAULTS = {
 def _tile(column: np.ndarray, n: int) -> casadi.DM:
     """Return ``n`` copies of a vector side by side, as a CasADi matrix."""
     return casadi.repmat(casadi.DM(np.asarray(column, dtype=float)), 1, n)
+
+
+def _middle_input(ocp: EconomicOCP) -> np.ndarray:
+    """Return the middle of the input bounds put in ``U`` (the middle itself if it cannot be)."""
+    middle = 0.5 * (ocp.u_lb + ocp.u_ub)
+    exact = exact_input(ocp, middle)
+    return middle if exact is None else exact
 
 
 def region_kind(terminal: Optional[TerminalIngredients]) -> str:
@@ -228,9 +235,9 @@ class CasadiSolver:
         elif self._last_u is not None:
             u = np.vstack([self._last_u[1:], self._last_u[-1:]])
         else:
-            u = np.tile(snap_input(ocp, 0.5 * (ocp.u_lb + ocp.u_ub)), (ocp.N, 1))
+            u = np.tile(_middle_input(ocp), (ocp.N, 1))
         if not np.all(np.isfinite(u)):
-            u = np.tile(snap_input(ocp, 0.5 * (ocp.u_lb + ocp.u_ub)), (ocp.N, 1))
+            u = np.tile(_middle_input(ocp), (ocp.N, 1))
         xs = np.empty((ocp.N + 1, ocp.n_x))
         xs[0] = x
         for k in range(ocp.N):

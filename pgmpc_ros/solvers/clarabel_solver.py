@@ -308,11 +308,11 @@ class ClarabelSolver:
     # -- construction -------------------------------------------------------------------
 
     def _build(self, extra: dict, time_limit: Optional[float]) -> None:
+        """Build the conic program and the Clarabel solver that holds it."""
         ocp, elim = self.ocp, self.elim
         N, n_x = ocp.N, ocp.n_x
         A, B = ocp.linear.A, ocp.linear.B
         n_v = elim.T.shape[1]
-        BT = B @ elim.T
         self._n_v = n_v
         self._x_off = N * n_v
         self._soft = self.terminal is not None and self.terminal.soft
@@ -320,14 +320,59 @@ class ClarabelSolver:
         n_z = N * (n_v + n_x) + n_extra
         self._t_col = N * (n_v + n_x)
         self._s_col = self._t_col + 1 if self._soft else None
+        blocks, b_parts, cones = self._dynamics_and_bound_rows()
+        rows = sum(blk.shape[0] for blk in blocks)
+        A_c = sparse.vstack(blocks, format='csr')
+        d_v, d_x, d_t = variable_scaling(ocp, elim)
+        self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N), np.full(n_extra, d_t)])
+        if self.terminal is not None:
+            A_c = sparse.hstack([A_c, sparse.csr_matrix((rows, n_extra))], format='csr')
+            A_c = self._add_terminal_rows(A_c, rows, n_z, b_parts, cones)
+        self._b = np.concatenate(b_parts)
+        self._q = np.zeros(n_z)
+        self._Ax0 = A
+        self._B_uc = B @ elim.u_c
+        # Per step only these change: q (prices, rho) and b rows of x(0), x_f and tau.
+        self._disc = ocp.gamma ** np.arange(N)
+        self._GT = ocp.linear.G @ elim.T
+        self._G_uc = ocp.linear.G @ elim.u_c
+        self._b_rows = list(range(n_x))
+        if self.terminal is not None:
+            # x_f in the first cone, tau, and x_f in the second cone (hard only).
+            last = self._tau_row + (0 if self._soft else self._n_t)
+            self._b_rows += list(range(self._row_soc + 1, last + 1))
+        settings = self._clarabel_settings(extra, time_limit)
+        P = sparse.csc_matrix((n_z, n_z))
+        A_c = (A_c @ sparse.diags(self._D)).tocsc()
+        A_c.sort_indices()
+        self._A = A_c if self._warm else None     # unscaled values, for warm starts only
+        self._A_scaled = False    # whether the solver holds A with warm row weights
+        self._previous = None     # (s, z) of the bound rows of the last solve, if solved
+        self._settings = settings
+        self._solver = clarabel.DefaultSolver(P, self._q, A_c, self._b, cones, settings)
+        if not self._solver.is_data_update_allowed():
+            raise RuntimeError('clarabel does not allow data updates with these settings')
+        self.n_variables, self.n_constraints = n_z, A_c.shape[0]
+        if self.terminal is not None:
+            self.set_terminal(self.terminal)
+
+    def _dynamics_and_bound_rows(self):
+        """
+        Return ``(blocks, b_parts, cones)`` of the dynamics, leftover equalities and bounds.
+
+        Sets the row span of the bounds (inputs, then states, in step order) that warm
+        starts weight.
+        """
+        ocp, elim = self.ocp, self.elim
+        N, n_x, n_v = ocp.N, ocp.n_x, self._n_v
+        A, B = ocp.linear.A, ocp.linear.B
         eye_N = sparse.identity(N, format='csr')
         shift = sparse.eye(N, N, k=-1, format='csr')
         blocks, b_parts, cones = [], [], []
         # Dynamics x(k+1) - A x(k) - B T v(k) = B u_c (+ A x(0) for k = 0): zero cone.
-        dyn = sparse.hstack([sparse.kron(eye_N, -BT),
-                             sparse.kron(eye_N, sparse.identity(n_x))
-                             - sparse.kron(shift, A)])
-        blocks.append(dyn)
+        blocks.append(sparse.hstack([sparse.kron(eye_N, -(B @ elim.T)),
+                                     sparse.kron(eye_N, sparse.identity(n_x))
+                                     - sparse.kron(shift, A)]))
         b_parts.append(np.tile(B @ elim.u_c, N))
         n_eq = N * n_x
         if elim.E_rest.shape[0]:
@@ -353,51 +398,45 @@ class ClarabelSolver:
         # one span, and the blocks in it.
         self._bound_span = slice(n_eq, rows)
         self._bound_blocks = (slice(0, N * G_u.shape[0]), slice(N * G_u.shape[0], rows - n_eq))
-        A_c = sparse.vstack(blocks, format='csr')
-        d_v, d_x, d_t = variable_scaling(ocp, elim)
-        self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N), np.full(n_extra, d_t)])
-        if self.terminal is not None:
-            A_c = sparse.hstack([A_c, sparse.csr_matrix((rows, n_extra))], format='csr')
-        if self.terminal is not None:
-            idx = list(ocp.terminal_idx)
-            n_t = len(idx)
-            cols = [self._x_off + (N - 1) * n_x + i for i in idx]
-            sel_N = sparse.csr_matrix((np.full(n_t, -1.0), (np.arange(n_t), cols)),
-                                      shape=(n_t, n_z))
-            t_row = sparse.csr_matrix(([-1.0], ([0], [self._t_col])), shape=(1, n_z))
-            # (t, x(N) - x_f) in SOC, then the region:
-            self._row_soc = rows
-            self._n_t = n_t
-            self._tau_row = rows + 1 + n_t
-            if self._soft:
-                # tau + s - t >= 0 and s >= 0. With t >= |x(N) - x_f| this is the region
-                # |x(N) - x_f| <= tau + s (t = |x(N) - x_f| at the optimum, rho > 0); a
-                # second cone on the same vector would be degenerate once the slack is used.
-                s_col = self._s_col
-                region = [sparse.csr_matrix(([1.0, -1.0], ([0, 0], [self._t_col, s_col])),
-                                            shape=(1, n_z)),
-                          sparse.csr_matrix(([-1.0], ([0], [s_col])), shape=(1, n_z))]
-                cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.NonnegativeConeT(2)]
-                b_parts += [np.zeros(1 + n_t), np.zeros(2)]
-            else:
-                # (tau, x(N) - x_f) in SOC.
-                region = [sparse.csr_matrix((1, n_z)), sel_N]
-                cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.SecondOrderConeT(1 + n_t)]
-                b_parts += [np.zeros(1 + n_t), np.zeros(1 + n_t)]
-            A_c = sparse.vstack([A_c, t_row, sel_N] + region, format='csr')
-        self._b = np.concatenate(b_parts)
-        self._q = np.zeros(n_z)
-        self._Ax0 = A
-        self._B_uc = B @ elim.u_c
-        # Per step only these change: q (prices, rho) and b rows of x(0), x_f and tau.
-        self._disc = ocp.gamma ** np.arange(N)
-        self._GT = ocp.linear.G @ elim.T
-        self._G_uc = ocp.linear.G @ elim.u_c
-        self._b_rows = list(range(n_x))
-        if self.terminal is not None:
-            # x_f in the first cone, tau, and x_f in the second cone (hard only).
-            last = self._tau_row + (0 if self._soft else self._n_t)
-            self._b_rows += list(range(self._row_soc + 1, last + 1))
+        return blocks, b_parts, cones
+
+    def _add_terminal_rows(self, A_c, rows: int, n_z: int, b_parts: list, cones: list):
+        """
+        Return ``A_c`` with the rows of ``t >= |x(N) - x_f|`` and of the terminal region.
+
+        Appends their parts of ``b`` and their cones, and sets the row indices that
+        :meth:`set_terminal` and :meth:`solve` update.
+        """
+        ocp, N, n_x = self.ocp, self.ocp.N, self.ocp.n_x
+        idx = list(ocp.terminal_idx)
+        n_t = len(idx)
+        cols = [self._x_off + (N - 1) * n_x + i for i in idx]
+        sel_N = sparse.csr_matrix((np.full(n_t, -1.0), (np.arange(n_t), cols)),
+                                  shape=(n_t, n_z))
+        t_row = sparse.csr_matrix(([-1.0], ([0], [self._t_col])), shape=(1, n_z))
+        # (t, x(N) - x_f) in SOC, then the region:
+        self._row_soc = rows
+        self._n_t = n_t
+        self._tau_row = rows + 1 + n_t
+        if self._soft:
+            # tau + s - t >= 0 and s >= 0. With t >= |x(N) - x_f| this is the region
+            # |x(N) - x_f| <= tau + s (t = |x(N) - x_f| at the optimum, rho > 0); a
+            # second cone on the same vector would be degenerate once the slack is used.
+            s_col = self._s_col
+            region = [sparse.csr_matrix(([1.0, -1.0], ([0, 0], [self._t_col, s_col])),
+                                        shape=(1, n_z)),
+                      sparse.csr_matrix(([-1.0], ([0], [s_col])), shape=(1, n_z))]
+            cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.NonnegativeConeT(2)]
+            b_parts += [np.zeros(1 + n_t), np.zeros(2)]
+        else:
+            # (tau, x(N) - x_f) in SOC.
+            region = [sparse.csr_matrix((1, n_z)), sel_N]
+            cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.SecondOrderConeT(1 + n_t)]
+            b_parts += [np.zeros(1 + n_t), np.zeros(1 + n_t)]
+        return sparse.vstack([A_c, t_row, sel_N] + region, format='csr')
+
+    def _clarabel_settings(self, extra: dict, time_limit: Optional[float]):
+        """Return Clarabel's settings: fixed pattern, production, soft and ``extra`` ones."""
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False          # data updates need the original rows
@@ -407,19 +446,7 @@ class ClarabelSolver:
         soft_settings = SOFT_SETTINGS if self._soft else {}
         for key, value in {**PRODUCTION_SETTINGS, **soft_settings, **extra}.items():
             setattr(settings, key, value)
-        P = sparse.csc_matrix((n_z, n_z))
-        A_c = (A_c @ sparse.diags(self._D)).tocsc()
-        A_c.sort_indices()
-        self._A = A_c if self._warm else None     # unscaled values, for warm starts only
-        self._A_scaled = False    # whether the solver holds A with warm row weights
-        self._previous = None     # (s, z) of the bound rows of the last solve, if solved
-        self._settings = settings
-        self._solver = clarabel.DefaultSolver(P, self._q, A_c, self._b, cones, settings)
-        if not self._solver.is_data_update_allowed():
-            raise RuntimeError('clarabel does not allow data updates with these settings')
-        self.n_variables, self.n_constraints = n_z, A_c.shape[0]
-        if self.terminal is not None:
-            self.set_terminal(self.terminal)
+        return settings
 
     # -- HorizonSolver ------------------------------------------------------------------
 

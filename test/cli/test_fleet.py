@@ -19,7 +19,7 @@ from pgmpc_ros import interface
 from pgmpc_ros.cli.bench import site_scenarios
 from pgmpc_ros.cli.fleet import run_fleet, site_namespace
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 import pytest
 
 
@@ -38,7 +38,7 @@ def test_three_sites_run_their_own_closed_loops():
     assert res['done'] and res['missed'] == 0 and res['rejected'] == 0
     runs = zip(scenarios, res['states'], res['inputs'])
     for i, (scenario, states, inputs) in enumerate(runs):
-        core = simulate(scenario.ocp, build_controller('pgmpc', scenario), scenario.x0,
+        core = simulate(scenario.ocp, scenario_controller('pgmpc', scenario), scenario.x0,
                         scenario.w, scenario.steps)
         np.testing.assert_array_equal(states, core.states, err_msg=f'site {i}')
         np.testing.assert_array_equal(inputs, core.inputs, err_msg=f'site {i}')

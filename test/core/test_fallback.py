@@ -257,7 +257,7 @@ def test_an_inadmissible_policy_input_is_never_applied(name):
     """A failing solve and a policy that breaks X: the safe input, or an error without one."""
     from pgmpc_ros.core.pgmpc import SAFE
     from pgmpc_ros.energy.model import grid_only_input
-    from pgmpc_ros.energy.runs import build_controller
+    from pgmpc_ros.energy.runs import scenario_controller
     from pgmpc_ros.energy.scenario import default_scenario
 
     class Greedy:
@@ -265,7 +265,7 @@ def test_an_inadmissible_policy_input_is_never_applied(name):
             return np.array([0.0, 0.0, 0.0, 100.0, 0.0])    # breaks the balance
 
     scenario = default_scenario(steps=4)
-    controller = build_controller(name, scenario, policy=Greedy(), time_limit=1e-9)
+    controller = scenario_controller(name, scenario, policy=Greedy(), time_limit=1e-9)
     decision = controller.step(scenario.x0, scenario.w[:scenario.N + 1])
     assert decision.level == SAFE
     np.testing.assert_array_equal(decision.u, grid_only_input(scenario.params))

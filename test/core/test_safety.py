@@ -18,11 +18,12 @@ from collections import Counter
 
 from hypothesis import assume, given, HealthCheck, settings, strategies as st
 import numpy as np
-from pgmpc_ros.core.problem import EconomicOCP, input_violation, state_violation
-from pgmpc_ros.core.safety import (balance_residual, BALANCE_RTOL, check_forecast,
-                                   check_stamp_ahead, check_state, check_state_values,
-                                   input_exact, next_state_violation,
-                                   pivot_columns, safe_command, STATE_TOL)
+from pgmpc_ros.core.problem import (balance_residual, BALANCE_RTOL, EconomicOCP,
+                                    input_sequence_violation, input_violation, is_exact_input,
+                                    pivot_columns, state_sequence_violation, state_violation)
+from pgmpc_ros.core.safety import (check_forecast, check_stamp_ahead, check_state,
+                                   check_state_values, next_state_violation, REPAIR_TOL,
+                                   safe_command, SafetyFilter, STATE_TOL)
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
 import pytest
 
@@ -176,7 +177,7 @@ def test_garbage_on_a_problem_with_two_balances(x, u):
     safe = np.array([1.0, 0.0, 1.5, 0.0])      # f(x, safe) = x
     out, report = safe_command(ocp, [x], u[:4], [0.0], safe)
     COUNTS['garbage commands tried'] += 1
-    assert report.safe and input_exact(ocp, out)
+    assert report.safe and is_exact_input(ocp, out)
     _assert_admissible(ocp, [x], out)
 
 
@@ -254,7 +255,7 @@ def test_plain_python_checks_equal_their_numpy_expressions(u_list, x_list):
     assert state_violation(OCP, x) == pytest.approx(x_viol, rel=1e-12, abs=1e-12)
     assert balance_residual(OCP, u) == pytest.approx(residual, rel=1e-9, abs=1e-15)
     exact = bool(np.all(u >= OCP.u_lb) and np.all(u <= OCP.u_ub) and residual <= BALANCE_RTOL)
-    assert input_exact(OCP, u) == exact or abs(residual - BALANCE_RTOL) < 1e-15
+    assert is_exact_input(OCP, u) == exact or abs(residual - BALANCE_RTOL) < 1e-15
 
 
 def test_scalar_data_follows_replace():
@@ -272,13 +273,12 @@ def test_scalar_data_follows_replace():
        st.floats(0.0, 20.0), st.floats(0.0, 2400.0), st.floats(0.0, 33600.0))
 def test_the_fast_path_gives_what_the_full_path_gives(u2, u3, u4, u5, x1, x2):
     """A command that passes unchanged: the shortcut and the full check agree exactly."""
-    from pgmpc_ros.core import safety
     u = np.array([40.0 - u4 - u5, u2, u3, u4, u5])
     x, w_k = np.array([x1, x2]), np.array([1.5])
     for models in ((), (PESSIMISTIC,)):
-        tol = safety.REPAIR_TOL
-        fast = safety._passed(OCP, x, u, w_k, models, tol)
-        full = safety._checked_command(OCP, x, u, w_k, GRID, models, tol, tol, True)
+        check = SafetyFilter(OCP, models, REPAIR_TOL)
+        fast = check._unchanged_if_safe(x, u, w_k)
+        full = check._full_check(x, u, w_k, GRID)
         if fast is None:
             assert full[1].action != 'passed' or full[1].change != 0.0
             continue
@@ -288,7 +288,7 @@ def test_the_fast_path_gives_what_the_full_path_gives(u2, u3, u4, u5, x1, x2):
 
 
 def _rows_reference(ocp, rows, lb, ub, E=None, e=None):
-    """Return the largest violation over ``rows`` as first written: inf unless all finite."""
+    """Return the largest violation over ``rows``, one numpy expression: inf unless all finite."""
     if rows.size == 0:
         return 0.0
     if not np.all(np.isfinite(rows)):
@@ -304,18 +304,17 @@ def _rows_reference(ocp, rows, lb, ub, E=None, e=None):
        st.lists(st.lists(garbage_number, min_size=3, max_size=3), max_size=6))
 def test_violations_of_many_rows_are_the_rows_checked_one_by_one(u_rows, x_rows):
     """Rows with NaN or inf give inf, also against an infinite bound; no rows give 0."""
-    from pgmpc_ros.core.problem import inputs_violation, states_violation
     ocp = EconomicOCP(
         n_x=3, n_u=5, n_w=1, f=None, l=None, x_lb=[0.0, -np.inf, -5.0],
         x_ub=[2400.0, np.inf, 5.0], u_lb=np.zeros(5), u_ub=[100.0, np.inf, 100.0, 40.0, 40.0],
         E=OCP.E, e=OCP.e, gamma=1.0, N=1, terminal_idx=(0,))
     U = np.array(u_rows, dtype=float).reshape(-1, 5)
     X = np.array(x_rows, dtype=float).reshape(-1, 3)
-    assert inputs_violation(ocp, U) == _rows_reference(ocp, U, ocp.u_lb, ocp.u_ub, ocp.E,
-                                                       ocp.e)
-    assert states_violation(ocp, X) == _rows_reference(ocp, X, ocp.x_lb, ocp.x_ub)
+    assert input_sequence_violation(ocp, U) == _rows_reference(ocp, U, ocp.u_lb, ocp.u_ub,
+                                                               ocp.E, ocp.e)
+    assert state_sequence_violation(ocp, X) == _rows_reference(ocp, X, ocp.x_lb, ocp.x_ub)
     if U.size:
-        assert inputs_violation(ocp, U[:, :4]) == float('inf')     # wrong shape
+        assert input_sequence_violation(ocp, U[:, :4]) == float('inf')     # wrong shape
 
 
 def test_a_state_already_outside_may_not_be_pushed_further_out():

@@ -18,7 +18,8 @@ from dataclasses import replace
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
-from pgmpc_ros.core.problem import input_violation, snap_input, state_violation
+from pgmpc_ros.core.problem import (balance_residual, BALANCE_RTOL, exact_input,
+                                    input_violation, is_exact_input, state_violation)
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input, RulePolicy
 import pytest
 
@@ -74,15 +75,25 @@ def test_grid_only_input_is_admissible_everywhere():
         assert state_violation(OCP, OCP.f(np.array(x), u, np.array([1.0]))) == 0.0
 
 
-def test_snap_input_removes_round_off_only():
+def test_exact_input_removes_round_off_only():
     u = np.array([10.0 + 1e-9, 0.0, -1e-10, 10.0, 20.0 - 1e-9])
-    snapped = snap_input(OCP, u)
-    assert input_violation(OCP, snapped) < 1e-12
-    assert snapped == pytest.approx(u, abs=1e-8)
+    exact = exact_input(OCP, u)
+    assert is_exact_input(OCP, exact) and input_violation(OCP, exact) < 1e-12
+    assert exact == pytest.approx(u, abs=1e-8)
 
 
-def _snap_reference(ocp, u):
-    """snap_input as first written: np.clip and a solve with ``E E^T`` at every call."""
+def test_exact_input_meets_the_balance_with_the_grid_input_at_its_bound():
+    """The least-norm step would take u1 below 0: the batteries' inputs take the rest."""
+    u = np.array([0.0, 0.0, 0.0, 20.0, 20.0 + 1e-7])
+    exact = exact_input(OCP, u)
+    assert is_exact_input(OCP, exact) and exact[0] == 0.0
+    assert float(np.max(np.abs(exact - u))) < 1e-7
+    assert exact_input(OCP, [np.nan, 0.0, 0.0, 20.0, 20.0]) is None
+    assert exact_input(OCP, [40.0, 0.0, 0.0, 0.0]) is None
+
+
+def _least_norm_reference(ocp, u):
+    """Return the least-norm stage in plain numpy: clip, a solve with ``E E^T``, clip."""
     u = np.clip(np.asarray(u, dtype=float), ocp.u_lb, ocp.u_ub)
     u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, ocp.E @ u - ocp.e)
     return np.clip(u, ocp.u_lb, ocp.u_ub)
@@ -92,26 +103,35 @@ def _snap_reference(ocp, u):
 @given(st.lists(st.floats(-50.0, 150.0), min_size=5, max_size=5),
        st.lists(st.lists(st.floats(-2.0, 2.0), min_size=5, max_size=5), min_size=1,
                 max_size=2))
-def test_snap_input_is_the_least_norm_correction(u, rows):
+def test_exact_input_is_the_least_norm_correction_where_the_bounds_allow(u, rows):
+    """Where no bound stops the least-norm correction the result is that correction."""
     E = np.array(rows)
     ocp = replace(OCP, E=E, e=E @ np.full(5, 10.0))
     try:
-        expected = _snap_reference(ocp, u)
+        expected = _least_norm_reference(ocp, u)
     except np.linalg.LinAlgError:
-        with pytest.raises(np.linalg.LinAlgError):    # dependent rows: as before
-            snap_input(ocp, u)
+        with pytest.raises(np.linalg.LinAlgError):    # dependent rows: numpy says why
+            exact_input(ocp, u)
         return
     if np.linalg.cond(E @ E.T) > 1e8:
         return    # nearly dependent rows: two ways of solving may differ by much
-    np.testing.assert_allclose(snap_input(ocp, u), expected, rtol=1e-9, atol=1e-9)
+    exact = exact_input(ocp, u)
+    assert exact is None or is_exact_input(ocp, exact)
+    if balance_residual(ocp, expected) <= 1e-3 * BALANCE_RTOL:
+        np.testing.assert_allclose(exact, expected, rtol=1e-9, atol=1e-9)
 
 
-def test_snap_input_of_the_energy_example_matches_the_reference_closely():
+def test_exact_input_of_the_energy_example_is_always_found():
     rng = np.random.default_rng(3)
     for _ in range(200):
         u = rng.uniform(-5.0, 105.0, 5)
-        np.testing.assert_allclose(snap_input(OCP, u), _snap_reference(OCP, u), rtol=0,
-                                   atol=1e-12)
+        exact = exact_input(OCP, u)
+        assert is_exact_input(OCP, exact)
+        expected = _least_norm_reference(OCP, u)
+        if balance_residual(OCP, expected) <= 1e-3 * BALANCE_RTOL:
+            np.testing.assert_allclose(exact, expected, rtol=0, atol=1e-12)
+        else:   # a bound stopped the correction: the bounded inputs stay where it left them
+            assert exact[1] == expected[1] and exact[2] == expected[2]
 
 
 def test_bad_parameters_are_rejected():

@@ -22,7 +22,7 @@ from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.core.terminal import terminal_distance
 from pgmpc_ros.energy.model import energy_ocp, grid_only_input, RulePolicy
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.energy.soc_battery import (eta2c, soc_battery_ocp, SocBatteryParams,
                                           SocRulePolicy)
@@ -64,7 +64,7 @@ def test_closed_loop_totals_match_cvxpy_within_half_percent():
     for name, case in (('pgmpc', scenario), ('mpc', low)):
         totals = {}
         for backend in ('cvxpy', 'casadi'):
-            result = simulate(case.ocp, build_controller(name, case, backend=backend),
+            result = simulate(case.ocp, scenario_controller(name, case, backend=backend),
                               case.x0, case.w, case.steps)
             assert result.max_violation <= 1e-6
             assert np.all(result.levels == SOLVED)
