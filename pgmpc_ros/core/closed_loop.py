@@ -188,7 +188,10 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
     Returns
     -------
     ClosedLoopResult
-        The optimal trajectory (``solve_s`` empty: nothing is solved per step).
+        The optimal trajectory: the solved inputs as applied
+        (:func:`~pgmpc_ros.core.pgmpc.applied_input`, in ``U`` to float precision) and
+        the states rolled out from them through ``ocp.f`` (``solve_s`` empty: nothing is
+        solved per step).
 
     """
     w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)[:steps]

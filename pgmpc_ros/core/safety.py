@@ -20,9 +20,10 @@ Received messages
 :func:`check_state` and :func:`check_forecast` decide whether a received state or price
 forecast may be used at all (finite, right size, within the bounds, fresh, in order);
 :func:`check_state_values` and :func:`check_stamp_ahead` are their parts for a receiver
-without a step clock (or a forecast's stamp). A state a hair outside the bounds (within
-the receiver's tolerance, :data:`STATE_TOL` by default) is accepted as it is: refusing it
-would stop the commands for good, since the safe input holds the batteries where they are.
+without a step clock (or a forecast's stamp). A state a hair outside the bounds, within the
+tolerance the receiver passes (:data:`STATE_TOL` by default; pgmpc_node's
+``state_tolerance``), is accepted as it is: refusing it would stop the commands for good,
+since the safe input holds the batteries where they are.
 
 The safety filter
 -----------------

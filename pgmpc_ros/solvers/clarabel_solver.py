@@ -18,32 +18,63 @@ Production horizon solver: Clarabel called directly on a fixed sparsity pattern.
 The same problem as :class:`~pgmpc_ros.solvers.cvxpy_solver.CvxpySolver` (paper, eq.
 (pgmpc)), written once as the conic program ``min q^T z`` s.t. ``b - A z in K`` and, per
 step, only updated in ``q`` (prices, ``rho``) and ``b`` (``x``, ``x_f``, ``tau``) with
-``solver.update(q=..., b=...)``: no modelling layer, no canonicalisation, no new
-factorisation pattern. The formulation is leaner than the reference:
+``solver.update(q=..., b=...)``: no modelling layer, no canonicalisation, no new symbolic
+factorisation. What it does differently from the reference formulation, and why:
 
-* the equalities ``E u = e`` are eliminated through pivot columns (in the energy example
-  ``u1 = E_ref - u4 - u5``), so ``u = u_c + T v`` with the free inputs ``v``;
-* input bound rows that the other input constraints imply are dropped (``u1 <= 100``,
-  ``u4 <= 100``, ``u5 <= 100``; :func:`input_rows`), and so are infinite bounds;
-* the states stay sparse variables (``x+ = A x + B u`` as equality rows): the KKT system
-  is banded and its cost grows linearly in ``N``; they are scaled to the input range
-  (:func:`variable_scaling`);
-* ``t >= |x(N) - x_f|`` and ``|x(N) - x_f| <= tau`` are one second-order cone each;
-  ``tau`` enters ``b`` only and ``rho`` enters ``q`` only, so ``set_terminal`` is a data
-  update as well;
-* a soft terminal constraint (``slack_penalty > 0``) adds one column, the slack ``s``
-  with ``slack_penalty`` in ``q``, and replaces the second cone by the two rows
+* **Inputs eliminated.** The equalities ``E u = e`` are eliminated through pivot columns
+  (:func:`eliminate_inputs`; in the energy example ``u1 = E_ref - u4 - u5``), so
+  ``u = u_c + T v`` with the free inputs ``v`` as the only input variables; ``E u = e``
+  then holds to round-off by construction. This is the formulation, not a restoration:
+  the controllers apply a plan's first input through
+  :func:`~pgmpc_ros.core.problem.exact_input`, the package's one restoration of the
+  bounds and ``E u = e``, which removes the solver's round-off on the bounds.
+* **Redundant rows dropped.** Input bound rows that the other input constraints imply are
+  dropped (``u1 <= 100``, ``u4 <= 100``, ``u5 <= 100``; :func:`input_rows`), and so are
+  infinite bounds: 7 rows per step of 10.
+* **Banded KKT system.** The states stay sparse variables (``x+ = A x + B u`` as equality
+  rows), so the KKT system is banded and one interior-point iteration costs O(N); cold,
+  the iteration count grows slowly with ``N`` (about 15 at ``N <= 96``, 18 at 192 and 20
+  at 384 in ``pgmpc_bench``), which the warm start below takes back. The states are
+  scaled to the input range (:func:`variable_scaling`).
+* **Cones.** ``t >= |x(N) - x_f|`` and ``|x(N) - x_f| <= tau`` are one second-order cone
+  each; ``tau`` enters ``b`` only and ``rho`` enters ``q`` only, so ``set_terminal`` is a
+  data update as well.
+* **Soft terminal constraint.** With ``slack_penalty > 0`` one column is added, the slack
+  ``s`` with ``slack_penalty`` in ``q``, and the second cone is replaced by the two rows
   ``t <= tau + s`` and ``s >= 0``: with ``t >= |x(N) - x_f|`` that is
   ``|x(N) - x_f| <= tau + s`` (``t`` is the distance at the optimum since ``rho > 0``),
   without two cones active on the same vector. A hard constraint has no slack column, so
   its problem is exactly the one without the option; a change between hard and soft in
-  ``set_terminal`` rebuilds the solver;
-* a cost vector larger than ``COST_MAX`` (prices in other units) is divided down to it
-  for the solve (the same optimum; Clarabel's stopping criteria are relative);
-* from ``N >= WARM_START_MIN_N`` on, a solve that continues a run (``warm_u``, the
-  candidate ``zeta``, given) is warm-started by scaling the bound rows with the previous
-  solution one step on (:func:`warm_row_weights`); a warm solve that does not end
-  ``Solved`` is solved again cold.
+  ``set_terminal`` rebuilds the solver. Soft problems use tighter stopping rules
+  (:data:`SOFT_SETTINGS`).
+* **Cost scale.** A cost vector whose price entries exceed :data:`COST_MAX` (prices in
+  EUR/MWh instead of EUR/kWh) is divided down to it for the solve and the objective
+  multiplied back: Clarabel's stopping criteria are relative, and unscaled prices 100x the
+  example's gave "optimal" plans outside the constraints by more than the controller
+  accepts. Only the price entries decide the scale (a large slack penalty must not divide
+  them down); the example's prices are not touched. ``test_clarabel_solver.py`` runs
+  standard MPC at 100x and 1e6x the prices without a fallback.
+* **Settings.** Presolve is off (data updates need the original rows) and iterative
+  refinement is off (:data:`PRODUCTION_SETTINGS`: it roughly doubles the cost per
+  iteration on these banded problems without changing the solution beyond tolerance).
+* **Warm start.** From ``N >= WARM_START_MIN_N`` on, a solve that continues a run (the
+  controller passes the candidate ``zeta`` as ``warm_u``) is warm-started. Clarabel takes
+  no initial point, but it computes its own as a least-squares fit of the constraint rows
+  and measures its steps in their scale: each input and state bound row is scaled by
+  ``sqrt(z / s)`` of the previous solution, one step on (:func:`warm_row_weights`). That
+  leaves the feasible set, the objective and the central path as they are and maps the
+  previous optimum to its Nesterov-Todd scaling point, so the solve starts near the
+  shifted plan. It costs a data update of ``A`` (same pattern) per step, which does not
+  pay at short horizons (see :data:`WARM_START_MIN_N`). A warm solve that does not end
+  ``Solved`` is solved again cold, unless it ran out of time: with a time limit the cold
+  solve gets only the time the warm one left. The candidate's values are not used (they
+  warm-start only the CasADi/IPOPT path).
+* **Ties.** The horizon problem is an LP with ties (equal prices on different days), so a
+  warm and a cold solve may return different optimal plans of the same cost (objectives
+  within about 3e-8 relative): from ``WARM_START_MIN_N`` on, a plan depends on the
+  previous solve as well as on ``(x, w, x_f)``. Either is an optimum of the paper's
+  problem, which is all its guarantees ask of a solve. ``test_warm_start.py`` checks the
+  optima, the iteration saving, the threshold and the cold re-solve.
 """
 
 from dataclasses import dataclass
@@ -95,11 +126,12 @@ WARM_FLOOR = 3e-2
 WARM_CAP = 1e3
 #: Largest price entry of ``q`` handed to Clarabel; a larger cost vector is divided so that
 #: its price part is at most this (``rho`` and the slack penalty with it).
-#: Clarabel's stopping criteria are relative to the data: with prices 100x the example's
-#: (EUR/MWh instead of EUR/kWh) it returned "optimal" plans outside the constraints by up
-#: to 5e-6 kWh, more than the controller accepts (``FEASIBILITY_TOL``), and standard MPC fell
-#: back to the policy at 19 of 1152 steps (378 at 1e6x). Dividing the cost by a positive
-#: number leaves the optimum as it is; the example's prices (``|q| < 4``) are not touched.
+#: Clarabel's stopping criteria are relative to the data: with undivided prices 100x the
+#: example's (EUR/MWh instead of EUR/kWh) it returns "optimal" plans outside the constraints
+#: by up to 5e-6 kWh, more than the controller accepts (``FEASIBILITY_TOL``), and standard
+#: MPC falls back to the policy at 19 of 1152 steps (378 at 1e6x). Dividing the cost by a
+#: positive number leaves the optimum as it is; the example's prices (``|q| < 4``) are not
+#: touched.
 COST_MAX = 10.0
 
 

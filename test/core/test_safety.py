@@ -333,3 +333,21 @@ def test_a_state_already_outside_may_not_be_pushed_further_out():
     charge = np.array([40.0, 10.0, 0.0, 0.0, 0.0])
     u, report = safe_command(OCP, x, charge, [3.0], grid)
     assert report.action == 'passed' and OCP.f(x, u, [3.0])[0] > 0.0
+
+
+def test_one_filter_checks_many_commands_as_fresh_calls_do():
+    """The filter keeps no state between commands: reused, it gives what each call gives."""
+    check = SafetyFilter(OCP, (PESSIMISTIC,))
+    x = np.array([1200.0, 10.0])
+    commands = [[40.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 20.0, 20.0],
+                [40.0 + 1e-9, 0.0, 0.0, 0.0, 0.0], [np.nan] * 5, [1.0, 2.0],
+                [0.0, 0.0, 0.0, 0.0, 40.0], [20.0, 100.0, 100.0, 10.0, 10.0]]
+    actions = set()
+    for u in commands * 2:
+        out, report = check.command(x, u, [1.0], GRID)
+        fresh_out, fresh = safe_command(OCP, x, u, [1.0], GRID, models=(PESSIMISTIC,))
+        np.testing.assert_array_equal(out, fresh_out)
+        assert repr(report) == repr(fresh) and report.safe      # repr: NaN fields compare
+        _assert_admissible(OCP, x, out, (PESSIMISTIC,))
+        actions.add(report.action)
+    assert {'passed', 'repaired', 'blended', 'fallback'} <= actions

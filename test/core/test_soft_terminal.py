@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-The optional soft terminal constraint (issue 4, item 3): ``|x(N) - x_f| <= tau + s``.
+The optional soft terminal constraint: ``|x(N) - x_f| <= tau + s``.
 
 ``TerminalIngredients.slack_penalty = 0`` is the paper's hard constraint; ``> 0`` adds the
 slack ``s >= 0`` with ``slack_penalty * s`` in the cost. Checked on the three backends:

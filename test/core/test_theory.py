@@ -181,6 +181,34 @@ def test_guarantees_hold_at_every_step_on_the_energy_example(setting, backend, e
         assert max(gaps) > 1.0
 
 
+def test_the_trace_is_the_closed_loop_of_simulate():
+    """One closed loop: the trace's run equals ``simulate``'s bit for bit, solves recorded."""
+    from pgmpc_ros.core.closed_loop import simulate
+    from pgmpc_ros.core.solver import RecordingSolver
+    terminal = TerminalIngredients(TAU, 1.5)
+    steps = 12
+    controller = PolicyGuidedMPC(OCP, POLICY, make_solver(OCP, terminal), terminal)
+    solver = controller.solver
+    trace = theory.trace_pgmpc(controller, X0, W, steps)
+    assert controller.solver is solver                  # the recorder is removed again
+    run = simulate(OCP, controller, X0, W, steps)
+    np.testing.assert_array_equal(trace.states, run.states)
+    np.testing.assert_array_equal(trace.inputs, run.inputs)
+    np.testing.assert_array_equal(trace.stage_costs, run.stage_costs)
+    np.testing.assert_array_equal(trace.levels, run.levels)
+    np.testing.assert_array_equal(trace.centres[:steps], run.centres)
+    recorder = RecordingSolver(solver)
+    controller.solver = recorder
+    again = simulate(OCP, controller, X0, W, steps)
+    np.testing.assert_array_equal(again.inputs, run.inputs)
+    assert len(recorder.calls) == len(recorder.cpu_s) == steps
+    assert np.array_equal(recorder.calls[0].x, X0) and recorder.calls[0].warm_u is None
+    assert recorder.calls[1].warm_u is not None                 # the candidate zeta
+    objectives = [call.plan.objective for call in recorder.calls]
+    np.testing.assert_array_equal(trace.objectives, objectives)
+    assert recorder.last is recorder.calls[-1].plan
+
+
 class OffByOneCentre(PolicyGuidedMPC):
     """A bug on purpose: ``x_f+ = f(x0(N), pi(x0(N)))`` with the price of step k+N-1."""
 

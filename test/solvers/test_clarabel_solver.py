@@ -217,9 +217,9 @@ def test_prices_in_other_units_give_the_same_closed_loop(scale):
     """
     Prices 100x or 1e6x (EUR/MWh, or a currency with small units): the same optimum.
 
-    Clarabel stops on criteria relative to the data; before the cost was divided down to
-    ``COST_MAX`` its plans at these scales broke the constraints by up to 5e-6 kWh and the
-    controller fell back to the policy.
+    Clarabel stops on criteria relative to the data; without dividing the cost down to
+    ``COST_MAX`` its plans at these scales break the constraints by up to 5e-6 kWh and the
+    controller falls back to the policy.
     """
     from pgmpc_ros.core.pgmpc import SOLVED
     from pgmpc_ros.energy.runs import run
