@@ -21,6 +21,12 @@ state is carried as the pair ``(x, k)`` and the data of step ``k`` as ``w = w(k)
 that ``f(x, u, w(k))`` is the paper's ``f((x, k), u)``. Both the time components of
 ``x`` and ``x_f`` always coincide, so the terminal norm runs over the physical
 components named by :attr:`EconomicOCP.terminal_idx` only.
+
+Besides the problem data: how far a state, an input or a sequence of them is from the
+constraints (:func:`state_violation`, :func:`input_violation`,
+:func:`state_sequence_violation`, :func:`input_sequence_violation`), whether an input is in
+``U`` to float precision (:func:`is_exact_input`) and the package's one way of putting an
+input that is round-off away from ``U`` into it (:func:`exact_input`).
 """
 
 from dataclasses import dataclass, field, replace

@@ -15,22 +15,18 @@
 r"""
 Input validation and the one final check of every command before it is published.
 
-Received messages
------------------
-:func:`check_state` and :func:`check_forecast` decide whether a received state or price
-forecast may be used at all (finite, right size, within the bounds, fresh, in order);
-:func:`check_state_values` and :func:`check_stamp_ahead` are their parts for a receiver
-without a step clock (or a forecast's stamp). A state a hair outside the bounds, within the
-tolerance the receiver passes (:data:`STATE_TOL` by default; pgmpc_node's
-``state_tolerance``), is accepted as it is: refusing it would stop the commands for good,
-since the safe input holds the batteries where they are.
+**Received messages.** :func:`check_state` and :func:`check_forecast` decide whether a
+received state or price forecast may be used at all (finite, right size, within the bounds,
+fresh, in order); :func:`check_state_values` and :func:`check_stamp_ahead` are their parts
+for a receiver without a step clock (or a forecast's stamp). A state a hair outside the
+bounds, within the tolerance the receiver passes (:data:`STATE_TOL` by default;
+pgmpc_node's ``state_tolerance``), is accepted as it is: refusing it would stop the
+commands for good, since the safe input holds the batteries where they are.
 
-The safety filter
------------------
-:class:`SafetyFilter` (and :func:`safe_command`, one call of it) is the single place, just
-before publishing, that decides what is sent. For the state ``x``, the step data ``w(k)``
-and the controller's command ``u`` it returns a command ``u_out`` and a
-:class:`SafetyReport`. When ``report.safe``, ``u_out``
+**The safety filter.** :class:`SafetyFilter` (and :func:`safe_command`, one call of it) is
+the single place, just before publishing, that decides what is sent. For the state ``x``,
+the step data ``w(k)`` and the controller's command ``u`` it returns a command ``u_out``
+and a :class:`SafetyReport`. When ``report.safe``, ``u_out``
 
 * is in ``U`` to float precision (:func:`~pgmpc_ros.core.problem.is_exact_input`):
   ``u_lb <= u_out <= u_ub`` exactly and ``|E u_out - e|`` at most
@@ -80,7 +76,8 @@ The plant checks every command again (bounds, exact balance, next state) and app
 only to one that fails: the controller does not trust its inputs, the plant does not trust
 the controller.
 
-Everything here is a pure function of numpy arrays and frozen dataclasses (no ROS).
+Everything here works on numpy arrays and frozen dataclasses, without ROS; a
+:class:`SafetyFilter` holds its configuration only, nothing from one command to the next.
 """
 
 from dataclasses import dataclass, replace
