@@ -25,7 +25,7 @@ from pgmpc_ros.core.problem import EconomicOCP, LinearStructure, TerminalIngredi
 from pgmpc_ros.core.terminal import terminal_distance
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, RulePolicy
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.energy.soc_battery import soc_battery_ocp
 from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
@@ -103,7 +103,7 @@ def test_same_objective_at_other_horizons(N):
 @pytest.mark.parametrize('name', ['pgmpc', 'mpc'])
 def test_closed_loop_total_equals_clarabel_on_the_default_scenario(name):
     scenario = default_scenario(steps=288)
-    runs = {backend: simulate(scenario.ocp, build_controller(name, scenario, backend),
+    runs = {backend: simulate(scenario.ocp, scenario_controller(name, scenario, backend),
                               scenario.x0, scenario.w, scenario.steps)
             for backend in ('clarabel', 'highs')}
     ref, mine = runs['clarabel'], runs['highs']
@@ -228,7 +228,7 @@ def test_unreachable_centre_is_infeasible_and_the_solver_recovers():
 
 def test_pgmpc_with_an_infeasible_centre_falls_back_without_an_exception():
     scenario = default_scenario(steps=4)
-    controller = build_controller('pgmpc', scenario, 'highs')
+    controller = scenario_controller('pgmpc', scenario, 'highs')
     controller.step(scenario.x0, scenario.w[:49])
     controller.x_f = np.array([0.0, 33600.0])     # unreachable within tau = 1680
     decision = controller.step(scenario.x0, scenario.w[1:50])
@@ -305,7 +305,7 @@ def test_prices_in_other_units_give_the_same_closed_loop(scale):
     scaled = nominal.replace(prices=nominal.prices * scale, terminal=TerminalIngredients(
         nominal.terminal.tau, nominal.terminal.rho * scale),
         params=replace(PARAMS, p_bar=PARAMS.p_bar * scale))
-    a, b = (simulate(s.ocp, build_controller('pgmpc', s, 'highs'), s.x0, s.w, s.steps)
+    a, b = (simulate(s.ocp, scenario_controller('pgmpc', s, 'highs'), s.x0, s.w, s.steps)
             for s in (nominal, scaled))
     assert a.total_cost > 100.0
     assert np.all(b.levels == SOLVED) and b.max_violation <= FEASIBILITY_TOL

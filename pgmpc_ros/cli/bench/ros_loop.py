@@ -41,7 +41,7 @@ import numpy as np
 from pgmpc_ros.cli.bench.problems import tiled_scenario
 from pgmpc_ros.cli.bench.stats import median_ratio as _median_ratio, p50_ms as _p50_ms
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 
 #: The ROS runs timed against the core loop, each repetition (see :func:`ros_lockstep`).
 ROS_VARIANTS = {
@@ -119,7 +119,7 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     executors = {'ros': events, 'recorder': 'single', 'single': 'single', 'topic': events}
 
     def core_loop(sc):
-        return simulate(sc.ocp, build_controller('pgmpc', sc), sc.x0, sc.w, sc.steps)
+        return simulate(sc.ocp, scenario_controller('pgmpc', sc), sc.x0, sc.w, sc.steps)
 
     def ros_loop(sc, variant, tmp, rep):
         kind = os.environ.get(spinning.EXECUTOR_ENV)
