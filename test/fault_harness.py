@@ -17,8 +17,9 @@ The fault-injection harness of the ROS tests (``ros/test_faults_*.py``, ``ros/te
 
 * :class:`FaultyPlant`: the real ``plant_sim_node`` whose state and forecast messages of
   chosen steps are replaced by garbage (or not published) by a fault function.
-* :func:`run_loop`: plant, controller, policy node, the bag recorder and a probe in one
-  Context; returns the nodes, the probe and the bag.
+* :func:`run_loop`: plant, controller, policy node, the bag recorder and a probe in an
+  :class:`~pgmpc_ros.nodes.in_process.InProcessLoop`; returns the nodes, the probe and the
+  bag.
 * :func:`audit`: every recorded command against the core's ``input_violation``, the exact
   input bounds and the next state's bounds, and the bag against what the plant did.
 * :func:`report`: prints one line of figures (run pytest with ``-s`` to see them).
@@ -28,23 +29,18 @@ The fault-injection harness of the ROS tests (``ros/test_faults_*.py``, ``ros/te
 
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.core.problem import input_violation, state_violation
 from pgmpc_ros.nodes import conversions as conv
-from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
+from pgmpc_ros.nodes.in_process import InProcessLoop
 from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 from pgmpc_ros.nodes.policy_node import PolicyNode
-from pgmpc_ros.nodes.spinning import BackgroundSpinner, make_executor, spin_until, stop_executor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
-from sensor_msgs.msg import JointState
+from rclpy.serialization import serialize_message
+from ros_helpers import DT, Probe
 
-DT = 1800.0
 #: Round-off allowed on E u = e of a published command (safe_command: 1e-12 relative).
 BALANCE_TOL = 1e-9
 #: Next state allowance (core.safety.STATE_TOL).
@@ -52,34 +48,6 @@ STATE_TOL = 1e-6
 
 #: Figures of every run in this session: name -> dict.
 FIGURES = {}
-
-
-def params(**values):
-    """Return ``Parameter`` overrides."""
-    return [Parameter(k, value=v) for k, v in values.items()]
-
-
-def deep(profile):
-    """Return ``profile`` with a deep history (a probe must not drop a message)."""
-    return QoSProfile(depth=1000, reliability=profile.reliability,
-                      durability=profile.durability)
-
-
-class Probe(Node):
-    """Record the commands and the diagnostics."""
-
-    def __init__(self, **kwargs):
-        super().__init__('fault_probe', **kwargs)
-        self.commands, self.diagnostics = [], []
-        self.create_subscription(JointState, interface.COMMAND, self.commands.append,
-                                 deep(qos.COMMAND_QOS))
-        self.create_subscription(DiagnosticArray, interface.DIAGNOSTICS,
-                                 self.diagnostics.append, deep(qos.DIAGNOSTICS_QOS))
-
-    def statuses(self):
-        """Return ``[(level, message, values)]`` of every diagnostics message received."""
-        return [(m.status[0].level, m.status[0].message, conv.diagnostic_values(m))
-                for m in self.diagnostics]
 
 
 class FaultyPlant(PlantSimNode):
@@ -117,7 +85,7 @@ class FaultyPlant(PlantSimNode):
 
 def state_unreadable(state, forecast, k):
     """Publish bytes that are no ``JointState`` in place of the state (a fault)."""
-    return conv.state_cdr(np.array(state.position), conv.stamp_of(state))[:30], forecast
+    return serialize_message(state)[:30], forecast
 
 
 def state_values(values):
@@ -185,21 +153,18 @@ class Loop:
         self.run = plant.result()
 
 
-def make_pgmpc(context, **overrides):
-    """Return a pgmpc_node on sim time with ``overrides``."""
-    return PgmpcNode(context=context, parameter_overrides=params(use_sim_time=True,
-                                                                 **overrides))
+def make_pgmpc(loop, **overrides):
+    """Add a pgmpc_node on sim time with ``overrides`` to ``loop``; return it."""
+    return loop.node(PgmpcNode, parameters=dict(use_sim_time=True, **overrides))
 
 
-def run_loop(context, bag_dir, steps, faults=(), pgmpc=None, plant=None, policy=None,
-             between=None, timeout_s=120.0):
+def run_loop(bag_dir, steps, faults=(), pgmpc=None, plant=None, policy=None, between=None,
+             timeout_s=120.0):
     """
     Run the loop of ``steps`` steps; return a :class:`Loop`.
 
     Parameters
     ----------
-    context : rclpy.context.Context
-        The test's own Context.
     bag_dir : pathlib.Path
         The (new) bag directory of the recorder.
     steps : int
@@ -207,70 +172,49 @@ def run_loop(context, bag_dir, steps, faults=(), pgmpc=None, plant=None, policy=
     faults : dict
         Step -> fault function of :class:`FaultyPlant`.
     pgmpc, plant, policy : dict
-        Parameter overrides of the nodes (policy: None = no policy node).
+        Parameter overrides of the nodes (policy: None = no policy node; it is spun by a
+        thread of its own, ``loop.spinner(nodes['policy'])`` pauses it).
     between : callable, optional
-        ``between(executor, nodes) -> None``, called once after the start to change the
-        graph mid-run (kill and restart nodes); it spins the executor itself.
+        ``between(loop, nodes) -> None``, called once after the start to change the graph
+        mid-run (kill and restart nodes, :meth:`InProcessLoop.remove`); it spins the loop
+        itself.
     timeout_s : float
         Wall seconds the loop may take.
 
     """
-    pgmpc_node = make_pgmpc(context, **(pgmpc or {}))
-    nodes = {'pgmpc': pgmpc_node}
-    if policy is not None:
-        nodes['policy'] = PolicyNode(context=context, parameter_overrides=params(
-            use_sim_time=True, **policy))
-    nodes['probe'] = Probe(context=context)
-    nodes['recorder'] = BagRecorderNode(str(bag_dir), dt_s=DT, label='faults',
-                                        context=context)
-    plant_values = {'steps': steps, 'command_timeout': 5.0}
-    plant_values.update(plant or {})
-    plant_node = FaultyPlant(dict(faults), context=context,
-                             parameter_overrides=params(**plant_values))
-    nodes['plant'] = plant_node
-    # pgmpc_node blocks in its callback while it asks the policy (topic): the policy node
-    # runs in a thread of its own (nodes['policy_spinner']; pause() silences it)
-    looped = [node for name, node in nodes.items() if name != 'policy']
-    if policy is not None:
-        nodes['policy_spinner'] = BackgroundSpinner(context, [nodes['policy']])
-    executor = make_executor(context)
-    for node in looped:
-        executor.add_node(node)
-    start = time.monotonic()
-    try:
+    with InProcessLoop(discovery='OFF') as loop:
+        nodes = {'pgmpc': make_pgmpc(loop, **(pgmpc or {}))}
+        if policy is not None:
+            # pgmpc_node blocks in its callback while it asks the policy (topic)
+            nodes['policy'] = loop.node(PolicyNode, parameters=dict(use_sim_time=True,
+                                                                    **policy),
+                                        background=True)
+        nodes['probe'] = probe = loop.node(Probe, 'fault_probe')
+        nodes['recorder'] = recorder = loop.add(BagRecorderNode(
+            str(bag_dir), dt_s=DT, label='faults', context=loop.context))
+        plant_values = {'steps': steps, 'command_timeout': 5.0}
+        plant_values.update(plant or {})
+        nodes['plant'] = plant_node = loop.node(FaultyPlant, dict(faults),
+                                                parameters=plant_values)
+        start = time.monotonic()
         if between is not None:
-            between(executor, nodes)
-        assert spin_until(executor, lambda: plant_node.done, timeout_s), \
+            between(loop, nodes)
+        assert loop.run([plant_node], timeout_s).done, \
             f'the loop did not finish: step {plant_node.k} of {steps}'
+
         # The last messages reach the probe and the bag: wait until the bag holds every
         # command the probe saw and every state the plant surely published (the recorder
         # checkpoints each step and may lag on a loaded machine), then a little more.
-        recorder, probe = nodes['recorder'], nodes['probe']
-
         def drained():
             counts = recorder.counts
             return (counts.get(interface.COMMAND, 0) >= len(probe.commands)
                     >= plant_node.k - plant_node.missed
                     and counts.get(interface.STATE, 0)
                     >= plant_node.k + 1 - len(plant_node.injected))
-        spin_until(executor, drained, 10.0)
-        spin_until(executor, lambda: False, 0.2)
-    finally:
+        loop.spin_until(drained, 10.0)
+        loop.settle(0.2)
         wall_s = time.monotonic() - start
-        if policy is not None:
-            nodes.pop('policy_spinner').stop()
-        live = [n for n in nodes.values() if n.handle is not None]
-        stop_executor(executor, [n for n in live if n in looped])
-        nodes['recorder'].close()
-        for node in live:
-            node.destroy_node()
-    return Loop(plant_node, nodes['pgmpc'], nodes['probe'], bag_dir, wall_s)
-
-
-def remove_node(executor, node) -> None:
-    """Take ``node`` out of the running loop and destroy it (a node that dies)."""
-    executor.remove_node(node)
-    node.destroy_node()
+    return Loop(plant_node, nodes['pgmpc'], probe, bag_dir, wall_s)
 
 
 def command_violation(ocp, x, u, w_k) -> float:
@@ -324,6 +268,3 @@ def report(name, **figures):
     """Store and print one line of figures."""
     FIGURES[name] = figures
     print(f'\nFIGURES {name}: ' + ' '.join(f'{k}={v}' for k, v in figures.items()))
-
-
-# Tests of the harness itself -------------------------------------------------------------

@@ -16,10 +16,11 @@
 ``pgmpc_demo``: the closed loop through ROS 2, in one process, on sim time.
 
 The plant, policy and controller nodes (and, with ``--bag DIR``, the bag recorder) share
-one Context and one executor; the plant owns ``/clock`` and runs in lockstep, so the run
-is deterministic and its total equals the core's ``run(controller, scenario)``. The demo
-prints the ROS closed-loop cost beside the core baselines; with ``--json`` the last stdout
-line has the shape of ``pgmpc_compare --json``.
+one Context and one executor (:class:`pgmpc_ros.nodes.in_process.InProcessLoop`); the plant
+owns ``/clock`` and runs in lockstep, so the run is deterministic and its total equals the
+core's ``run(controller, scenario)``. The demo prints the ROS closed-loop cost beside the
+core baselines; with ``--json`` the last stdout line has the shape of ``pgmpc_compare
+--json``.
 
 With ``--bag DIR`` (a new directory) the run is recorded to ``DIR/<controller>/``; the two
 other ROS controllers (of standard MPC, the rule policy and PG-MPC) then run through ROS as
@@ -41,8 +42,6 @@ a one-line error on stderr and exit status 2.
 """
 
 import argparse
-import contextlib
-import os
 from pathlib import Path
 import sys
 import tempfile
@@ -72,24 +71,6 @@ FIGURE_NAME = 'figure1.png'
 
 class DemoError(ValueError):
     """Bad demo input; the message is one line meant for the user."""
-
-
-@contextlib.contextmanager
-def discovery_range(range_name: Optional[str]):
-    """Set ``ROS_AUTOMATIC_DISCOVERY_RANGE`` while a Context initialises (None: keep env)."""
-    key = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
-    old = os.environ.get(key)
-    if range_name is None and old is None:
-        range_name = 'LOCALHOST'
-    if range_name is not None:
-        os.environ[key] = range_name
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop(key, None)
-        else:
-            os.environ[key] = old
 
 
 def model_overrides(scenario: Scenario, with_policy: bool) -> Dict[str, float]:
@@ -134,37 +115,17 @@ def node_parameters(scenario: Scenario, price_csv, controller: str = 'pgmpc',
     return plant, policy, pgmpc
 
 
-def as_parameters(values: Dict[str, object]):
-    """Return rclpy ``Parameter`` objects of a dict of values (for ``parameter_overrides``)."""
-    from rclpy.parameter import Parameter
-    return [Parameter(name, value=value) for name, value in values.items()]
-
-
 def make_recorder(bag_dir, context, label: str):
     """Return the bag recorder node writing to ``bag_dir`` (the one ``bag_recorder_node`` runs)."""
     from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
     return BagRecorderNode(str(bag_dir), dt_s=DT_S, label=label, context=context)
 
 
-def _drain(executor, recorder, steps: int, timeout_s: float = 5.0) -> None:
-    """Spin until the recorder holds every state and command of the run (or the timeout)."""
-    from pgmpc_ros import interface
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        counts = recorder.counts
-        if (counts.get(interface.STATE, 0) >= steps + 1
-                and counts.get(interface.COMMAND, 0) >= steps
-                and counts.get(interface.PLANT_COST, 0) >= steps):
-            break
-        executor.spin_once(timeout_sec=0.05)
-    for _ in range(5):
-        executor.spin_once(timeout_sec=0.01)
-
-
 def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
              policy_source: str = 'inline', backend: str = 'production',
              discovery: Optional[str] = None, command_timeout: float = 30.0,
-             progress: Optional[Callable[[int], None]] = None) -> dict:
+             progress: Optional[Callable[[int], None]] = None,
+             executor_kind: Optional[str] = None) -> dict:
     """
     Run ``scenario`` in closed loop through the ROS nodes and return the outcome.
 
@@ -188,6 +149,9 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
     progress : callable, optional
         Called with the step index once the plant has taken each step (e.g.
         :func:`pgmpc_ros.cli.progress.step_hook`).
+    executor_kind : str, optional
+        The executor of the loop (:data:`pgmpc_ros.nodes.spinning.EXECUTOR_KINDS`; default
+        ``$PGMPC_EXECUTOR`` or ``auto``).
 
     Returns
     -------
@@ -198,85 +162,33 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
         ``states``, ``inputs``, ``stage_costs``.
 
     """
-    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
-    from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
-    from pgmpc_ros.nodes.policy_node import PolicyNode
-    from pgmpc_ros.nodes.spinning import BackgroundSpinner, make_executor, stop_executor
-    import rclpy
-    from rclpy.context import Context
-
-    if controller not in ROS_CONTROLLERS:
-        raise DemoError(f'controller must be one of {", ".join(ROS_CONTROLLERS)}, '
-                        f'got {controller!r}')
-    if policy_source not in ('inline', 'topic'):
-        raise DemoError(f"policy source must be 'inline' or 'topic', got {policy_source!r}")
+    _check_choices(controller, policy_source)
+    from pgmpc_ros.nodes.in_process import InProcessLoop
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix='pgmpc_demo_') as tmp:
         price_csv = Path(tmp) / 'prices.csv'
         write_prices(price_csv, scenario.prices)
-        plant_values, policy_values, pgmpc_values = node_parameters(
-            scenario, price_csv, controller, policy_source, backend, command_timeout)
-        context = Context()
-        with discovery_range(discovery):
-            rclpy.init(args=[], context=context)
-        nodes = []
-        executor = spinner = None
-        try:
-            if controller != 'policy':
-                pgmpc = PgmpcNode(context=context,
-                                  parameter_overrides=as_parameters(pgmpc_values))
-                nodes.append(pgmpc)
-            else:
-                pgmpc = None
-            policy_node = PolicyNode(context=context,
-                                     parameter_overrides=as_parameters(policy_values))
-            nodes.append(policy_node)
-            if policy_source == 'topic':
-                # pgmpc_node blocks in its callback until the policy answers: the policy
-                # node must be spun by another thread than the loop's
-                spinner = BackgroundSpinner(context, [policy_node], name='policy_node')
-            recorder = None
-            if bag_dir is not None:
-                recorder = make_recorder(bag_dir, context, controller)
-                nodes.append(recorder)
-            plant = PlantSimNode(context=context,
-                                 parameter_overrides=as_parameters(plant_values))
-            nodes.append(plant)
-            looped = [node for node in nodes if spinner is None or node is not policy_node]
-            executor = make_executor(context)
-            for node in looped:
-                executor.add_node(node)
-            plant.on_step = progress
-            setup_s = time.perf_counter() - started
-            loop_start, cpu_start = time.perf_counter(), time.process_time()
-            # One call runs the whole loop (no return to Python between callbacks); the
-            # timeout only lets a shut-down context end it.
-            while not plant.done and context.ok():
-                executor.spin_until_future_complete(plant.finished, timeout_sec=0.5)
-            wall_s = time.perf_counter() - loop_start
-            cpu_s = time.process_time() - cpu_start
+        values = node_parameters(scenario, price_csv, controller, policy_source, backend,
+                                 command_timeout)
+        with InProcessLoop(discovery, executor_kind) as loop:
+            pgmpc, plant, recorder = _add_nodes(loop, values, controller, policy_source,
+                                                bag_dir)
+            timing = loop.run([plant], on_step=progress)
             if recorder is not None:
-                _drain(executor, recorder, scenario.steps)
+                loop.spin_until(lambda: _recorded(recorder, scenario.steps), 5.0, 0.05)
+                loop.settle(0.05)
                 recorder.close()
             result = plant.result()
             solve_s = np.array(pgmpc.solve_s if pgmpc is not None else [])
             levels = list(pgmpc.level_counts) if pgmpc is not None else []
-        finally:
-            if spinner is not None:
-                spinner.stop()
-            if executor is not None:
-                stop_executor(executor, looped)
-            for node in nodes:
-                node.destroy_node()
-            rclpy.try_shutdown(context=context)
     return {
         'controller': controller,
         'cost': result.total_cost,
         'max_violation': trajectory_violation(scenario.ocp, result.states, result.inputs),
         'solve_ms_p50': float(np.median(solve_s) * 1e3) if solve_s.size else None,
-        'wall_s': wall_s,
-        'cpu_s': cpu_s,
-        'setup_s': setup_s,
+        'wall_s': timing.wall_s,
+        'cpu_s': timing.cpu_s,
+        'setup_s': timing.start - started,
         'steps': int(result.inputs.shape[0]),
         'missed': result.missed,
         'rejected': int(sum(result.rejected.values())),
@@ -286,6 +198,44 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
         'inputs': result.inputs,
         'stage_costs': result.stage_costs,
     }
+
+
+def _check_choices(controller: str, policy_source: str) -> None:
+    """Raise DemoError unless the controller and the policy source are known."""
+    if controller not in ROS_CONTROLLERS:
+        raise DemoError(f'controller must be one of {", ".join(ROS_CONTROLLERS)}, '
+                        f'got {controller!r}')
+    if policy_source not in ('inline', 'topic'):
+        raise DemoError(f"policy source must be 'inline' or 'topic', got {policy_source!r}")
+
+
+def _add_nodes(loop, values: Tuple[dict, dict, dict], controller: str, policy_source: str,
+               bag_dir) -> tuple:
+    """Add the demo's nodes to ``loop``; return ``(pgmpc or None, plant, recorder or None)``."""
+    from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+    from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+    from pgmpc_ros.nodes.policy_node import PolicyNode
+    plant_values, policy_values, pgmpc_values = values
+    pgmpc = None
+    if controller != 'policy':
+        pgmpc = loop.node(PgmpcNode, parameters=pgmpc_values)
+    # pgmpc_node blocks in its callback until a topic policy answers: the policy node is
+    # spun by another thread than the loop's
+    loop.node(PolicyNode, parameters=policy_values, background=policy_source == 'topic')
+    recorder = None
+    if bag_dir is not None:
+        recorder = loop.add(make_recorder(bag_dir, loop.context, controller))
+    plant = loop.node(PlantSimNode, parameters=plant_values)
+    return pgmpc, plant, recorder
+
+
+def _recorded(recorder, steps: int) -> bool:
+    """Return whether the recorder holds every state, command and cost of the run."""
+    from pgmpc_ros import interface
+    counts = recorder.counts
+    return (counts.get(interface.STATE, 0) >= steps + 1
+            and counts.get(interface.COMMAND, 0) >= steps
+            and counts.get(interface.PLANT_COST, 0) >= steps)
 
 
 def build_parser() -> argparse.ArgumentParser:

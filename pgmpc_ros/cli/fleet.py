@@ -20,7 +20,7 @@ Site ``i`` is a plant_sim_node and a pgmpc_node (inline policy) in the namespace
 and so on (the nodes create them relative, :func:`pgmpc_ros.interface.node_topic`). Each
 site keeps its own sim clock: both of its nodes remap ``/clock`` to ``clock``
 (``/site_<i>/clock``). All nodes share one Context (DDS discovery OFF) and one executor
-(:func:`pgmpc_ros.nodes.spinning.make_executor`); every plant runs in lockstep with its
+(:class:`pgmpc_ros.nodes.in_process.InProcessLoop`); every plant runs in lockstep with its
 controller, and the sites interleave as their messages arrive. ``pgmpc_bench`` reports
 the wall time per period and the memory per site of this loop.
 """
@@ -33,7 +33,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from pgmpc_ros.cli.demo import as_parameters, discovery_range, node_parameters
+from pgmpc_ros.cli.demo import node_parameters
 from pgmpc_ros.energy.prices import write_prices
 from pgmpc_ros.energy.scenario import Scenario
 
@@ -82,65 +82,40 @@ def run_fleet(scenarios: Sequence[Scenario], backend: str = 'production',
         ``states``, ``inputs`` and ``cost`` of its plant.
 
     """
+    from pgmpc_ros.nodes.in_process import InProcessLoop
     from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
     from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
-    import rclpy
-    from rclpy.context import Context
 
     steps = {int(sc.steps) for sc in scenarios}
     if len(steps) != 1:
         raise ValueError(f'the sites must have the same number of steps, got {sorted(steps)}')
-    context = Context()
-    with discovery_range('OFF'):
-        rclpy.init(args=[], context=context)
-    nodes, plants, executor = [], [], None
     namespaces = [site_namespace(i) for i in range(len(scenarios))]
-    try:
-        with tempfile.TemporaryDirectory(prefix='pgmpc_fleet_') as tmp:
-            rss0 = rss_bytes()
-            started = time.perf_counter()
-            for namespace, scenario in zip(namespaces, scenarios):
-                price_csv = Path(tmp) / f'{namespace.strip("/")}.csv'
-                write_prices(price_csv, scenario.prices)
-                plant_values, _, pgmpc_values = node_parameters(
-                    scenario, price_csv, backend=backend, command_timeout=command_timeout)
-                site = {'context': context, 'namespace': namespace,
-                        'cli_args': list(SITE_CLOCK_REMAP)}
-                nodes.append(PgmpcNode(parameter_overrides=as_parameters(pgmpc_values),
-                                       **site))
-                plants.append(PlantSimNode(parameter_overrides=as_parameters(plant_values),
-                                           **site))
-                nodes.append(plants[-1])
-            executor = make_executor(context)
-            for node in nodes:
-                executor.add_node(node)
-            setup_s = time.perf_counter() - started
-            loop_start = time.perf_counter()
-            deadline = loop_start + timeout_s
-            # All sites advance whichever plant's future is waited on.
-            for plant in plants:
-                while (not plant.done and context.ok()
-                       and time.perf_counter() < deadline):
-                    executor.spin_until_future_complete(plant.finished, timeout_sec=0.5)
-            wall_s = time.perf_counter() - loop_start
-            rss1 = rss_bytes()
-            topics = sorted(name for name, _ in nodes[0].get_topic_names_and_types())
-            runs = [plant.result() for plant in plants]
-    finally:
-        if executor is not None:
-            stop_executor(executor, nodes)
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+    with tempfile.TemporaryDirectory(prefix='pgmpc_fleet_') as tmp, \
+            InProcessLoop(discovery='OFF') as loop:
+        rss0 = rss_bytes()
+        started = time.perf_counter()
+        plants = []
+        for namespace, scenario in zip(namespaces, scenarios):
+            price_csv = Path(tmp) / f'{namespace.strip("/")}.csv'
+            write_prices(price_csv, scenario.prices)
+            plant_values, _, pgmpc_values = node_parameters(
+                scenario, price_csv, backend=backend, command_timeout=command_timeout)
+            site = {'namespace': namespace, 'cli_args': list(SITE_CLOCK_REMAP)}
+            loop.node(PgmpcNode, parameters=pgmpc_values, **site)
+            plants.append(loop.node(PlantSimNode, parameters=plant_values, **site))
+        setup_s = time.perf_counter() - started
+        timing = loop.run(plants, timeout_s=timeout_s)
+        rss1 = rss_bytes()
+        topics = sorted(name for name, _ in plants[0].get_topic_names_and_types())
+        runs = [plant.result() for plant in plants]
     count, n_steps = len(scenarios), steps.pop()
-    period_ms = wall_s / n_steps * 1e3
+    period_ms = timing.wall_s / n_steps * 1e3
     return {
-        'sites': count, 'steps': n_steps, 'setup_s': setup_s, 'wall_s': wall_s,
+        'sites': count, 'steps': n_steps, 'setup_s': setup_s, 'wall_s': timing.wall_s,
         'period_ms': period_ms, 'per_site_ms': period_ms / count,
         'rss_mb_per_site': (None if rss0 is None or rss1 is None
                             else (rss1 - rss0) / count / 2 ** 20),
-        'done': all(plant.done for plant in plants),
+        'done': timing.done,
         'missed': sum(run.missed for run in runs),
         'rejected': sum(sum(run.rejected.values()) for run in runs),
         'namespaces': namespaces, 'topics': topics,

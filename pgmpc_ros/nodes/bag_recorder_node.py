@@ -46,13 +46,9 @@ import sys
 
 from pgmpc_ros import bags, interface
 from pgmpc_ros.nodes import qos as topic_qos
-from pgmpc_ros.nodes.parameters import init_rclpy
-from pgmpc_ros.nodes.sim_clock import read_clock_raw
-from pgmpc_ros.nodes.spinning import until_shutdown
+from pgmpc_ros.nodes.main import run_node
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -121,7 +117,6 @@ class BagRecorderNode(Node):
     def __init__(self, bag_dir=None, topics=None, storage='mcap', *, dt_s=bags.DEFAULT_DT_S,
                  compress=False, label='', flush_period=1.0, **kwargs):
         super().__init__('bag_recorder', **kwargs)
-        read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         read_only = {'read_only': True}
         self.declare_parameters('', [
             ('bag_dir', str(bag_dir or 'pgmpc_bag'), ParameterDescriptor(
@@ -258,24 +253,9 @@ class BagRecorderNode(Node):
         return super().destroy_node()
 
 
-def main(args=None):
-    """Run the recorder until Ctrl-C or SIGTERM; exit 2 with one line on bad parameters."""
-    if not init_rclpy('bag_recorder_node', args):
-        return 2
-    node = None
-    status = 0
-    try:
-        node = BagRecorderNode()
-        with until_shutdown(node.context):
-            rclpy.spin(node)
-    except (bags.BagError, ParameterException, NameValidationException) as err:
-        print(f'bag_recorder_node: {err}'.splitlines()[0], file=sys.stderr)
-        status = 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+def main(args=None) -> int:
+    """Run the recorder until Ctrl-C or SIGTERM; return the exit status (see :func:`run_node`)."""
+    return run_node(BagRecorderNode, 'bag_recorder_node', args)
 
 
 if __name__ == '__main__':

@@ -134,37 +134,3 @@ def declare(node, specs: Sequence[ParamSpec]) -> Dict[str, object]:
 def defaults(specs: Sequence[ParamSpec]) -> Dict[str, object]:
     """Return ``{name: default}`` of ``specs``."""
     return {s.name: s.default for s in specs}
-
-
-def init_rclpy(program: str, args=None) -> bool:
-    """
-    Call ``rclpy.init(args=args)``; on arguments rcl refuses, print one line and return False.
-
-    rcl reads ``--ros-args`` in ``init``: a ``--params-file`` that is missing or not YAML
-    fails there, before any node exists, with an ``RCLError`` whose text ends in the C
-    source locations. The caller exits with status 2, as for a bad parameter value.
-
-    Parameters
-    ----------
-    program : str
-        The executable's name, the start of the line.
-    args : list of str, optional
-        The command line (``sys.argv`` when None).
-
-    Returns
-    -------
-    bool
-        True when rclpy is initialised.
-
-    """
-    import sys
-    import rclpy
-    from rclpy.impl.implementation_singleton import rclpy_implementation
-
-    try:
-        rclpy.init(args=args)
-    except rclpy_implementation.RCLError as exc:
-        reason = str(exc).split(', at /')[0].strip()
-        print(f'{program}: error: {reason}', file=sys.stderr)
-        return False
-    return True

@@ -46,7 +46,7 @@ arrive on a helper node ``<name>_policy_client`` spun by a thread of its own (se
 :class:`~pgmpc_ros.core.problem.TerminalIngredients`; the paper's guarantees assume the hard
 constraint, the default 0).
 
-Reliability (issue 4):
+Reliability:
 
 * Every received state and forecast passes :class:`~pgmpc_ros.nodes.input_check.InputGate`
   (the core's ``check_state`` / ``check_forecast``: finite, right size, within the bounds,
@@ -61,8 +61,8 @@ Reliability (issue 4):
   below empty or above full) is used as it is (``states_outside``): the plan starts from
   it (PG-MPC's plan brings the state back within the bounds, its first state after the
   current one must be in ``X``) and ``safe_command`` lets no command take it further out.
-  Refusing it stopped the commands until the reading moved back, which a battery held by
-  grid-only never does. Further out it is rejected.
+  Refused, it would stop the commands until the reading moved back, which a battery held
+  by grid-only never does. Further out it is rejected.
 * When the node's clock goes back behind the last accepted state by more than
   ``max_state_age`` (the simulation behind ``/clock`` restarted, a clock set back), the
   held state and forecast are dropped and the controller starts afresh
@@ -88,7 +88,7 @@ Reliability (issue 4):
   then falls back to the candidate, or to the safe input.
 """
 
-from dataclasses import replace
+from dataclasses import dataclass, fields, replace
 import math
 import sys
 import threading
@@ -111,18 +111,15 @@ from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.input_check import InputGate, KINDS
+from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
+from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
                                         NodeConfigError, ParamSpec, POLICY_MODEL,
                                         STATE_TOLERANCE_SPEC)
-from pgmpc_ros.nodes.sim_clock import read_clock_raw
-from pgmpc_ros.nodes.spinning import BackgroundSpinner, until_shutdown
+from pgmpc_ros.nodes.spinning import BackgroundSpinner
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -133,14 +130,6 @@ CONTROLLERS = ('pgmpc', 'mpc')
 POLICY_SOURCES = ('inline', 'topic')
 TRIGGERS = ('pair', 'timer')
 DEFAULT_POLICY_CLASS = 'pgmpc_ros.energy.model:RulePolicy'
-#: Keys of the counters every status carries after the values of its step (in this order).
-COUNTERS = (('tau', 'rho', 'solver_time_limit', 'recentre_count', 'controller_resets',
-             'errors', 'input_accepted', 'input_rejected', 'last_input_error',
-             'without_forecast', 'held_steps', 'controller_errors', 'policy_timeouts',
-             'clock_resets', 'states_outside')
-            + tuple(f'count_{name}' for name in FALLBACK_NAMES)
-            + tuple(f'safety_{name}' for name in ACTIONS)
-            + tuple(f'rejected_{kind}' for kind in KINDS))
 #: How often the node looks whether a held state has waited ``forecast_timeout`` (wall s).
 FORECAST_WATCH_PERIOD_S = 0.02
 
@@ -182,6 +171,60 @@ SPECS = model_specs(POLICY_MODEL) + [
 ]
 
 
+@dataclass(frozen=True)
+class StatusCounters:
+    """
+    The counters every status of the node carries after the values of its step.
+
+    Each field name is the key of its pair in ``/diagnostics``, in this order. The
+    ``count_*`` fields are the decisions by fallback level
+    (:data:`~pgmpc_ros.core.pgmpc.FALLBACK_NAMES`), ``safety_*`` the outcomes of
+    ``safe_command`` (:data:`~pgmpc_ros.core.safety.ACTIONS`), ``rejected_*`` the rejected
+    inputs by kind (:data:`~pgmpc_ros.nodes.input_check.KINDS`).
+    """
+
+    tau: float
+    rho: float
+    solver_time_limit: float
+    recentre_count: int
+    controller_resets: int
+    errors: int
+    input_accepted: int
+    input_rejected: int
+    last_input_error: str
+    without_forecast: int
+    held_steps: int
+    controller_errors: int
+    policy_timeouts: int
+    clock_resets: int
+    states_outside: int
+    count_solved: int
+    count_recentred: int
+    count_candidate: int
+    count_policy: int
+    count_safe: int
+    safety_passed: int
+    safety_repaired: int
+    safety_blended: int
+    safety_fallback: int
+    safety_unsafe: int
+    rejected_state_size: int
+    rejected_state_finite: int
+    rejected_state_bounds: int
+    rejected_state_stale: int
+    rejected_state_future: int
+    rejected_state_backwards: int
+    rejected_forecast_format: int
+    rejected_forecast_finite: int
+    rejected_forecast_negative: int
+    rejected_forecast_short: int
+    rejected_forecast_future: int
+
+    def as_dict(self) -> Dict[str, object]:
+        """Return ``{key: value}`` in field order."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
 def listened(publisher) -> bool:
     """
     Return whether a subscription is matched to ``publisher`` (of a volatile topic).
@@ -208,50 +251,25 @@ class PgmpcNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('pgmpc_node', **kwargs)
-        read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         values = declare(self, SPECS)
         self.controller_name = choice(values, 'controller', CONTROLLERS)
         self.policy_source = choice(values, 'policy_source', POLICY_SOURCES)
         self.trigger = choice(values, 'trigger', TRIGGERS)
-        try:
-            self.dt_s = float(values['control_period'])
-            self.params = energy_params(values, self.dt_s)
-            self.ocp = energy_ocp(self.params, values['horizon'], values['gamma'])
-            self.terminal = TerminalIngredients(values['tau'], values['rho'],
-                                                values['terminal_slack_penalty'])
-        except ValueError as exc:
-            raise NodeConfigError(str(exc)) from None
-
         self.topic_policy: Optional[TopicPolicy] = None
         self._policy_client: Optional[Node] = None
         self._policy_spinner: Optional[BackgroundSpinner] = None
-        if self.policy_source == 'topic':
-            policy = self._start_policy_client(values['policy_timeout'])
-        else:
-            try:
-                policy = load_policy(values['policy_class'], params=self.params)
-            except (ValueError, TypeError) as exc:
-                raise NodeConfigError(str(exc)) from None
-        time_limit = values['solver_time_limit'] or None
-        try:
-            self.controller = make_controller(self.controller_name, self.ocp, self.params,
-                                              self.terminal, policy,
-                                              values['solver_backend'], time_limit)
-        except ValueError as exc:
-            raise NodeConfigError(str(exc)) from None
-        self.safe_input = grid_only_input(self.params)
-        #: Dynamics with eta2 -+ eta2_margin: every command keeps their next states in bounds.
-        self.safety_models = pessimistic_models(self.params, float(values['eta2_margin']),
-                                                self.ocp.N)
+        self._build_controller(values)
         self.solver_time_limit = float(values['solver_time_limit'])
         self.max_age_steps = int(math.floor(values['max_state_age'] / self.dt_s + 1e-9))
         self.forecast_timeout = float(values['forecast_timeout'])
-
+        self.state_tol = max(STATE_TOL, float(values['state_tolerance']))
+        self.gate = InputGate(self.ocp, self.max_age_steps, self.state_tol)
         self._lock = threading.Lock()
         self._pairs = StepPairs()
         self._due: Optional[tuple] = None
-        self.state_tol = max(STATE_TOL, float(values['state_tolerance']))
-        self.gate = InputGate(self.ocp, self.max_age_steps, self.state_tol)
+        self._bad_forecast_stamp: Optional[tuple] = None
+        self._state_wall: Optional[float] = None
+        self._last_step: Optional[int] = None
         self.solve_s: List[float] = []
         self.level_counts = [0] * len(FALLBACK_NAMES)
         self.safety_counts = dict.fromkeys(ACTIONS, 0)
@@ -266,25 +284,7 @@ class PgmpcNode(Node):
         self.clock_resets = 0
         #: States accepted a little outside the bounds (``state_tolerance``).
         self.states_outside = 0
-        self._bad_forecast_stamp: Optional[tuple] = None
-        self._state_wall: Optional[float] = None
-        self._last_step: Optional[int] = None
-
-        self._command_pub = self.create_publisher(JointState, node_topic(interface.COMMAND),
-                                                  qos.COMMAND_QOS)
-        self._plan_pub = self.create_publisher(Float64MultiArray, node_topic(interface.PLAN),
-                                               qos.PLAN_QOS)
-        self._x_f_pub = self.create_publisher(JointState, node_topic(interface.X_F),
-                                              qos.X_F_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, interface.DIAGNOSTICS,
-                                               qos.DIAGNOSTICS_QOS)
-        self.diagnostic_name = f'{self.get_fully_qualified_name().lstrip("/")}: controller'
-        self._diag_encoders: Dict[tuple, conv.DiagnosticEncoder] = {}
-        # raw: the callbacks read the CDR bytes (conversions.stamped_vector)
-        self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
-                                 qos.STATE_QOS, raw=True)
-        self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
-                                 self._on_forecast, qos.FORECAST_QOS, raw=True)
+        self._create_topics()
         if self.trigger == 'timer':
             self.create_timer(values['control_period'], self._on_tick)
         if self.forecast_timeout > 0.0:
@@ -299,6 +299,51 @@ class PgmpcNode(Node):
             f'policy={self.policy_source} backend={values["solver_backend"]} '
             f'trigger={self.trigger} time_limit={self.solver_time_limit:g} s '
             f'max_state_age={self.max_age_steps} steps')
+
+    def _build_controller(self, values: dict) -> None:
+        """Build the model, the terminal ingredients, the policy and the core controller."""
+        try:
+            self.dt_s = float(values['control_period'])
+            self.params = energy_params(values, self.dt_s)
+            self.ocp = energy_ocp(self.params, values['horizon'], values['gamma'])
+            self.terminal = TerminalIngredients(values['tau'], values['rho'],
+                                                values['terminal_slack_penalty'])
+        except ValueError as exc:
+            raise NodeConfigError(str(exc)) from None
+        if self.policy_source == 'topic':
+            policy = self._start_policy_client(values['policy_timeout'])
+        else:
+            try:
+                policy = load_policy(values['policy_class'], params=self.params)
+            except (ValueError, TypeError) as exc:
+                raise NodeConfigError(str(exc)) from None
+        try:
+            self.controller = make_controller(self.controller_name, self.ocp, self.params,
+                                              self.terminal, policy,
+                                              values['solver_backend'],
+                                              values['solver_time_limit'] or None)
+        except ValueError as exc:
+            raise NodeConfigError(str(exc)) from None
+        self.safe_input = grid_only_input(self.params)
+        #: Dynamics with eta2 -+ eta2_margin: every command keeps their next states in bounds.
+        self.safety_models = pessimistic_models(self.params, float(values['eta2_margin']),
+                                                self.ocp.N)
+
+    def _create_topics(self) -> None:
+        """Create the publishers and the (raw: :func:`conv.stamped_vector`) subscriptions."""
+        self._command_pub = self.create_publisher(JointState, node_topic(interface.COMMAND),
+                                                  qos.COMMAND_QOS)
+        self._plan_pub = self.create_publisher(Float64MultiArray, node_topic(interface.PLAN),
+                                               qos.PLAN_QOS)
+        self._x_f_pub = self.create_publisher(JointState, node_topic(interface.X_F),
+                                              qos.X_F_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, interface.DIAGNOSTICS,
+                                               qos.DIAGNOSTICS_QOS)
+        self.diagnostic_name = f'{self.get_fully_qualified_name().lstrip("/")}: controller'
+        self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
+                                 qos.STATE_QOS, raw=True)
+        self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
+                                 self._on_forecast, qos.FORECAST_QOS, raw=True)
 
     def _start_policy_client(self, timeout_s: float) -> TopicPolicy:
         """
@@ -551,20 +596,19 @@ class PgmpcNode(Node):
         self.level_counts[decision.level] += 1
         if decision.status:
             self.solve_s.append(decision.solve_s)
-        # Published serialized (conversions' *_cdr): the same messages, built cheaper.
-        self._command_pub.publish(conv.command_cdr(u, stamp))
+        self._command_pub.publish(conv.command_msg(u, stamp))
         # Plan, x_f and the status are volatile streams: what is published while no
         # subscription is matched reaches no one, so it is not built (see listened()).
         if decision.plan_x is not None and listened(self._plan_pub):
-            self._plan_pub.publish(conv.plan_cdr(decision.plan_x, decision.plan_u))
+            self._plan_pub.publish(conv.plan_msg(decision.plan_x, decision.plan_u))
         if decision.x_f is not None and listened(self._x_f_pub):
-            self._x_f_pub.publish(conv.state_cdr(decision.x_f, stamp))
+            self._x_f_pub.publish(conv.state_msg(decision.x_f, stamp))
         if listened(self._diag_pub):
             self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
 
     def _diagnostics(self, stamp, decision: Decision, report: SafetyReport,
-                     note: str = '') -> bytes:
-        """Return the serialized status of a decided step (see :meth:`_status_msg`)."""
+                     note: str = '') -> DiagnosticArray:
+        """Return the status of a decided step (see :meth:`_status_msg`)."""
         fallback = FALLBACK_NAMES[decision.level]
         if decision.level == SAFE or report.action in ('fallback', 'unsafe'):
             level = DiagnosticStatus.ERROR
@@ -592,30 +636,27 @@ class PgmpcNode(Node):
             message += f'; {note}'
         return self._status_msg(stamp, level, message, values)
 
-    def _status_msg(self, stamp, level, message: str, values: dict) -> bytes:
-        """
-        Return the status with ``values`` and every counter of the node (:data:`COUNTERS`).
+    def _status_msg(self, stamp, level, message: str, values: dict) -> DiagnosticArray:
+        """Return the status with ``values``, then every counter (:class:`StatusCounters`)."""
+        return conv.diagnostics_msg(stamp, self.diagnostic_name, level, message,
+                                    {**values, **self.status_counters().as_dict()})
 
-        It is the serialized ``DiagnosticArray`` (for ``Publisher.publish``), made by a
-        :class:`~pgmpc_ros.nodes.conversions.DiagnosticEncoder` per layout of ``values``:
-        of the ~40 pairs only those whose value changed are encoded again.
-        """
-        layout = tuple(values)
-        encoder = self._diag_encoders.get(layout)
-        if encoder is None:
-            encoder = self._diag_encoders[layout] = conv.DiagnosticEncoder(self.diagnostic_name)
+    def status_counters(self) -> 'StatusCounters':
+        """Return the node's counters now."""
         gate = self.gate
-        counters = [
-            self.terminal.tau, self.terminal.rho, self.solver_time_limit,
-            getattr(self.controller, 'recentre_count', 0), self.controller_resets,
-            self.errors, gate.accepted, gate.rejected, gate.last_reason,
-            self.without_forecast, self.held_steps, self.controller_errors,
-            self.topic_policy.timeouts if self.topic_policy is not None else 0,
-            self.clock_resets, self.states_outside, *self.level_counts,
-            *[self.safety_counts[name] for name in ACTIONS],
-            *[gate.counts[kind] for kind in KINDS]]
-        return encoder.encode(stamp, level, message, layout + COUNTERS,
-                              [*values.values(), *counters])
+        return StatusCounters(
+            tau=self.terminal.tau, rho=self.terminal.rho,
+            solver_time_limit=self.solver_time_limit,
+            recentre_count=getattr(self.controller, 'recentre_count', 0),
+            controller_resets=self.controller_resets, errors=self.errors,
+            input_accepted=gate.accepted, input_rejected=gate.rejected,
+            last_input_error=gate.last_reason, without_forecast=self.without_forecast,
+            held_steps=self.held_steps, controller_errors=self.controller_errors,
+            policy_timeouts=self.topic_policy.timeouts if self.topic_policy is not None else 0,
+            clock_resets=self.clock_resets, states_outside=self.states_outside,
+            **{f'count_{name}': n for name, n in zip(FALLBACK_NAMES, self.level_counts)},
+            **{f'safety_{name}': self.safety_counts[name] for name in ACTIONS},
+            **{f'rejected_{kind}': gate.counts[kind] for kind in KINDS})
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
         """Accept a change of tau/rho only for PG-MPC, and if the pair is valid ingredients."""
@@ -650,30 +691,8 @@ class PgmpcNode(Node):
 
 
 def main(args=None) -> int:
-    """Run the controller node; return the exit status."""
-    if not init_rclpy('pgmpc_node', args):
-        return 2
-    node = None
-    try:
-        with until_shutdown(rclpy.get_default_context()):
-            node = PgmpcNode()
-    except (NodeConfigError, ParameterException) as exc:
-        print(f'pgmpc_node: error: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    if node is None:        # Ctrl-C or SIGTERM while the node was being built
-        rclpy.try_shutdown()
-        return 130
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        with until_shutdown(node.context):
-            executor.spin()
-    finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the controller node; return the exit status (see :func:`run_node`)."""
+    return run_node(PgmpcNode, 'pgmpc_node', args)
 
 
 if __name__ == '__main__':

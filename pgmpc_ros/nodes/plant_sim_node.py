@@ -58,14 +58,11 @@ from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.command_check import CommandCheck, REASONS
-from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
+from pgmpc_ros.nodes.main import run_node
+from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
                                         NodeConfigError, ParamSpec, PLANT_MODEL)
-from pgmpc_ros.nodes.sim_clock import read_clock_raw
-from pgmpc_ros.nodes.spinning import until_shutdown
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -139,7 +136,6 @@ class PlantSimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('plant_sim_node', **kwargs)
-        read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         values = declare(self, SPECS)
         self.dt_s = float(values['dt'])
         self.steps = int(values['steps'])
@@ -196,7 +192,7 @@ class PlantSimNode(Node):
         self._cost_pub = self.create_publisher(Float64, node_topic(interface.PLANT_COST),
                                                qos.COST_QOS)
         self.create_subscription(JointState, node_topic(interface.COMMAND), self._on_command,
-                                 qos.COMMAND_READ_QOS, raw=True)   # conv.stamped_vector
+                                 qos.COMMAND_READ_QOS, raw=True)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -235,13 +231,13 @@ class PlantSimNode(Node):
         return conv.stamp_of_step(k, self.dt_s)
 
     def _publish_step(self) -> None:
-        """Publish ``/clock``, the state and the forecast of the current step (serialized)."""
+        """Publish ``/clock``, the state and the forecast of the current step."""
         stamp = self._stamp(self.k)
-        self._clock_pub.publish(conv.clock_cdr(stamp))
-        self._state_pub.publish(conv.state_cdr(self._states[-1], stamp))
+        self._clock_pub.publish(conv.clock_msg(stamp))
+        self._state_pub.publish(conv.state_msg(self._states[-1], stamp))
         if not self.done:
             window = self.prices[self.k:self.k + self.horizon]
-            self._forecast_pub.publish(conv.forecast_cdr(window, stamp))
+            self._forecast_pub.publish(conv.forecast_msg(window, stamp))
         self._step_started = time.monotonic()
 
     def _on_command(self, msg) -> None:
@@ -314,7 +310,7 @@ class PlantSimNode(Node):
         self._costs.append(cost)
         self._states.append(np.asarray(self.ocp.f(x, u, w_k), dtype=float))
         self.k += 1
-        self._cost_pub.publish(conv.cost_cdr(self.total_cost))
+        self._cost_pub.publish(conv.cost_msg(self.total_cost))
         if self.on_step is not None:
             self.on_step(self.k - 1)
         if self.k >= self.steps:
@@ -329,30 +325,8 @@ class PlantSimNode(Node):
 
 
 def main(args=None) -> int:
-    """Run the plant until its last step; return the exit status."""
-    if not init_rclpy('plant_sim_node', args):
-        return 2
-    node = None
-    try:
-        with until_shutdown(rclpy.get_default_context()):
-            node = PlantSimNode()
-    except (NodeConfigError, ParameterException) as exc:
-        print(f'plant_sim_node: error: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    if node is None:        # Ctrl-C or SIGTERM while the node was being built
-        rclpy.try_shutdown()
-        return 130
-    try:
-        with until_shutdown(node.context):
-            while rclpy.ok() and not node.done:
-                rclpy.spin_until_future_complete(node, node.finished, timeout_sec=0.5)
-            if node.done:
-                node.flush()
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0 if node.done else 130      # stopped before the last step
+    """Run the plant until its last step; return the exit status (see :func:`run_node`)."""
+    return run_node(PlantSimNode, 'plant_sim_node', args)
 
 
 if __name__ == '__main__':

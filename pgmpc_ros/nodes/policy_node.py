@@ -53,15 +53,12 @@ from pgmpc_ros.energy.model import energy_ocp, grid_only_input
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
+from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
+from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
                                         NodeConfigError, ParamSpec, POLICY_MODEL,
                                         STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
-from pgmpc_ros.nodes.sim_clock import read_clock_raw
-from pgmpc_ros.nodes.spinning import until_shutdown
-import rclpy
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -80,7 +77,6 @@ class PolicyNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('policy_node', **kwargs)
-        read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         values = declare(self, SPECS)
         self.mode = choice(values, 'mode', MODES)
         try:
@@ -207,27 +203,8 @@ class PolicyNode(Node):
 
 
 def main(args=None) -> int:
-    """Run the policy node; return the exit status."""
-    if not init_rclpy('policy_node', args):
-        return 2
-    node = None
-    try:
-        with until_shutdown(rclpy.get_default_context()):
-            node = PolicyNode()
-    except (NodeConfigError, ParameterException) as exc:
-        print(f'policy_node: error: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    if node is None:        # Ctrl-C or SIGTERM while the node was being built
-        rclpy.try_shutdown()
-        return 130
-    try:
-        with until_shutdown(node.context):
-            rclpy.spin(node)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    """Run the policy node until stopped; return the exit status (see :func:`run_node`)."""
+    return run_node(PolicyNode, 'policy_node', args)
 
 
 if __name__ == '__main__':

@@ -15,8 +15,8 @@
 """
 Helpers to spin a set of nodes in one process and to stop them cleanly.
 
-:func:`make_executor` picks the executor. Single-threaded it is a :class:`LockstepExecutor`:
-rclpy's ``EventsExecutor`` (``rclpy.experimental``), which hands each ready message, timer
+:func:`make_executor` picks the executor, an :class:`EventsOrSingleExecutor`: rclpy's
+``EventsExecutor`` (``rclpy.experimental``), which hands each ready message, timer
 or guard condition to its callback from C++ in the order the events came, instead of
 rebuilding and scanning a wait set of every entity in Python for each callback as
 ``SingleThreadedExecutor`` does (the largest part of the ROS loop's overhead). It
@@ -41,14 +41,14 @@ EXECUTOR_ENV = 'PGMPC_EXECUTOR'
 EXECUTOR_KINDS = ('auto', 'events', 'single')
 
 
-def make_executor(context, kind: Optional[str] = None) -> 'LockstepExecutor':
+def make_executor(context, kind: Optional[str] = None) -> 'EventsOrSingleExecutor':
     """
-    Return the :class:`LockstepExecutor` of ``context`` (``kind``: see there).
+    Return the :class:`EventsOrSingleExecutor` of ``context`` (``kind``: see there).
 
     No node of this package needs a multi-threaded executor: a callback that waits for
     another node's answer has that node spun by a :class:`BackgroundSpinner`.
     """
-    return LockstepExecutor(context, kind)
+    return EventsOrSingleExecutor(context, kind)
 
 
 @contextlib.contextmanager
@@ -58,9 +58,9 @@ def until_shutdown(context):
 
     rclpy's signal handlers shut the context down; the spin then raises
     ``ExternalShutdownException``, or, when the shutdown comes while the executor builds
-    its wait set, an ``RCLError`` ("the given context is not valid"), which escaped as a
-    traceback and exit status 1; a node being built then fails with an ``RCLError`` or
-    ``NotInitializedException``. Those errors while the context is still valid are raised.
+    its wait set, an ``RCLError`` ("the given context is not valid"); a node being built
+    then fails with an ``RCLError`` or ``NotInitializedException``. Those errors while the
+    context is still valid are raised.
     """
     from rclpy.exceptions import NotInitializedException
     from rclpy.executors import ExternalShutdownException
@@ -120,13 +120,13 @@ def needs_message_info(node) -> bool:
     return False
 
 
-#: Methods of the inner executor a :class:`LockstepExecutor` binds as its own.
+#: Methods of the inner executor a :class:`EventsOrSingleExecutor` binds as its own.
 _DELEGATED = ('spin', 'spin_once', 'spin_until_future_complete',
               'spin_once_until_future_complete', 'remove_node', 'get_nodes', 'create_task',
               'wake', 'shutdown')
 
 
-class LockstepExecutor:
+class EventsOrSingleExecutor:
     """
     A single-threaded executor: ``EventsExecutor`` while every node allows it.
 
@@ -209,7 +209,7 @@ class BackgroundSpinner:
     over topics): the node that receives the answer must be spun by another thread than
     the one blocked. rclpy 7's ``MultiThreadedExecutor`` does that badly: a callback
     handed to its pool but not yet started is handed over again on every turn of the
-    spin loop (rclpy issue 1452, fixed after 7.1.6), which kept the GIL from the pool and
+    spin loop (ros2/rclpy#1452, fixed after 7.1.6), which kept the GIL from the pool and
     made a policy round trip take 40-90 ms at the median and over a second at worst in
     one process. Two single-threaded executors, one per thread, do not have that problem.
 

@@ -183,7 +183,7 @@ def test_sigkilled_bag_is_readable_up_to_last_checkpoint(tmp_path, storage, pend
 
     With ``pending`` messages written after the checkpoint, a sqlite3 bag is killed inside
     a transaction that outgrew the page cache: a hot journal is left next to it, which a
-    read-only open cannot roll back (before: "attempt to write a readonly database").
+    read-only open cannot roll back ("attempt to write a readonly database").
     """
     bag = tmp_path / 'killed'
     code = _KILLED_WRITER.format(test_dir=str(Path(__file__).parent), kill_at=37,

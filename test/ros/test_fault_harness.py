@@ -32,8 +32,8 @@ def test_command_violation_counts_every_kind_of_broken_command():
     assert command_violation(ocp, empty, [0.0, 0, 0, 40.0, 0], w_k) > 0.0    # x1 < 0
 
 
-def test_faulty_plant_replaces_only_the_chosen_steps(ros_context, tmp_path):
-    loop = run_loop(ros_context, tmp_path / 'bag', 4, faults={2: nothing},
+def test_faulty_plant_replaces_only_the_chosen_steps(ros_isolated, tmp_path):
+    loop = run_loop(tmp_path / 'bag', 4, faults={2: nothing},
                     plant={'command_timeout': 1.5})
     assert loop.plant.injected == [2]
     assert loop.run.missed == 1 and loop.pgmpc.steps_done == 3

@@ -16,7 +16,7 @@
 Fault injection on the inputs of pgmpc_node: garbage states and bad or missing forecasts.
 
 The real plant publishes garbage instead of its state or forecast at chosen steps
-(:class:`test_faults_common.FaultyPlant`). Each test asserts that the loop completes, that
+(:class:`fault_harness.FaultyPlant`). Each test asserts that the loop completes, that
 no recorded command breaks a constraint, that the bag holds what was published, and what
 the node did with each fault (counted by kind, reported in /diagnostics).
 """
@@ -70,10 +70,10 @@ STATE_FAULTS = {
 }
 
 
-def test_garbage_states_are_rejected_and_no_command_is_published_for_them(ros_context,
+def test_garbage_states_are_rejected_and_no_command_is_published_for_them(ros_isolated,
                                                                           tmp_path):
     faults = {k: fault for k, (_, fault) in STATE_FAULTS.items()}
-    loop = run_loop(ros_context, tmp_path / 'bag', STEPS, faults,
+    loop = run_loop(tmp_path / 'bag', STEPS, faults,
                     plant={'command_timeout': 1.5})
     figures = audit(loop, STEPS)
     node, run = loop.pgmpc, loop.run
@@ -123,10 +123,10 @@ FORECAST_FAULTS = {
 }
 
 
-def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_context,
+def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_isolated,
                                                                          tmp_path):
     faults = {k: fault for k, (_, fault) in FORECAST_FAULTS.items()}
-    loop = run_loop(ros_context, tmp_path / 'bag', STEPS, faults,
+    loop = run_loop(tmp_path / 'bag', STEPS, faults,
                     pgmpc={'forecast_timeout': 1.0}, plant={'command_timeout': 4.0})
     figures = audit(loop, STEPS)
     node, run = loop.pgmpc, loop.run
@@ -170,10 +170,10 @@ def battery1_below_empty(by_kwh):
     return fault
 
 
-def test_a_state_a_hair_outside_the_bounds_is_used_and_brought_back(ros_context, tmp_path):
+def test_a_state_a_hair_outside_the_bounds_is_used_and_brought_back(ros_isolated, tmp_path):
     """Within ``state_tolerance`` (default 1 kWh) a state is used as it is; beyond, rejected."""
     steps = 12
-    loop = run_loop(ros_context, tmp_path / 'bag', steps,
+    loop = run_loop(tmp_path / 'bag', steps,
                     {4: battery1_below_empty(0.5), 8: battery1_below_empty(5.0)},
                     plant={'command_timeout': 1.5})
     figures = audit(loop, steps)

@@ -25,29 +25,28 @@ keep their last messages), a node that only publishes queries does not stall the
 node, and an asker takes only the answers to its own queries.
 """
 
-import contextlib
-
 from fault_harness import audit, report, run_loop
 from pgmpc_ros.core.pgmpc import SAFE
-from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
+from pgmpc_ros.nodes.in_process import InProcessLoop
 
 STEPS = 30
 DOWN, BACK = 8, 14
 
 
-def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_context, tmp_path):
-    def kill_and_restart(executor, nodes):
+def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_isolated, tmp_path):
+    def kill_and_restart(loop, nodes):
         plant = nodes['plant']
-        assert spin_until(executor, lambda: plant.k >= DOWN, 60.0)
+        assert loop.spin_until(lambda: plant.k >= DOWN, 60.0)
         # The policy node stops answering: its thread stops spinning it.
-        policy_node, spinner = nodes['policy'], nodes['policy_spinner']
+        policy_node = nodes['policy']
+        spinner = loop.spinner(policy_node)
         assert spinner.pause()
         answered = policy_node.answered
-        assert spin_until(executor, lambda: plant.k >= BACK, 60.0)
+        assert loop.spin_until(lambda: plant.k >= BACK, 60.0)
         assert policy_node.answered == answered     # it really was silent
         spinner.resume()                            # and answers again
 
-    loop = run_loop(ros_context, tmp_path / 'bag', STEPS,
+    loop = run_loop(tmp_path / 'bag', STEPS,
                     pgmpc={'policy_source': 'topic', 'policy_timeout': 1.0},
                     plant={'command_timeout': 30.0}, policy={}, between=kill_and_restart,
                     timeout_s=300.0)
@@ -78,21 +77,7 @@ def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_context, t
            steps_without_policy=BACK - DOWN, **figures)
 
 
-@contextlib.contextmanager
-def spun(ros_context, nodes, kind=None):
-    """Yield an executor that spins ``nodes``; stop it and destroy the nodes afterwards."""
-    executor = make_executor(ros_context, kind)
-    for node in nodes:
-        executor.add_node(node)
-    try:
-        yield executor
-    finally:
-        stop_executor(executor, nodes)
-        for node in reversed(nodes):
-            node.destroy_node()
-
-
-def _ask(ros_context, queries, late_s):
+def _ask(queries, late_s):
     """
     Send ``queries`` to a policy node, subscribe to the answers ``late_s`` s after the last.
 
@@ -105,40 +90,40 @@ def _ask(ros_context, queries, late_s):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    node = policy_node.PolicyNode(context=ros_context)
-    asker = Node('asker', context=ros_context)
-    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
     answers = []
     # SingleThreadedExecutor: it picks up the subscription created while it spins
-    with spun(ros_context, [node, asker], 'single') as executor:
-        assert spin_until(executor, lambda: query_pub.get_subscription_count() > 0, 5.0)
+    with InProcessLoop(discovery='OFF', executor_kind='single') as loop:
+        node = loop.node(policy_node.PolicyNode)
+        asker = loop.node(Node, 'asker')
+        query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
+        assert loop.spin_until(lambda: query_pub.get_subscription_count() > 0, 5.0)
         start = time.monotonic()
         for query in queries:
             query_pub.publish(query)
-        assert spin_until(executor, lambda: node.answered == len(queries), 10.0)
+        assert loop.spin_until(lambda: node.answered == len(queries), 10.0)
         answered_s = time.monotonic() - start
         assert node._answer_pub.get_subscription_count() == 0
         time.sleep(late_s)
         asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
                                   qos.POLICY_QOS)
-        assert spin_until(executor, lambda: len(answers) >= len(queries), 10.0), \
+        assert loop.spin_until(lambda: len(answers) >= len(queries), 10.0), \
             f'{len(answers)} of {len(queries)} answers arrived'
     return node, answers, answered_s
 
 
-def test_an_answer_reaches_a_subscription_that_matches_after_it(ros_context):
+def test_an_answer_reaches_a_subscription_that_matches_after_it(ros_isolated):
     """A query answered before the asker's answer subscription matched is not lost."""
     import numpy as np
     from pgmpc_ros.energy.model import EnergyParams, RulePolicy
     from pgmpc_ros.nodes import conversions as conv
 
     x, w = np.array([1200.0, 6720.0]), np.array([3.5])
-    node, answers, _ = _ask(ros_context, [conv.query_msg(x, w, (1800, 0), 'a-q1')], 0.3)
+    node, answers, _ = _ask([conv.query_msg(x, w, (1800, 0), 'a-q1')], 0.3)
     assert node.answered == 1 and [a.header.frame_id for a in answers] == ['a-q1']
     np.testing.assert_array_equal(conv.vector_of(answers[0]), RulePolicy(EnergyParams())(x, w))
 
 
-def test_a_policy_node_that_starts_late_answers_the_waiting_query(ros_context):
+def test_a_policy_node_that_starts_late_answers_the_waiting_query(ros_isolated):
     """A query published while no policy node runs is answered by the one that starts."""
     import numpy as np
     from pgmpc_ros import interface
@@ -147,32 +132,24 @@ def test_a_policy_node_that_starts_late_answers_the_waiting_query(ros_context):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    asker = Node('asker', context=ros_context)
-    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
     answers = []
-    asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
-                              qos.POLICY_QOS)
-    executor = make_executor(ros_context, 'single')
-    executor.add_node(asker)
-    nodes = [asker]
     x, w = np.array([600.0, 30000.0]), np.array([0.5])
-    try:
+    with InProcessLoop(discovery='OFF', executor_kind='single') as loop:
+        asker = loop.node(Node, 'asker')
+        query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
+        asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
+                                  qos.POLICY_QOS)
         assert query_pub.get_subscription_count() == 0
         query_pub.publish(conv.query_msg(x, w, (3600, 0), 'c-q1'))
-        executor.spin_once(timeout_sec=0.2)
-        node = policy_node.PolicyNode(context=ros_context)
-        nodes.append(node)
-        executor.add_node(node)
-        assert spin_until(executor, lambda: answers, 10.0), 'the query was lost'
-    finally:
-        stop_executor(executor, nodes)
-        for n in nodes:
-            n.destroy_node()
+        loop.settle(0.2)
+        node = loop.node(policy_node.PolicyNode)
+        assert loop.spin_until(lambda: answers, 10.0), 'the query was lost'
+
     assert node.answered == 1 and [a.header.frame_id for a in answers] == ['c-q1']
     np.testing.assert_array_equal(conv.vector_of(answers[0]), RulePolicy(EnergyParams())(x, w))
 
 
-def test_queries_nobody_listens_for_do_not_stall_the_policy_node(ros_context):
+def test_queries_nobody_listens_for_do_not_stall_the_policy_node(ros_isolated):
     """Queries without any answer subscription are answered at once, and kept for later."""
     import numpy as np
     from pgmpc_ros.energy.model import EnergyParams, RulePolicy
@@ -182,8 +159,8 @@ def test_queries_nobody_listens_for_do_not_stall_the_policy_node(ros_context):
     xs = [np.array([1200.0, 6720.0]), np.array([0.0, 100.0]), np.array([2400.0, 0.0])]
     w = np.array([3.5])
     queries = [conv.query_msg(x, w, (1800 * k, 0), f'b-q{k}') for k, x in enumerate(xs)]
-    node, answers, answered_s = _ask(ros_context, queries, 0.0)
-    # Before the answers were kept, each query waited up to 2 s for an answer subscription.
+    node, answers, answered_s = _ask(queries, 0.0)
+    # No query waits for an answer subscription.
     assert answered_s < 1.5, f'{len(queries)} queries took {answered_s:.2f} s'
     assert [a.header.frame_id for a in answers] == [q.header.frame_id for q in queries]
     for x, answer in zip(xs, answers):
@@ -219,7 +196,7 @@ def test_an_asker_takes_only_the_answers_to_its_own_queries():
     assert results['a'].tolist() == [1.0] and results['b'].tolist() == [2.0]
 
 
-def test_bad_queries_get_no_answer_and_the_policy_node_answers_the_next(ros_context):
+def test_bad_queries_get_no_answer_and_the_policy_node_answers_the_next(ros_isolated):
     """A query of the wrong size or with NaN, or a policy that raises, does not end the node."""
     import numpy as np
     from pgmpc_ros.energy.model import EnergyParams, RulePolicy
@@ -230,36 +207,35 @@ def test_bad_queries_get_no_answer_and_the_policy_node_answers_the_next(ros_cont
                conv.query_msg(np.array([np.nan, 1.0]), w, (1800, 0), 'd-nan'),
                conv.query_msg(good_x, np.array([]), (1800, 0), 'd-no-w'),
                conv.query_msg(good_x, w, (1800, 0), 'd-good')]
-    node, answers = _ask_some(ros_context, queries, answered=1)
+    node, answers = _ask_some(queries, answered=1)
     assert node.ignored == 3 and node.answered == 1
     assert [a.header.frame_id for a in answers] == ['d-good']
     np.testing.assert_array_equal(conv.vector_of(answers[0]),
                                   RulePolicy(EnergyParams())(good_x, w))
 
 
-def _ask_some(ros_context, queries, answered, policy_class=None):
+def _ask_some(queries, answered, policy_class=None):
     """Send ``queries`` to a policy node; return it and its answers once ``answered`` came."""
     from pgmpc_ros import interface
     from pgmpc_ros.nodes import policy_node, qos
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
 
-    overrides = [] if policy_class is None else [Parameter('policy_class', value=policy_class)]
-    node = policy_node.PolicyNode(context=ros_context, parameter_overrides=overrides)
-    asker = Node('asker', context=ros_context)
-    query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
+    overrides = {} if policy_class is None else {'policy_class': policy_class}
     answers = []
-    asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
-                              qos.POLICY_QOS)
-    with spun(ros_context, [node, asker]) as executor:
-        assert spin_until(executor, lambda: query_pub.get_subscription_count() > 0, 5.0)
+    with InProcessLoop(discovery='OFF') as loop:
+        node = loop.node(policy_node.PolicyNode, parameters=overrides)
+        asker = loop.node(Node, 'asker')
+        query_pub = asker.create_publisher(JointState, interface.POLICY_QUERY, qos.POLICY_QOS)
+        asker.create_subscription(JointState, interface.POLICY_ANSWER, answers.append,
+                                  qos.POLICY_QOS)
+        assert loop.spin_until(lambda: query_pub.get_subscription_count() > 0, 5.0)
         for query in queries:
             query_pub.publish(query)
-        assert spin_until(executor, lambda: node.ignored + node.answered == len(queries),
-                          10.0), 'the policy node did not take every query'
-        assert spin_until(executor, lambda: len(answers) >= answered, 5.0)
-        spin_until(executor, lambda: False, 0.2)
+        assert loop.spin_until(lambda: node.ignored + node.answered == len(queries),
+                               10.0), 'the policy node did not take every query'
+        assert loop.spin_until(lambda: len(answers) >= answered, 5.0)
+        loop.settle(0.2)
     return node, answers
 
 
@@ -276,19 +252,19 @@ class RaisingPolicy:
         return self.rule(x, w)
 
 
-def test_a_policy_that_raises_costs_one_answer_not_the_node(ros_context):
+def test_a_policy_that_raises_costs_one_answer_not_the_node(ros_isolated):
     import numpy as np
     from pgmpc_ros.nodes import conversions as conv
 
     w = np.array([3.5])
     queries = [conv.query_msg(np.array([0.0, 100.0]), w, (0, 0), 'e-raise'),
                conv.query_msg(np.array([1200.0, 6720.0]), w, (0, 0), 'e-good')]
-    node, answers = _ask_some(ros_context, queries, answered=1,
+    node, answers = _ask_some(queries, answered=1,
                               policy_class='test_faults_policy:RaisingPolicy')
     assert node.ignored == 1 and [a.header.frame_id for a in answers] == ['e-good']
 
 
-def test_policy_node_in_control_mode_commands_only_valid_states(ros_context):
+def test_policy_node_in_control_mode_commands_only_valid_states(ros_isolated):
     """Control mode: a state of the wrong size, NaN or out of bounds gets no command."""
     import numpy as np
     from pgmpc_ros.energy.model import EnergyParams, grid_only_input, RulePolicy
@@ -296,7 +272,7 @@ def test_policy_node_in_control_mode_commands_only_valid_states(ros_context):
 
     good = np.array([1200.0, 6720.0])
     steps = [(0, [5.0]), (1, [np.nan, 1.0]), (2, [1200.0, 4e4]), (3, good)]
-    node, commands = _control(ros_context, steps, price=0.5)
+    node, commands = _control(steps, price=0.5)
     assert node.ignored == 3 and node.commands == 1
     assert [conv.step_of(c, 1800.0) for c in commands] == [3]
     expected = RulePolicy(EnergyParams())(good, np.array([0.5]))
@@ -407,46 +383,47 @@ class GreedyPolicy:
         return np.array([0.0, 0.0, 0.0, self.params.e_ref, 0.0])
 
 
-def _control(ros_context, steps, policy_class=None, sim_time=False, price=3.0):
+def _control(steps, policy_class=None, sim_time=False, price=3.0):
     """Run policy_node in mode control on ``steps`` = [(step, x), ...]; return it, commands."""
     import numpy as np
     from pgmpc_ros import interface
     from pgmpc_ros.nodes import conversions as conv, policy_node, qos
     from rclpy.node import Node
-    from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
 
-    overrides = [Parameter('mode', value='control'), Parameter('use_sim_time', value=sim_time)]
+    overrides = {'mode': 'control', 'use_sim_time': sim_time}
     if policy_class is not None:
-        overrides.append(Parameter('policy_class', value=policy_class))
-    node = policy_node.PolicyNode(context=ros_context, parameter_overrides=overrides)
-    feed = Node('feed', context=ros_context)
-    clock_pub = feed.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS)
-    state_pub = feed.create_publisher(JointState, interface.STATE, qos.STATE_QOS)
-    forecast_pub = feed.create_publisher(JointState, interface.PRICE_FORECAST,
-                                         qos.FORECAST_QOS)
+        overrides['policy_class'] = policy_class
     commands = []
-    feed.create_subscription(JointState, interface.COMMAND, commands.append, qos.COMMAND_QOS)
-    with spun(ros_context, [node, feed]) as executor:
-        assert spin_until(executor, lambda: state_pub.get_subscription_count() > 0
-                          and forecast_pub.get_subscription_count() > 0
-                          and (not sim_time or clock_pub.get_subscription_count() > 0), 5.0)
+    with InProcessLoop(discovery='OFF') as loop:
+        node = loop.node(policy_node.PolicyNode, parameters=overrides)
+        feed = loop.node(Node, 'feed')
+        clock_pub = feed.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS)
+        state_pub = feed.create_publisher(JointState, interface.STATE, qos.STATE_QOS)
+        forecast_pub = feed.create_publisher(JointState, interface.PRICE_FORECAST,
+                                             qos.FORECAST_QOS)
+        feed.create_subscription(JointState, interface.COMMAND, commands.append,
+                                 qos.COMMAND_QOS)
+        assert loop.spin_until(lambda: state_pub.get_subscription_count() > 0
+                               and forecast_pub.get_subscription_count() > 0
+                               and (not sim_time or clock_pub.get_subscription_count() > 0),
+                               5.0)
         for k, x in steps:
             stamp = conv.stamp_of_step(k, 1800.0)
             clock_pub.publish(conv.clock_msg(stamp))
-            spin_until(executor, lambda: False, 0.05)
+            loop.settle(0.05)
             state_pub.publish(conv.state_msg(np.asarray(x, float), stamp))
             forecast_pub.publish(conv.forecast_msg(np.full(49, price), stamp))
-            spin_until(executor, lambda: False, 0.1)
-        spin_until(executor, lambda: False, 0.2)
+            loop.settle(0.1)
+        loop.settle(0.2)
     return node, commands
 
 
-def test_control_mode_commands_pass_safe_command(ros_context):
+def test_control_mode_commands_pass_safe_command(ros_isolated):
     """A policy that would empty battery 1 below zero: the command sent is moved back."""
     from pgmpc_ros.nodes import conversions as conv
-    node, commands = _control(ros_context, [(0, [10.0, 6720.0])],
+    node, commands = _control([(0, [10.0, 6720.0])],
                               policy_class='test_faults_policy:GreedyPolicy')
     assert node.commands == 1 and len(commands) == 1
     u = conv.vector_of(commands[0])
@@ -454,13 +431,13 @@ def test_control_mode_commands_pass_safe_command(ros_context):
     assert abs(u[0] + u[3] + u[4] - 40.0) <= 1e-9            # the demand is still met
 
 
-def test_control_mode_uses_a_state_a_hair_outside_and_follows_a_restart(ros_context):
+def test_control_mode_uses_a_state_a_hair_outside_and_follows_a_restart(ros_isolated):
     from pgmpc_ros.nodes import conversions as conv
     # step 2 reads battery 1 at -0.5 kWh (within state_tolerance); then the plant restarts:
     # its clock and steps back at 0
     steps = [(0, [1200.0, 6720.0]), (1, [1200.0, 6720.0]), (2, [-0.5, 6720.0]),
              (0, [1200.0, 6720.0]), (1, [1200.0, 6720.0])]
-    node, commands = _control(ros_context, steps, sim_time=True)
+    node, commands = _control(steps, sim_time=True)
     assert [conv.step_of(c, 1800.0) for c in commands] == [0, 1, 2, 0, 1]
     assert node.ignored == 0 and node.clock_resets == 1
     u = conv.vector_of(commands[2])

@@ -31,8 +31,8 @@ from pgmpc_ros.energy.scenario import default_scenario
 STEPS = 30
 
 
-def test_tiny_solve_time_limit_falls_back_to_the_policy_every_step(ros_context, tmp_path):
-    loop = run_loop(ros_context, tmp_path / 'bag', STEPS,
+def test_tiny_solve_time_limit_falls_back_to_the_policy_every_step(ros_isolated, tmp_path):
+    loop = run_loop(tmp_path / 'bag', STEPS,
                     pgmpc={'solver_time_limit': 1e-6})
     figures = audit(loop, STEPS)
     node = loop.pgmpc
@@ -82,12 +82,12 @@ EXPECTED = {5: 'candidate', 8: 'candidate', 11: 'candidate', 14: 'candidate',
             20: 'recentred', 24: 'candidate', 25: 'candidate'}
 
 
-def test_solver_faults_fall_back_along_the_chain(ros_context, tmp_path):
-    def flaky(executor, nodes):
+def test_solver_faults_fall_back_along_the_chain(ros_isolated, tmp_path):
+    def flaky(loop, nodes):
         controller = nodes['pgmpc'].controller
         controller.solver = FlakySolver(controller.solver, SOLVER_FAULTS)
 
-    loop = run_loop(ros_context, tmp_path / 'bag', STEPS, between=flaky)
+    loop = run_loop(tmp_path / 'bag', STEPS, between=flaky)
     figures = audit(loop, STEPS)
     statuses = [v for _, m, v in loop.probe.statuses() if 'fallback_level' in v]
     levels = {int(v['step']): v['fallback_level'] for v in statuses}

@@ -19,8 +19,8 @@ The run is ``pgmpc_demo``'s closed loop (plant, policy and pgmpc nodes and the r
 one process, default scenario, first 96 steps). Regenerate the golden bag, only when a
 change of behaviour is intended, with::
 
-    python -m pytest test/test_golden_bag.py --regen-golden
-    # or: PGMPC_REGEN_GOLDEN=1 python -m pytest test/test_golden_bag.py
+    python -m pytest test/ros/test_golden_bag.py --regen-golden
+    # or: PGMPC_REGEN_GOLDEN=1 python -m pytest test/ros/test_golden_bag.py
 """
 
 from pathlib import Path
@@ -32,7 +32,7 @@ import pytest
 
 GOLDEN = Path(__file__).resolve().parents[1] / 'golden' / 'demo_pgmpc_96'
 STEPS = 96
-REGEN = 'python -m pytest test/test_golden_bag.py --regen-golden'
+REGEN = 'python -m pytest test/ros/test_golden_bag.py --regen-golden'
 
 #: Topics kept in the golden bag (the plan, 49 x 7 numbers a step, would make it ~200 KB).
 GOLDEN_TOPICS = (

@@ -18,88 +18,44 @@ The three nodes in one process close the loop in lockstep and match the core exa
 Each test has its own Context with DDS discovery OFF (fixture ``ros_context``).
 """
 
+from dataclasses import fields
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
-from pgmpc_ros import interface
 from pgmpc_ros.energy.runs import run
 from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.nodes import conversions as conv
-from pgmpc_ros.nodes import qos
-from pgmpc_ros.nodes.pgmpc_node import COUNTERS, listened, PgmpcNode
+from pgmpc_ros.nodes.in_process import InProcessLoop
+from pgmpc_ros.nodes.pgmpc_node import listened, PgmpcNode, StatusCounters
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 from pgmpc_ros.nodes.policy_node import PolicyNode
-from pgmpc_ros.nodes.spinning import (BackgroundSpinner, make_executor, spin_until,
-                                      stop_executor)
 import pytest
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from ros_helpers import DT, Probe
 
 
 STEPS = 48
-DT = 1800.0
+COUNTERS = [f.name for f in fields(StatusCounters)]
 
 
-def deep(profile):
-    """Return ``profile`` with a deep history: a recorder must not drop a message."""
-    return QoSProfile(depth=1000, reliability=profile.reliability,
-                      durability=profile.durability)
-
-
-class Probe(Node):
-    """Record what the controller publishes."""
-
-    def __init__(self, **kwargs):
-        super().__init__('probe', **kwargs)
-        self.commands, self.plans, self.x_f, self.diagnostics = [], [], [], []
-        self.create_subscription(JointState, interface.COMMAND, self.commands.append,
-                                 deep(qos.COMMAND_QOS))
-        self.create_subscription(Float64MultiArray, interface.PLAN, self.plans.append,
-                                 deep(qos.PLAN_QOS))
-        self.create_subscription(JointState, interface.X_F, self.x_f.append,
-                                 deep(qos.X_F_QOS))
-        self.create_subscription(DiagnosticArray, interface.DIAGNOSTICS,
-                                 self.diagnostics.append, deep(qos.DIAGNOSTICS_QOS))
-
-
-def params(**values):
-    """Return ``Parameter`` overrides."""
-    return [Parameter(k, value=v) for k, v in values.items()]
-
-
-def run_loop(context, controller='pgmpc', policy_source='inline', steps=STEPS):
+def run_loop(controller='pgmpc', policy_source='inline', steps=STEPS):
     """Run plant, policy and (unless controller is 'policy') pgmpc nodes; return them."""
     scenario = default_scenario(steps=steps)
-    nodes = []
     pgmpc = None
-    if controller != 'policy':
-        pgmpc = PgmpcNode(context=context, parameter_overrides=params(
-            controller=controller, policy_source=policy_source, use_sim_time=True))
-        nodes.append(pgmpc)
-    policy = PolicyNode(context=context, parameter_overrides=params(
-        mode='control' if controller == 'policy' else 'guide', use_sim_time=True))
-    probe = Probe(context=context)
-    plant = PlantSimNode(context=context, parameter_overrides=params(
-        steps=steps, command_timeout=60.0))
-    nodes += [policy, probe, plant]
-    # a topic policy is asked from inside pgmpc_node's callback: its own thread answers
-    spinner = BackgroundSpinner(context, [policy]) if policy_source == 'topic' else None
-    looped = [node for node in nodes if spinner is None or node is not policy]
-    executor = make_executor(context)
-    for node in looped:
-        executor.add_node(node)
-    try:
-        assert spin_until(executor, lambda: plant.done, timeout_s=120.0), 'loop did not finish'
-        spin_until(executor, lambda: len(probe.diagnostics) >= steps, timeout_s=5.0)
-    finally:
-        if spinner is not None:
-            spinner.stop()
-        stop_executor(executor, looped)
+    with InProcessLoop(discovery='OFF') as loop:
+        if controller != 'policy':
+            pgmpc = loop.node(PgmpcNode, parameters={
+                'controller': controller, 'policy_source': policy_source,
+                'use_sim_time': True})
+        # a topic policy is asked from inside pgmpc_node's callback: its own thread answers
+        policy = loop.node(PolicyNode, parameters={
+            'mode': 'control' if controller == 'policy' else 'guide', 'use_sim_time': True},
+            background=policy_source == 'topic')
+        probe = loop.node(Probe)
+        plant = loop.node(PlantSimNode, parameters={'steps': steps, 'command_timeout': 60.0})
+        assert loop.run([plant], timeout_s=120.0).done, 'loop did not finish'
+        loop.spin_until(lambda: len(probe.diagnostics) >= steps, timeout_s=5.0)
     return scenario, plant, pgmpc, policy, probe
 
 
@@ -116,8 +72,8 @@ def assert_matches_core(scenario, plant, name):
 
 
 @pytest.mark.parametrize('policy_source', ['inline', 'topic'])
-def test_pgmpc_loop_equals_core(ros_context, policy_source):
-    scenario, plant, pgmpc, policy, probe = run_loop(ros_context, 'pgmpc', policy_source)
+def test_pgmpc_loop_equals_core(ros_isolated, policy_source):
+    scenario, plant, pgmpc, policy, probe = run_loop('pgmpc', policy_source)
     core = assert_matches_core(scenario, plant, 'pgmpc')
     if policy_source == 'topic':
         assert policy.answered == pgmpc.topic_policy.queries >= 2 * STEPS
@@ -146,7 +102,7 @@ def test_pgmpc_loop_equals_core(ros_context, policy_source):
     assert float(last['solve_ms']) > 0.0 and last['solve_status'].startswith('optimal')
     # ... and every counter of the node after the step's values, each with its own value.
     keys = [v.key for v in probe.diagnostics[-1].status[0].values]
-    assert keys[-len(COUNTERS):] == list(COUNTERS)
+    assert keys[-len(COUNTERS):] == COUNTERS
     assert len(keys) == len(set(keys)) == 10 + len(COUNTERS)
     assert last['terminal_slack'] == '0.0'          # the hard terminal constraint
     assert last['input_accepted'] == str(2 * STEPS) and last['input_rejected'] == '0'
@@ -154,51 +110,43 @@ def test_pgmpc_loop_equals_core(ros_context, policy_source):
     assert float(last['tau']) == scenario.terminal.tau
 
 
-def test_mpc_controller_equals_core(ros_context):
-    scenario, plant, pgmpc, _, probe = run_loop(ros_context, 'mpc')
+def test_mpc_controller_equals_core(ros_isolated):
+    scenario, plant, pgmpc, _, probe = run_loop('mpc')
     assert_matches_core(scenario, plant, 'mpc')
     assert pgmpc.level_counts[0] == STEPS
     assert len(probe.x_f) == 0, 'standard MPC has no terminal centre'
     assert len(probe.plans) == STEPS
 
 
-def test_policy_node_control_mode_equals_core(ros_context):
-    scenario, plant, _, policy, _ = run_loop(ros_context, 'policy')
+def test_policy_node_control_mode_equals_core(ros_isolated):
+    scenario, plant, _, policy, _ = run_loop('policy')
     assert_matches_core(scenario, plant, 'policy')
     assert policy.commands == STEPS
 
 
-def test_streams_are_built_only_while_someone_listens(ros_context):
+def test_streams_are_built_only_while_someone_listens(ros_isolated):
     """Without a listener no plan, x_f or status is built; a late listener gets every step."""
     steps, join = 24, 8
     scenario = default_scenario(steps=steps)
-    pgmpc = PgmpcNode(context=ros_context, parameter_overrides=params(use_sim_time=True))
-    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        steps=steps, command_timeout=60.0))
     built = []
-    original = pgmpc._diagnostics
-    pgmpc._diagnostics = lambda stamp, *rest: built.append(pgmpc._step(stamp)) or original(
-        stamp, *rest)
-    nodes = [pgmpc, plant]
-    executor = make_executor(ros_context)
-    for node in nodes:
-        executor.add_node(node)
-    try:
-        assert spin_until(executor, lambda: plant.k >= join, timeout_s=60.0)
+    with InProcessLoop(discovery='OFF') as loop:
+        pgmpc = loop.node(PgmpcNode, parameters={'use_sim_time': True})
+        plant = loop.node(PlantSimNode, parameters={'steps': steps, 'command_timeout': 60.0})
+        original = pgmpc._diagnostics
+        pgmpc._diagnostics = lambda stamp, *rest: built.append(pgmpc._step(stamp)) or \
+            original(stamp, *rest)
+        assert loop.spin_until(lambda: plant.k >= join, timeout_s=60.0)
         assert built == [] and pgmpc.steps_done >= join
-        probe = Probe(context=ros_context)
-        nodes.append(probe)
+        probe = Probe(context=loop.context)
         # not spinning, the loop stands still until all three streams have matched
         streams = (pgmpc._plan_pub, pgmpc._x_f_pub, pgmpc._diag_pub)
         deadline = time.monotonic() + 10.0
         while not all(map(listened, streams)) and time.monotonic() < deadline:
             time.sleep(0.005)
         matched_at = plant.k
-        executor.add_node(probe)
-        assert spin_until(executor, lambda: plant.done, timeout_s=60.0)
-        spin_until(executor, lambda: len(probe.diagnostics) >= len(built), timeout_s=5.0)
-    finally:
-        stop_executor(executor, nodes)
+        loop.add(probe)
+        assert loop.run([plant], timeout_s=60.0).done
+        loop.spin_until(lambda: len(probe.diagnostics) >= len(built), timeout_s=5.0)
     # the loop is the core's all the same, and the probe got each step since it matched
     assert_matches_core(scenario, plant, 'pgmpc')
     assert built == list(range(matched_at, steps)) and matched_at >= join
@@ -208,19 +156,12 @@ def test_streams_are_built_only_while_someone_listens(ros_context):
     assert pgmpc.level_counts[0] == steps     # counted without a listener as well
 
 
-def test_timer_trigger_on_sim_time_solves_each_due_step_once(ros_context):
+def test_timer_trigger_on_sim_time_solves_each_due_step_once(ros_isolated):
     """A sim-time timer never fires at t = 0: step 0 times out, then one solve per step."""
-    pgmpc = PgmpcNode(context=ros_context, parameter_overrides=params(
-        trigger='timer', use_sim_time=True))
-    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        steps=6, command_timeout=0.5))
-    executor = make_executor(ros_context)
-    for node in (pgmpc, plant):
-        executor.add_node(node)
-    try:
-        assert spin_until(executor, lambda: plant.done, timeout_s=60.0)
-    finally:
-        stop_executor(executor, [pgmpc, plant])
+    with InProcessLoop(discovery='OFF') as loop:
+        pgmpc = loop.node(PgmpcNode, parameters={'trigger': 'timer', 'use_sim_time': True})
+        plant = loop.node(PlantSimNode, parameters={'steps': 6, 'command_timeout': 0.5})
+        assert loop.run([plant], timeout_s=60.0).done
     run = plant.result()
     assert run.missed == 1 and pgmpc.steps_done == 5
     np.testing.assert_array_equal(run.inputs[0], plant.grid_only)

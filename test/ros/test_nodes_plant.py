@@ -29,18 +29,12 @@ from pgmpc_ros.nodes import plant_sim_node, qos
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from ros_helpers import DT, params
 from sensor_msgs.msg import JointState
 
-
-DT = 1800.0
 GRID = grid_only_input(EnergyParams())
 PRICES = default_prices()
-
-
-def params(**values):
-    """Return ``Parameter`` overrides."""
-    return [Parameter(k, value=v) for k, v in values.items()]
 
 
 def expected_cost(inputs, x0):
@@ -87,7 +81,8 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
                 spin_until(executor, lambda: plant.stale > 0, 10.0)
                 assert plant.k == 1
                 # So are bytes that are no JointState (the subscription is raw).
-                pub.publish(conv.command_cdr(valid, conv.stamp_of_step(1, DT))[:30])
+                pub.publish(serialize_message(conv.command_msg(valid,
+                                                               conv.stamp_of_step(1, DT)))[:30])
                 spin_until(executor, lambda: plant.stale > 1, 10.0)
                 assert plant.k == 1
             pub.publish(conv.command_msg(np.array(u), conv.stamp_of_step(k, DT)))

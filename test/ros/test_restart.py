@@ -13,9 +13,9 @@
 # limitations under the License.
 
 """
-Restart: pgmpc_node dies mid-episode and a fresh one takes over (issue 4, item 4).
+Restart: pgmpc_node dies mid-episode and a fresh one takes over.
 
-* In one process (harness of ``test_faults_common``): the controller node is destroyed at
+* In one process (:mod:`fault_harness`): the controller node is destroyed at
   step ``DOWN``; the lockstep plant times out and applies grid-only while it is gone; a new
   ``PgmpcNode`` is started in the same Context once the plant reached step ``BACK``. The new
   node acts on the plant's latched state at once, re-initialises its centre from it
@@ -29,15 +29,16 @@ import re
 import signal
 import time
 
-from fault_harness import audit, DT, make_pgmpc, remove_node, report, run_loop
+from fault_harness import audit, command_violation, make_pgmpc, report, run_loop
 from node_processes import finish, node_process
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.core.pgmpc import x_f0
 from pgmpc_ros.energy.model import grid_only_input, RulePolicy
 from pgmpc_ros.nodes import conversions as conv
-from pgmpc_ros.nodes.spinning import spin_until
+from pgmpc_ros.nodes.in_process import InProcessLoop
 import pytest
+from ros_helpers import deep, DT
 
 STEPS = 24
 DOWN, BACK = 10, 12
@@ -45,18 +46,17 @@ DOWN, BACK = 10, 12
 COMMAND_TIMEOUT = 2.0
 
 
-def test_pgmpc_node_restarted_mid_episode_reinitialises_and_completes(ros_context,
+def test_pgmpc_node_restarted_mid_episode_reinitialises_and_completes(ros_isolated,
                                                                       tmp_path):
     nodes_seen = {}
 
-    def kill_and_restart(executor, nodes):
+    def kill_and_restart(loop, nodes):
         plant = nodes['plant']
-        assert spin_until(executor, lambda: plant.k >= DOWN, 60.0)
+        assert loop.spin_until(lambda: plant.k >= DOWN, 60.0)
         nodes_seen['old'] = nodes.pop('pgmpc')
-        remove_node(executor, nodes_seen['old'])
-        assert spin_until(executor, lambda: plant.k >= BACK, 60.0)
-        nodes['pgmpc'] = nodes_seen['new'] = make_pgmpc(ros_context)
-        executor.add_node(nodes['pgmpc'])
+        loop.remove(nodes_seen['old'])
+        assert loop.spin_until(lambda: plant.k >= BACK, 60.0)
+        nodes['pgmpc'] = nodes_seen['new'] = make_pgmpc(loop)
         # Run to the end here, until the recorder holds every command (and centre) the probe
         # got: it checkpoints every step and, on a loaded machine, may lag the probe.
         probe, recorder = nodes['probe'], nodes['recorder']
@@ -65,9 +65,9 @@ def test_pgmpc_node_restarted_mid_episode_reinitialises_and_completes(ros_contex
             counts = recorder.counts
             return plant.done and all(counts.get(topic, 0) >= len(probe.commands)
                                       for topic in (interface.COMMAND, interface.X_F))
-        assert spin_until(executor, recorded, 120.0)
+        assert loop.spin_until(recorded, 120.0)
 
-    loop = run_loop(ros_context, tmp_path / 'bag', STEPS,
+    loop = run_loop(tmp_path / 'bag', STEPS,
                     plant={'command_timeout': COMMAND_TIMEOUT}, between=kill_and_restart)
     figures = audit(loop, STEPS)
     old, new = nodes_seen['old'], nodes_seen['new']
@@ -110,48 +110,35 @@ def test_pgmpc_node_restarted_mid_episode_reinitialises_and_completes(ros_contex
            first_new_step=first_new, **figures)
 
 
-def test_plant_restarted_with_its_clock_back_at_zero_is_commanded_at_once(ros_context):
+def test_plant_restarted_with_its_clock_back_at_zero_is_commanded_at_once(ros_isolated):
     """
     A new plant (its steps and ``/clock`` back at 0) is commanded from its first tick on.
 
     The first plant runs ``first`` steps; a new ``plant_sim_node`` then starts from the last
-    state, its clock back at step 0. Without the check on the clock going back, every new
-    state was rejected as going backwards (the last accepted one was of step ``first``) and
-    the plant applied grid-only after each timeout.
+    state, its clock back at step 0. The controller sees its clock go back and starts
+    afresh; otherwise every new state would be rejected as going backwards (the last
+    accepted one is of step ``first``) and the plant would apply grid-only after each
+    timeout.
     """
-    from fault_harness import params
     from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
 
     first, second = 6, 5
-    controller = make_pgmpc(ros_context)
-    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        steps=first, command_timeout=COMMAND_TIMEOUT))
-    executor = make_executor(ros_context)
-    nodes = [controller, plant]
-    try:
-        for node in nodes:
-            executor.add_node(node)
-        assert spin_until(executor, lambda: plant.done, 60.0)
+    with InProcessLoop(discovery='OFF') as loop:
+        controller = make_pgmpc(loop)
+        plant = loop.node(PlantSimNode, parameters={'steps': first,
+                                                    'command_timeout': COMMAND_TIMEOUT})
+        assert loop.run([plant], 60.0).done
         assert plant.missed == 0 and controller.steps_done == first
         x_end = [float(v) for v in plant.result().states[-1]]
-        remove_node(executor, plant)
-        nodes.remove(plant)
-        plant.destroy_node()
-        again = PlantSimNode(context=ros_context, parameter_overrides=params(
-            steps=second, command_timeout=COMMAND_TIMEOUT, x0=x_end))
-        nodes.append(again)
-        executor.add_node(again)
-        assert spin_until(executor, lambda: again.done, 60.0)
-    finally:
-        stop_executor(executor, nodes)
-        for node in nodes:
-            node.destroy_node()
+        loop.remove(plant)
+        again = loop.node(PlantSimNode, parameters={
+            'steps': second, 'command_timeout': COMMAND_TIMEOUT, 'x0': x_end})
+        assert loop.run([again], 60.0).done
     run = again.result()
     # The new plant's first state can arrive before its first /clock tick (the new /clock
     # publisher matches on its own; the tick is volatile): then it is still rejected as
     # going backwards and that one step times out. From the first tick on, every step is
-    # commanded (before: none until the clock passed step ``first`` again).
+    # commanded.
     assert run.missed <= 1 and sum(run.rejected.values()) == 0
     assert controller.clock_resets == 1
     assert controller.gate.rejected == run.missed
@@ -166,6 +153,55 @@ KILL_AT = 8             # SIGKILL once the plant published the state of this ste
 PROC_TIMEOUT = 2.0      # the plant's command_timeout in the process test
 
 
+def _kill_and_restart_processes(env):
+    """
+    Run the plant and pgmpc_node processes, SIGKILL the controller, start a new one.
+
+    Returns what a probe in this process received (topic -> messages), the processes'
+    ``(status, output)`` by name, the problem met (None) and the step of the kill.
+    """
+    from pgmpc_ros.nodes import qos
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    seen = {interface.COMMAND: [], interface.STATE: []}
+
+    def steps(topic):
+        return [conv.step_of(m, DT) for m in seen[topic]]
+
+    outputs, problem, killed_at, controllers = {}, None, None, []
+    with InProcessLoop() as loop:      # the fixture's domain, localhost discovery
+        probe = loop.node(Node, 'restart_probe')
+        for topic, profile in ((interface.COMMAND, qos.COMMAND_QOS),
+                               (interface.STATE, qos.STATE_QOS)):
+            probe.create_subscription(JointState, topic, seen[topic].append, deep(profile))
+        # The plant first: it publishes step 0 and waits for a controller. Once the probe
+        # holds that state it is matched with the plant and receives every later state.
+        plant = node_process('plant_sim_node', env, ('steps', PROC_STEPS),
+                             ('command_timeout', PROC_TIMEOUT))
+        try:
+            if not loop.spin_until(lambda: 0 in steps(interface.STATE), 60.0, 0.01):
+                return seen, outputs, 'the probe did not receive the state of step 0', None
+            controllers.append(node_process('pgmpc_node', env, ('use_sim_time', 'true')))
+            if not loop.spin_until(lambda: KILL_AT in steps(interface.STATE), 60.0, 0.001):
+                return seen, outputs, f'the plant did not reach step {KILL_AT}', None
+            controllers[0].send_signal(signal.SIGKILL)
+            killed_at = max(steps(interface.STATE))
+            outputs['killed pgmpc_node'] = finish(controllers[0])
+            # Restart once the plant has timed out at least once without a controller.
+            loop.spin_until(lambda: killed_at + 2 in steps(interface.STATE), 30.0)
+            controllers.append(node_process('pgmpc_node', env, ('use_sim_time', 'true')))
+            if not loop.spin_until(lambda: PROC_STEPS in steps(interface.STATE), 90.0):
+                problem = 'the plant did not reach its last step'
+            loop.spin_until(lambda: plant.poll() is not None, 20.0)
+            loop.settle(0.3)
+        finally:
+            outputs['plant_sim_node'] = finish(plant)
+            if controllers:
+                outputs['pgmpc_node'] = finish(controllers[-1])
+    return seen, outputs, problem, killed_at
+
+
 @pytest.mark.slow
 def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
     """
@@ -178,63 +214,16 @@ def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
     what it applied: grid-only exactly on the steps without a command in time (its
     ``missed``), a command on every other step.
     """
-    from fault_harness import command_violation, deep
     from pgmpc_ros.energy.model import energy_ocp, EnergyParams
     from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
-    from pgmpc_ros.nodes import qos
-    from pgmpc_ros.nodes.spinning import make_executor, stop_executor
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
 
-    context = Context()
-    rclpy.init(context=context)
-    probe = Node('restart_probe', context=context)
-    seen = {interface.COMMAND: [], interface.STATE: []}
-    for topic, profile in ((interface.COMMAND, qos.COMMAND_QOS),
-                           (interface.STATE, qos.STATE_QOS)):
-        probe.create_subscription(JointState, topic, seen[topic].append, deep(profile))
-    executor = make_executor(context)
-    executor.add_node(probe)
+    start = time.monotonic()
+    seen, outputs, problem, killed_at = _kill_and_restart_processes(ros_domain)
+    wall_s = time.monotonic() - start
 
     def steps(topic):
         return [conv.step_of(m, DT) for m in seen[topic]]
 
-    # The plant first: it publishes step 0 and waits for a controller. Once the probe holds
-    # that state it is matched with the plant and receives every later state.
-    plant = node_process('plant_sim_node', ros_domain, ('steps', PROC_STEPS),
-                         ('command_timeout', PROC_TIMEOUT))
-    controllers = []
-    start = time.monotonic()
-    outputs, problem = {}, None
-    try:
-        if not spin_until(executor, lambda: 0 in steps(interface.STATE), 60.0, 0.01):
-            problem = 'the probe did not receive the state of step 0'
-        else:
-            controllers.append(node_process('pgmpc_node', ros_domain, ('use_sim_time', 'true')))
-        if problem is None and not spin_until(
-                executor, lambda: KILL_AT in steps(interface.STATE), 60.0, 0.001):
-            problem = f'the plant did not reach step {KILL_AT}'
-        elif problem is None:
-            controllers[0].send_signal(signal.SIGKILL)
-            killed_at = max(steps(interface.STATE))
-            outputs['killed pgmpc_node'] = finish(controllers[0])
-            # Restart once the plant has timed out at least once without a controller.
-            spin_until(executor, lambda: killed_at + 2 in steps(interface.STATE), 30.0)
-            controllers.append(node_process('pgmpc_node', ros_domain, ('use_sim_time', 'true')))
-            if not spin_until(executor, lambda: PROC_STEPS in steps(interface.STATE), 90.0):
-                problem = 'the plant did not reach its last step'
-            spin_until(executor, lambda: plant.poll() is not None, 20.0)
-            spin_until(executor, lambda: False, 0.3)
-    finally:
-        outputs['plant_sim_node'] = finish(plant)
-        if controllers:
-            outputs['pgmpc_node'] = finish(controllers[-1])
-        stop_executor(executor, [probe])
-        probe.destroy_node()
-        rclpy.try_shutdown(context=context)
-    wall_s = time.monotonic() - start
     logs = '\n'.join(f'--- {name} (exit {status}):\n{text}'
                      for name, (status, text) in outputs.items())
     assert problem is None, f'{problem}\n{logs}'

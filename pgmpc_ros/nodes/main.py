@@ -1,0 +1,147 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""
+The ``main`` of every node of the package: :func:`run_node`.
+
+A node's executable is ``sys.exit(run_node(NodeClass, 'executable_name', args))``. What
+every one of them does the same way:
+
+* bad input is one line on stderr and exit status 2, never a traceback: arguments rcl
+  refuses (a ``--params-file`` that is missing or no YAML, :func:`init_rclpy`) and a bad
+  parameter value or combination (:data:`CONFIG_ERRORS`, raised by the node's constructor);
+* Ctrl-C (SIGINT) or SIGTERM ends the process quietly (:func:`until_shutdown`), also while
+  the node is still being built (exit status 130 then);
+* the node is spun by :func:`~pgmpc_ros.nodes.spinning.make_executor`'s executor and
+  destroyed, and rclpy shut down, however the spin ends.
+
+A node that ends on its own (the plant) has a ``finished`` future: it is spun until that
+is done and then ``flush()`` waits until its last messages are acknowledged; its status
+is 0 when it finished, 130 when it was stopped before. Any other node spins until it is
+stopped, status 0.
+"""
+
+import sys
+from typing import Optional, Sequence
+
+from pgmpc_ros.nodes.parameters import NodeConfigError
+from pgmpc_ros.nodes.spinning import make_executor, until_shutdown
+
+#: Exit status of bad input (arguments, parameters).
+USAGE_STATUS = 2
+#: Exit status of a node stopped (Ctrl-C, SIGTERM) before it was built or finished.
+STOPPED_STATUS = 130
+
+
+def init_rclpy(program: str, args: Optional[Sequence[str]] = None) -> bool:
+    """
+    Call ``rclpy.init(args=args)``; on arguments rcl refuses, print one line and return False.
+
+    rcl reads ``--ros-args`` in ``init``: a ``--params-file`` that is missing or not YAML
+    fails there, before any node exists, with an ``RCLError`` whose text ends in the C
+    source locations.
+
+    Parameters
+    ----------
+    program : str
+        The executable's name, the start of the line.
+    args : list of str, optional
+        The command line (``sys.argv`` when None).
+
+    Returns
+    -------
+    bool
+        True when rclpy is initialised.
+
+    """
+    import rclpy
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    try:
+        rclpy.init(args=args)
+    except rclpy_implementation.RCLError as exc:
+        print(f'{program}: error: {_first_line(exc)}', file=sys.stderr)
+        return False
+    return True
+
+
+def config_errors() -> tuple:
+    """Return the exceptions of a node's constructor that mean bad parameters (exit 2)."""
+    from pgmpc_ros.bags import BagError
+    from rclpy.exceptions import NameValidationException, ParameterException
+    return (NodeConfigError, BagError, ParameterException, NameValidationException)
+
+
+def _first_line(exc: BaseException) -> str:
+    """Return the first line of an error's text, without rcl's C source locations."""
+    text = str(exc).split(', at /')[0].strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def run_node(node_class, program: str, args: Optional[Sequence[str]] = None) -> int:
+    """
+    Run one node of ``node_class`` until it finishes or is stopped; return the exit status.
+
+    Parameters
+    ----------
+    node_class : type
+        A ``rclpy.node.Node`` subclass built with no arguments (its parameters come from
+        the command line).
+    program : str
+        The executable's name, the start of an error line.
+    args : list of str, optional
+        The command line (``sys.argv`` when None).
+
+    Returns
+    -------
+    int
+        0, :data:`USAGE_STATUS` or :data:`STOPPED_STATUS` (see the module docstring).
+
+    """
+    import rclpy
+    if not init_rclpy(program, args):
+        return USAGE_STATUS
+    node = executor = None
+    try:
+        try:
+            with until_shutdown(rclpy.get_default_context()):
+                node = node_class()
+        except config_errors() as exc:
+            print(f'{program}: error: {_first_line(exc)}', file=sys.stderr)
+            return USAGE_STATUS
+        if node is None:        # Ctrl-C or SIGTERM while the node was being built
+            return STOPPED_STATUS
+        executor = make_executor(node.context)
+        executor.add_node(node)
+        return _spin(node, executor)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def _spin(node, executor) -> int:
+    """Spin ``node`` until it finishes (``finished``) or the context is shut down."""
+    finished = getattr(node, 'finished', None)
+    with until_shutdown(node.context):
+        if finished is None:
+            executor.spin()
+        else:
+            while node.context.ok() and not finished.done():
+                executor.spin_until_future_complete(finished, timeout_sec=0.5)
+            if finished.done():
+                node.flush()
+    return 0 if finished is None or finished.done() else STOPPED_STATUS
