@@ -99,6 +99,47 @@ def command_msg(u: np.ndarray, stamp: Stamp) -> JointState:
     return vector_msg(u, stamp, interface.INPUT_NAMES)
 
 
+class ReusedVector:
+    """
+    The ``JointState`` a publisher sends every step, built once and refilled each call.
+
+    rclpy converts a message when it is published, so the same object may be refilled for
+    the next step: a call sets the stamp and ``position`` only, which is most of the
+    building cost of :func:`vector_msg` saved on each step of the closed loop.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The ``name`` field (fixed).
+    frame_id : str
+        The ``header.frame_id`` (fixed).
+
+    """
+
+    def __init__(self, names: Sequence[str] = (), frame_id: str = ''):
+        self._msg = vector_msg((), (0, 0), names, frame_id)
+
+    def __call__(self, values: Sequence[float], stamp: Stamp) -> JointState:
+        """Return the message with ``values`` and ``stamp``, as :func:`vector_msg` builds it."""
+        time = self._msg.header.stamp
+        time.sec, time.nanosec = int(stamp[0]), int(stamp[1])
+        self._msg.position = doubles(values)
+        return self._msg
+
+
+class ReusedClock:
+    """The ``/clock`` message of a publisher, refilled each call (see :class:`ReusedVector`)."""
+
+    def __init__(self):
+        self._msg = clock_msg((0, 0))
+
+    def __call__(self, stamp: Stamp) -> Clock:
+        """Return the message of ``stamp``, as :func:`clock_msg` builds it."""
+        time = self._msg.clock
+        time.sec, time.nanosec = int(stamp[0]), int(stamp[1])
+        return self._msg
+
+
 def vector_of(msg: JointState) -> np.ndarray:
     """Return the ``position`` of a ``JointState`` as a float64 array."""
     return np.array(msg.position, dtype=float)

@@ -331,6 +331,7 @@ class PgmpcNode(Node):
 
     def _create_topics(self) -> None:
         """Create the publishers and the (raw: :func:`conv.stamped_vector`) subscriptions."""
+        self._command_msg = conv.ReusedVector(interface.INPUT_NAMES)
         self._command_pub = self.create_publisher(JointState, node_topic(interface.COMMAND),
                                                   qos.COMMAND_QOS)
         self._plan_pub = self.create_publisher(Float64MultiArray, node_topic(interface.PLAN),
@@ -596,7 +597,7 @@ class PgmpcNode(Node):
         self.level_counts[decision.level] += 1
         if decision.status:
             self.solve_s.append(decision.solve_s)
-        self._command_pub.publish(conv.command_msg(u, stamp))
+        self._command_pub.publish(self._command_msg(u, stamp))
         # Plan, x_f and the status are volatile streams: what is published while no
         # subscription is matched reaches no one, so it is not built (see listened()).
         if decision.plan_x is not None and listened(self._plan_pub):

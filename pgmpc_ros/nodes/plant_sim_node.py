@@ -184,6 +184,9 @@ class PlantSimNode(Node):
         #: Called with the index ``k`` of each step once the plant has taken it.
         self.on_step: Optional[Callable[[int], None]] = None
 
+        self._clock_msg = conv.ReusedClock()
+        self._state_msg = conv.ReusedVector(interface.STATE_NAMES)
+        self._forecast_msg = conv.ReusedVector()
         self._clock_pub = self.create_publisher(ClockMsg, interface.CLOCK, qos.CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, node_topic(interface.STATE),
                                                 qos.STATE_QOS)
@@ -233,11 +236,11 @@ class PlantSimNode(Node):
     def _publish_step(self) -> None:
         """Publish ``/clock``, the state and the forecast of the current step."""
         stamp = self._stamp(self.k)
-        self._clock_pub.publish(conv.clock_msg(stamp))
-        self._state_pub.publish(conv.state_msg(self._states[-1], stamp))
+        self._clock_pub.publish(self._clock_msg(stamp))
+        self._state_pub.publish(self._state_msg(self._states[-1], stamp))
         if not self.done:
             window = self.prices[self.k:self.k + self.horizon]
-            self._forecast_pub.publish(conv.forecast_msg(window, stamp))
+            self._forecast_pub.publish(self._forecast_msg(window, stamp))
         self._step_started = time.monotonic()
 
     def _on_command(self, msg) -> None:
