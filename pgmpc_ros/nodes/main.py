@@ -134,14 +134,18 @@ def run_node(node_class, program: str, args: Optional[Sequence[str]] = None) -> 
 
 
 def _spin(node, executor) -> int:
-    """Spin ``node`` until it finishes (``finished``) or the context is shut down."""
+    """
+    Spin ``node`` until it finishes (``finished``) or the context is shut down.
+
+    The spin returns every half second to look at the context: rclpy 7's
+    ``EventsExecutor.spin()`` does not end when a signal shuts the context down.
+    """
+    from rclpy.task import Future
     finished = getattr(node, 'finished', None)
+    until = finished if finished is not None else Future()
     with until_shutdown(node.context):
-        if finished is None:
-            executor.spin()
-        else:
-            while node.context.ok() and not finished.done():
-                executor.spin_until_future_complete(finished, timeout_sec=0.5)
-            if finished.done():
-                node.flush()
+        while node.context.ok() and not until.done():
+            executor.spin_until_future_complete(until, timeout_sec=0.5)
+        if finished is not None and finished.done():
+            node.flush()
     return 0 if finished is None or finished.done() else STOPPED_STATUS
