@@ -244,8 +244,7 @@ class InProcessLoop:
                     self.executor.remove_node(node)
                 self.executor.shutdown()
             for node in reversed(self.nodes):
-                if node.handle is not None:
-                    node.destroy_node()
+                node.destroy_node()
             self.nodes = []
         finally:
             rclpy.try_shutdown(context=self.context)

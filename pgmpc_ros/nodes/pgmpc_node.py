@@ -232,8 +232,8 @@ def listened(publisher) -> bool:
     A volatile writer keeps nothing for subscriptions that match later, so a message
     published while none is matched is delivered to no one: skipping it changes nothing a
     subscriber, recorder or late joiner could see. A lockstep simulation without listeners
-    on plan, x_f and ``/diagnostics`` then does not build them each step (about 0.05 ms of
-    a step, mostly the status's ~40 key/value pairs). Not for latched topics.
+    on plan, x_f and ``/diagnostics`` then does not build them each step (the status alone
+    is ~46 key/value messages). Not for latched topics.
     """
     return publisher.get_subscription_count() > 0
 
