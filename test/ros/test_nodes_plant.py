@@ -26,11 +26,11 @@ from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
 from pgmpc_ros.energy.price_profile import default_prices
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import plant_sim_node, qos
+from pgmpc_ros.nodes.in_process import InProcessLoop
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
-from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
-from ros_helpers import DT, params
+from ros_helpers import DT
 from sensor_msgs.msg import JointState
 
 GRID = grid_only_input(EnergyParams())
@@ -47,22 +47,15 @@ def expected_cost(inputs, x0):
     return float(np.array(costs).sum()), x
 
 
-def plant_and_commander(ros_context, **values):
-    """Return a plant with ``values``, a commander node, its command publisher, an executor."""
-    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        wait_for_controller=False, **values))
-    sender = Node('commander', context=ros_context)
-    pub = sender.create_publisher(JointState, interface.COMMAND, qos.COMMAND_QOS)
-    executor = make_executor(ros_context)
-    for node in (plant, sender):
-        executor.add_node(node)
-    return plant, sender, pub, executor
+def plant_and_commander(loop, **values):
+    """Add a plant with ``values`` and a commander to ``loop``; return the plant, publisher."""
+    plant = loop.node(PlantSimNode, parameters={'wait_for_controller': False, **values})
+    sender = loop.node(Node, 'commander')
+    return plant, sender.create_publisher(JointState, interface.COMMAND, qos.COMMAND_QOS)
 
 
-def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
+def test_plant_rejects_bad_commands_and_applies_grid_only(ros_isolated):
     x0 = [10.0, 16800.0]
-    plant, sender, pub, executor = plant_and_commander(ros_context, steps=6, x0=x0,
-                                                       command_timeout=30.0)
     valid = np.array([30.0, 0.0, 0.0, 5.0, 5.0])
     commands = [
         ('size', [40.0, 0.0, 0.0, 0.0]),
@@ -72,24 +65,22 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
         ('', valid),
         ('state', [0.0, 0.0, 0.0, 40.0, 0.0]),   # draws more than the small battery holds
     ]
-    try:
-        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0)
+    with InProcessLoop(discovery='OFF') as loop:
+        plant, pub = plant_and_commander(loop, steps=6, x0=x0, command_timeout=30.0)
+        assert loop.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
         for k, (_, u) in enumerate(commands):
             if k == 1:
                 # A command stamped for another step is ignored, not applied.
                 pub.publish(conv.command_msg(valid, conv.stamp_of_step(3, DT)))
-                spin_until(executor, lambda: plant.stale > 0, 10.0)
+                loop.spin_until(lambda: plant.stale > 0, 10.0)
                 assert plant.k == 1
                 # So are bytes that are no JointState (the subscription is raw).
                 pub.publish(serialize_message(conv.command_msg(valid,
                                                                conv.stamp_of_step(1, DT)))[:30])
-                spin_until(executor, lambda: plant.stale > 1, 10.0)
+                loop.spin_until(lambda: plant.stale > 1, 10.0)
                 assert plant.k == 1
             pub.publish(conv.command_msg(np.array(u), conv.stamp_of_step(k, DT)))
-            assert spin_until(executor, lambda: plant.k == k + 1, 10.0), f'step {k} stuck'
-    finally:
-        stop_executor(executor, [plant, sender])
-        sender.destroy_node()
+            assert loop.spin_until(lambda: plant.k == k + 1, 10.0), f'step {k} stuck'
     run = plant.result()
     assert plant.done and run.missed == 0 and run.stale == 2
     assert run.rejected == {'size': 1, 'finite': 1, 'bounds': 1, 'balance': 1, 'state': 1}
@@ -99,98 +90,73 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_context):
     assert run.total_cost == total
     np.testing.assert_array_equal(run.states[-1], x_end)
     assert np.all(run.states >= 0.0)
-    plant.destroy_node()
 
 
-def test_free_running_plant_keeps_the_last_valid_command_of_a_step(ros_context):
+def test_free_running_plant_keeps_the_last_valid_command_of_a_step(ros_isolated):
     """Free-running: a rejected command after a valid one of the same step does not replace it."""
-    plant, sender, pub, executor = plant_and_commander(ros_context, steps=2, lockstep=False,
-                                                       command_timeout=1.0)
     valid = np.array([10.0, 0.0, 50.0, 30.0, 0.0])
-    try:
-        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, 10.0)
+    with InProcessLoop(discovery='OFF') as loop:
+        plant, pub = plant_and_commander(loop, steps=2, lockstep=False, command_timeout=1.0)
+        assert loop.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
         stamp = conv.stamp_of_step(0, DT)
         pub.publish(conv.command_msg(valid, stamp))
         # (the command topic keeps one message: let the plant take the first one)
-        assert spin_until(executor, lambda: plant._pending is not None, 5.0, 0.01)
+        assert loop.spin_until(lambda: plant._pending is not None, 5.0, 0.01)
         pub.publish(conv.command_msg(np.array([40.0, 0.0, 0.0, 0.0]), stamp))   # size
-        assert spin_until(executor, lambda: plant.k == 1, 10.0)
+        assert loop.spin_until(lambda: plant.k == 1, 10.0)
         # Step 1: only a rejected command: grid-only.
         pub.publish(conv.command_msg(np.array([30.0, 0.0, 0.0, 0.0, 0.0]),      # balance
                                      conv.stamp_of_step(1, DT)))
-        assert spin_until(executor, lambda: plant.done, 10.0)
-    finally:
-        stop_executor(executor, [plant, sender])
-        sender.destroy_node()
+        assert loop.spin_until(lambda: plant.done, 10.0)
     run = plant.result()
     assert run.rejected['size'] == 1 and run.rejected['balance'] == 1 and run.missed == 0
     np.testing.assert_array_equal(run.inputs, np.array([valid, GRID]))
-    plant.destroy_node()
 
 
-def test_lockstep_timeout_counts_missed_steps(ros_context):
-    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        steps=3, command_timeout=0.1, wait_for_controller=False))
+def test_lockstep_timeout_counts_missed_steps(ros_isolated):
     taken = []
-    plant.on_step = taken.append
-    executor = make_executor(ros_context)
-    executor.add_node(plant)
-    try:
+    with InProcessLoop(discovery='OFF') as loop:
+        plant = loop.node(PlantSimNode, parameters={
+            'steps': 3, 'command_timeout': 0.1, 'wait_for_controller': False})
         assert not plant.finished.done()
         # The future ends the spin once the last step is taken (the demo's loop).
-        executor.spin_until_future_complete(plant.finished, timeout_sec=10.0)
-        assert plant.finished.done() and plant.done
-    finally:
-        stop_executor(executor, [plant])
+        assert loop.run([plant], timeout_s=10.0, on_step=taken.append).done
+        assert plant.finished.done()
     assert plant.finished.result() == 3 and taken == [0, 1, 2]
     run = plant.result()
     assert run.missed == 3
     np.testing.assert_array_equal(run.inputs, np.tile(GRID, (3, 1)))
     assert math.isclose(run.total_cost, 40.0 * float(np.sum(PRICES[:3])), rel_tol=1e-12)
-    plant.destroy_node()
 
 
-def test_plant_waits_for_a_controller_before_counting(ros_context):
-    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        steps=3, command_timeout=0.05))
-    executor = make_executor(ros_context)
-    executor.add_node(plant)
-    try:
-        spin_until(executor, lambda: False, 0.5)
-    finally:
-        stop_executor(executor, [plant])
+def test_plant_waits_for_a_controller_before_counting(ros_isolated):
+    with InProcessLoop(discovery='OFF') as loop:
+        plant = loop.node(PlantSimNode, parameters={'steps': 3, 'command_timeout': 0.05})
+        loop.settle(0.5)
     assert plant.k == 0 and plant.missed == 0 and not plant.done
     assert not plant.finished.done()
-    plant.destroy_node()
 
 
-def test_plant_waits_for_subscribers_before_the_first_step(ros_context):
+def test_plant_waits_for_subscribers_before_the_first_step(ros_isolated):
     """With wait_for_subscribers the first subscribers get every step from step 0 on."""
-    plant = PlantSimNode(context=ros_context, parameter_overrides=params(
-        steps=3, command_timeout=0.05, wait_for_controller=False, wait_for_subscribers=2))
-    executor = make_executor(ros_context)
-    executor.add_node(plant)
-    listeners, received = [], [[], []]
-    try:
+    received = [[], []]
+    with InProcessLoop(discovery='OFF') as loop:
+        plant = loop.node(PlantSimNode, parameters={
+            'steps': 3, 'command_timeout': 0.05, 'wait_for_controller': False,
+            'wait_for_subscribers': 2})
         for i in range(2):
-            spin_until(executor, lambda: False, 0.3)
+            loop.settle(0.3)
             # not started: no step published, no deadline counted
             assert not plant.started and plant.k == 0 and plant.missed == 0
-            node = Node(f'listener_{i}', context=ros_context)
+            node = Node(f'listener_{i}', context=loop.context)
             node.create_subscription(JointState, interface.STATE,
                                      lambda msg, i=i: received[i].append(conv.step_of(msg, DT)),
                                      qos.STATE_QOS)
-            listeners.append(node)
-            executor.add_node(node)
-        executor.spin_until_future_complete(plant.finished, timeout_sec=10.0)
-        assert spin_until(executor, lambda: all(len(r) == 4 for r in received), 5.0)
-    finally:
-        stop_executor(executor, [plant, *listeners])
-        for node in listeners:
-            node.destroy_node()
+            loop.add(node)
+        assert loop.run([plant], timeout_s=10.0).done
+        assert loop.spin_until(lambda: all(len(r) == 4 for r in received), 5.0)
     assert plant.started and plant.missed == 3
     assert received == [[0, 1, 2, 3], [0, 1, 2, 3]]
-    plant.destroy_node()
 
 
 def test_plant_main_exits_zero_with_total_cost_last(ros_isolated, capfd):
