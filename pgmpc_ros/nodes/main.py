@@ -20,7 +20,7 @@ every one of them does the same way:
 
 * bad input is one line on stderr and exit status 2, never a traceback: arguments rcl
   refuses (a ``--params-file`` that is missing or no YAML, :func:`init_rclpy`) and a bad
-  parameter value or combination (:data:`CONFIG_ERRORS`, raised by the node's constructor);
+  parameter value or combination (:func:`config_errors`, raised by the constructor);
 * Ctrl-C (SIGINT) or SIGTERM ends the process quietly (:func:`until_shutdown`), also while
   the node is still being built (exit status 130 then);
 * the node is spun by :func:`~pgmpc_ros.nodes.spinning.make_executor`'s executor and

@@ -287,7 +287,6 @@ def test_a_step_that_used_the_slack_is_a_warning_in_diagnostics(ros_context):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from pgmpc_ros.core.safety import safe_command
     from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
-    from rclpy.serialization import deserialize_message
 
     node = PgmpcNode(context=ros_context)
     try:
@@ -297,8 +296,9 @@ def test_a_step_that_used_the_slack_is_a_warning_in_diagnostics(ros_context):
         for slack in (0.0, 12.5):
             decision = Decision(u=u, level=SOLVED, status='solved', solve_s=1e-3,
                                 terminal_distance=1680.0 + slack, terminal_slack=slack)
-            data = node._diagnostics((1800, 0), decision, report)
-            (status,) = deserialize_message(data, DiagnosticArray).status
+            msg = node._diagnostics((1800, 0), decision, report)
+            assert isinstance(msg, DiagnosticArray)
+            (status,) = msg.status
             statuses[slack] = status
         values = {kv.key: kv.value for kv in statuses[12.5].values}
         assert float(values['terminal_slack']) == 12.5

@@ -135,7 +135,7 @@ def test_cli_rejects_bad_flags_in_one_line(capsys, argv, word):
 
 @pytest.mark.parametrize('margin', [0.0, 0.03])
 def test_pgmpc_node_with_eta2_margin_sends_only_commands_the_real_plant_accepts(
-        ros_context, tmp_path, margin):
+        ros_isolated, tmp_path, margin):
     """
     Through ROS, a margin of 0.03 on eta2 keeps every command acceptable to the real plant.
 
@@ -146,7 +146,7 @@ def test_pgmpc_node_with_eta2_margin_sends_only_commands_the_real_plant_accepts(
     from fault_harness import run_loop
 
     steps = 260     # the first command the real battery cannot give comes at step 241
-    loop = run_loop(ros_context, tmp_path / 'bag', steps,
+    loop = run_loop(tmp_path / 'bag', steps,
                     pgmpc={'controller': 'mpc', 'eta2_margin': margin},
                     plant={'eta2': 0.93, 'command_timeout': 5.0})
     run, node = loop.run, loop.pgmpc
