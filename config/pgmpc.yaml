@@ -21,7 +21,14 @@
     x2_max: 33600.0
     u_max: 100.0
     x0: [1200.0, 6720.0]     # = core.price_profile.DEFAULT_X0
-    price_csv: ''             # '' = the embedded default profile
+    price_csv: ''             # '' = the embedded default profile; or a 'timestamp' file
+    price_column: ''          # '' = the only numeric column besides timestamp and demand
+    price_scale: 1.0          # 0.001: EUR/MWh to EUR/kWh
+    price_start: ''           # ISO 8601 with offset; '' = the file's first row
+    price_end: ''             # ISO 8601 with offset; '' = the end of its last row
+    price_fill: ''            # 'hold': fill gaps with the last price; '' = a gap is an error
+    forecast: perfect         # perfect | day_ahead (known by 13:00 local time)
+    time_zone: Europe/Brussels
     steps: 1152               # exits with 0 after this many steps
     dt: 1800.0                # seconds of sim time per step
     horizon: 49               # forecast length N + 1

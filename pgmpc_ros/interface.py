@@ -74,12 +74,18 @@ def node_topic(topic: str) -> str:
     return topic if topic in GLOBAL_TOPICS else topic.lstrip('/')
 
 
-def stamp_of_step(k: int, dt_s: float) -> tuple:
-    """Return ``(sec, nanosec)`` of step ``k`` for a step length of ``dt_s`` seconds."""
-    total_ns = int(round(k * dt_s * 1e9))
+def stamp_of_step(k: int, dt_s: float, origin_s: int = 0) -> tuple:
+    """
+    Return ``(sec, nanosec)`` of step ``k`` for a step length of ``dt_s`` seconds.
+
+    ``origin_s`` is the time of step 0 in whole seconds: 0 for a profile without timestamps,
+    the UNIX time of the first step for a market price file (the stamps are then the site's
+    real time). Integer nanoseconds: a UNIX time does not fit a double to the nanosecond.
+    """
+    total_ns = int(origin_s) * 1_000_000_000 + int(round(k * dt_s * 1e9))
     return total_ns // 1_000_000_000, total_ns % 1_000_000_000
 
 
-def step_of_stamp(sec: int, nanosec: int, dt_s: float) -> int:
-    """Return the step index ``k`` of a stamp (nearest step)."""
-    return int(round((sec + nanosec * 1e-9) / dt_s))
+def step_of_stamp(sec: int, nanosec: int, dt_s: float, origin_s: int = 0) -> int:
+    """Return the step index ``k`` of a stamp (nearest step) for step 0 at ``origin_s``."""
+    return int(round(((sec - int(origin_s)) + nanosec * 1e-9) / dt_s))

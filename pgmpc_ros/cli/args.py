@@ -28,12 +28,18 @@ and exits with status 2 (:func:`usage_error`); the parsers and the ``parse_*`` a
     add_x0_argument(parser)
     try:
         ns = parser.parse_args(args)
-        scenario = Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0))
+        scenario = scenario_from_args(ns)
     except ScenarioError as exc:
         return usage_error('pgmpc_compare', exc)
+
+A site's numbers come from ``--params-file`` (the nodes' parameter file, see
+:mod:`pgmpc_ros.energy.site_config`); the flags given on the command line override it, so
+the flags of the model, horizon and terminal ingredients default to None here
+(:func:`site_from_args` resolves them: the flag, else the file, else the paper's value).
 """
 
 import argparse
+from dataclasses import replace
 import json
 import math
 import sys
@@ -41,10 +47,13 @@ from typing import List, Optional, Sequence, Type
 
 import numpy as np
 
+from pgmpc_ros.energy.forecast import forecast_mode
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
-from pgmpc_ros.energy.prices import load_prices
-from pgmpc_ros.energy.scenario import (PAPER_HORIZON, PAPER_RHO, PAPER_STEPS, PAPER_TAU,
-                                       ScenarioError)
+from pgmpc_ros.energy.prices import (EPOCH, FILL_MODES, load_price_series, parse_instant,
+                                     PriceSeries)
+from pgmpc_ros.energy.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
+                                       PAPER_TAU, Scenario, ScenarioError)
+from pgmpc_ros.energy.site_config import load_site, site_scenario, SiteConfig
 from pgmpc_ros.solvers.factory import BACKENDS
 
 #: Exit status of a command given bad input.
@@ -158,27 +167,112 @@ def parse_x0(text: Optional[str]) -> np.ndarray:
     return np.array(values)
 
 
-def prices_from_arg(path: Optional[str]) -> np.ndarray:
+def site_from_args(ns: argparse.Namespace) -> SiteConfig:
     """
-    Return the prices of ``--prices CSV``, or the embedded default profile when None.
+    Return the site of ``--params-file`` with the flags given on the command line over it.
 
-    Parameters
-    ----------
-    path : str or None
-        A CSV with a header ``price``.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``p(k)``.
+    A flag a command does not have, or left at None, keeps the file's value (without a
+    file: the code default): ``--horizon``, ``--gamma``, ``--tau``, ``--rho``, ``--x0``,
+    ``--forecast``.
 
     Raises
     ------
     ScenarioError
-        The file is missing or malformed (see :func:`pgmpc_ros.energy.scenario.load_prices`).
+        A bad file or flag value (one line).
 
     """
-    return default_prices() if path is None else load_prices(path)
+    site = load_site(getattr(ns, 'params_file', None))
+    changes = {}
+    if getattr(ns, 'horizon', None) is not None:
+        changes['N'] = ns.horizon
+    if getattr(ns, 'gamma', None) is not None:
+        changes['gamma'] = ns.gamma
+    tau, rho = getattr(ns, 'tau', None), getattr(ns, 'rho', None)
+    if tau is not None or rho is not None:
+        terminal = make_terminal(site.terminal.tau if tau is None else tau,
+                                 site.terminal.rho if rho is None else rho)
+        changes['terminal'] = replace(terminal, slack_penalty=site.terminal.slack_penalty)
+    if getattr(ns, 'x0', None) is not None:
+        changes['x0'] = tuple(parse_x0(ns.x0))
+    if getattr(ns, 'forecast', None) is not None:
+        changes['forecast'] = forecast_mode(ns.forecast)
+    return site.replace(**changes)
+
+
+def _instant(text: Optional[str], flag: str):
+    return None if not text else parse_instant(text, flag)
+
+
+def series_from_args(ns: argparse.Namespace, site: SiteConfig) -> PriceSeries:
+    """
+    Return the prices of ``--prices`` (else the site's ``price_csv``) on the site's steps.
+
+    The ``--price-*``, ``--start``, ``--end`` and ``--fill`` flags override the site's
+    ``price_*`` parameters. Without a file: the embedded profile, step 0 at the UNIX epoch.
+
+    Raises
+    ------
+    ScenarioError
+        A bad file or flag (``FILE:LINE: reason``).
+
+    """
+    flag = getattr(ns, 'prices', None)
+    path = flag or site.price_csv or None
+    own = flag is not None       # the site's price_* settings belong to its own price_csv
+    column = getattr(ns, 'price_column', None) or (None if own else site.price_column or None)
+    scale = getattr(ns, 'price_scale', None)
+    scale = scale if scale is not None else (1.0 if own else site.price_scale)
+    start = _instant(getattr(ns, 'start', None) or (None if own else site.price_start),
+                     '--start')
+    end = _instant(getattr(ns, 'end', None) or (None if own else site.price_end), '--end')
+    fill = getattr(ns, 'fill', None) or (None if own else site.price_fill or None)
+    if path is None:
+        if start is not None or end is not None or column is not None:
+            raise ScenarioError('--start, --end and --price-column need --prices FILE')
+        return PriceSeries(EPOCH, site.dt_s, default_prices() * scale,
+                           source='embedded profile')
+    return load_price_series(path, column, scale, site.dt_s, start, end, fill)
+
+
+def scenario_from_args(ns: argparse.Namespace) -> Scenario:
+    """
+    Return the scenario the price and site flags describe.
+
+    ``--steps`` left at None: the paper's 1152 on a profile without timestamps (the
+    embedded one, or a ``price`` column), the whole period (``--start`` to ``--end``) on a
+    timestamped file.
+
+    Raises
+    ------
+    ScenarioError
+        A bad file, flag or combination (one line).
+
+    """
+    site = site_from_args(ns)
+    series = series_from_args(ns, site)
+    if series.filled:
+        # stderr: stdout carries only a command's table and JSON line
+        print(f'note: {series.source}: --fill hold filled {series.filled} missing '
+              'interval(s) with the price before them', file=sys.stderr)
+    steps = getattr(ns, 'steps', None)
+    if steps is None and series.start == EPOCH:
+        steps = PAPER_STEPS
+    if steps is not None:
+        check_at_least(steps, '--steps')
+    return site_scenario(site, series, steps)
+
+
+def prices_from_arg(path: Optional[str]) -> np.ndarray:
+    """
+    Return the prices of ``--prices CSV`` on 30-minute steps, or the embedded profile (None).
+
+    Raises
+    ------
+    ScenarioError
+        The file is missing or malformed (see :func:`load_price_series`).
+
+    """
+    return default_prices() if path is None else load_price_series(path).prices.copy()
 
 
 def parse_names(text: str, choices: Sequence[str], flag: str, allow_none: bool = False,
@@ -274,14 +368,19 @@ def add_steps_argument(parser, default: Optional[int] = PAPER_STEPS,
 
 
 def add_horizon_argument(parser) -> None:
-    """Add ``--horizon N`` (default: the paper's 48) to a parser or argument group."""
-    parser.add_argument('--horizon', type=int, default=PAPER_HORIZON, help='horizon N')
+    """Add ``--horizon N`` (default: --params-file's, else the paper's 48)."""
+    parser.add_argument('--horizon', type=int, default=None,
+                        help=f"horizon N (default: --params-file's, else {PAPER_HORIZON})")
 
 
 def add_terminal_arguments(parser) -> None:
-    """Add ``--tau`` and ``--rho``, the terminal ingredients (default: the paper's)."""
-    parser.add_argument('--tau', type=float, default=PAPER_TAU, help='terminal radius tau')
-    parser.add_argument('--rho', type=float, default=PAPER_RHO, help='terminal weight rho')
+    """Add ``--tau`` and ``--rho``, the terminal ingredients (default: the file's, the paper's)."""
+    parser.add_argument('--tau', type=float, default=None,
+                        help=f"terminal radius tau (default: --params-file's, else "
+                             f'{PAPER_TAU:g})')
+    parser.add_argument('--rho', type=float, default=None,
+                        help=f"terminal weight rho (default: --params-file's, else "
+                             f'{PAPER_RHO:g})')
 
 
 def add_controllers_argument(parser, choices: Sequence[str]) -> None:
@@ -291,9 +390,37 @@ def add_controllers_argument(parser, choices: Sequence[str]) -> None:
 
 
 def add_prices_argument(parser) -> None:
-    """Add ``--prices CSV`` (default: the embedded profile) to a parser or argument group."""
+    """
+    Add the price and site flags to a parser or argument group.
+
+    ``--prices CSV`` (default: the params file's ``price_csv``, else the embedded profile),
+    ``--price-column NAME``, ``--price-scale S``, ``--start ISO``, ``--end ISO``,
+    ``--fill hold``, ``--forecast perfect|day-ahead`` and ``--params-file YAML``; read by
+    :func:`scenario_from_args` (or :func:`site_from_args` and :func:`series_from_args`).
+    """
     parser.add_argument('--prices', metavar='CSV',
-                        help='price CSV with a header "price" (default: the embedded profile)')
+                        help="price CSV: a 'price' column per step, or a 'timestamp' column "
+                             '(ISO 8601 with a UTC offset) and a price column (default: '
+                             "--params-file's price_csv, else the embedded profile)")
+    parser.add_argument('--price-column', metavar='NAME',
+                        help='price column (default: the only numeric one)')
+    parser.add_argument('--price-scale', metavar='S', type=float, default=None,
+                        help='factor on the prices (0.001: EUR/MWh to EUR/kWh)')
+    parser.add_argument('--start', metavar='ISO',
+                        help='first instant, ISO 8601 with offset (default: the first row)')
+    parser.add_argument('--end', metavar='ISO',
+                        help='end instant, ISO 8601 with offset (default: the end of the '
+                             'last row)')
+    parser.add_argument('--fill', choices=FILL_MODES,
+                        help='hold: fill gaps by holding the last price (default: a gap is '
+                             'an error)')
+    parser.add_argument('--forecast', metavar='MODE',
+                        help='what the controllers plan on: perfect or day-ahead (the prices '
+                             "published by 13:00 local time; default: --params-file's, "
+                             'else perfect)')
+    parser.add_argument('--params-file', metavar='YAML',
+                        help="the site's parameters in the nodes' format (ros__parameters "
+                             'of config/pgmpc.yaml); flags override them')
 
 
 def add_x0_argument(parser) -> None:

@@ -19,6 +19,8 @@ Example::
 
     pgmpc_compare                       # the default 24-day scenario, all four controllers
     pgmpc_compare --controllers pgmpc,mpc --tau 840 --rho 1.0 --json
+    pgmpc_compare --prices be_day_ahead.csv --price-scale 0.001 --params-file site.yaml \
+        --start 2023-03-01T00:00+01:00 --end 2023-03-08T00:00+01:00 --forecast day-ahead
 
 A progress bar over the closed-loop steps goes to stderr when it is a terminal (``--quiet``:
 none); stdout carries only the table and, with ``--json``, the JSON line last. Bad input
@@ -29,17 +31,16 @@ import argparse
 import sys
 from typing import Dict, List, Optional
 
+import numpy as np
 from pgmpc_ros.cli.args import (add_backend_argument, add_controllers_argument,
                                 add_horizon_argument, add_json_argument,
                                 add_prices_argument, add_steps_argument,
                                 add_terminal_arguments, add_x0_argument, json_line,
-                                make_parser, parse_names, parse_x0, prices_from_arg,
-                                usage_error)
+                                make_parser, parse_names, scenario_from_args, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs
 from pgmpc_ros.core.closed_loop import ClosedLoopResult
 from pgmpc_ros.energy.runs import CONTROLLERS
-from pgmpc_ros.energy.scenario import (make_terminal, PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO,
-                                       PAPER_STEPS, PAPER_TAU, Scenario, ScenarioError)
+from pgmpc_ros.energy.scenario import default_scenario, PAPER_GAMMA, Scenario, ScenarioError
 
 #: The paper's totals (section IV), printed beside ours on the paper's settings.
 PAPER_TOTALS = {'optimum': 50527.0, 'pgmpc': 53245.0, 'policy': 70532.0, 'mpc': 78104.0}
@@ -50,10 +51,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser = make_parser('pgmpc_compare', __doc__)
     add_prices_argument(parser)
     add_x0_argument(parser)
-    add_steps_argument(parser)
+    add_steps_argument(parser, default=None,
+                       help_text='closed-loop steps (default: 1152 on a profile, the whole '
+                                 'period of a timestamped file)')
     add_horizon_argument(parser)
     add_terminal_arguments(parser)
-    parser.add_argument('--gamma', type=float, default=PAPER_GAMMA, help='discount in (0, 1]')
+    parser.add_argument('--gamma', type=float, default=None,
+                        help=f"discount in (0, 1] (default: --params-file's, else "
+                             f'{PAPER_GAMMA:g})')
     add_controllers_argument(parser, CONTROLLERS)
     add_backend_argument(parser, 'for pgmpc and mpc')
     add_json_argument(parser)
@@ -66,17 +71,14 @@ def parse_controllers(text: str) -> List[str]:
     return parse_names(text, CONTROLLERS, '--controllers')
 
 
-def scenario_from_args(ns: argparse.Namespace) -> Scenario:
-    """Build and validate the scenario the flags describe."""
-    return Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0), steps=ns.steps,
-                    N=ns.horizon, gamma=ns.gamma, terminal=make_terminal(ns.tau, ns.rho))
-
-
-def is_paper_setting(ns: argparse.Namespace) -> bool:
-    """Return whether the flags are the paper's setting on the default profile."""
-    return (ns.prices is None and ns.x0 is None and ns.steps == PAPER_STEPS
-            and ns.horizon == PAPER_HORIZON and ns.tau == PAPER_TAU and ns.rho == PAPER_RHO
-            and ns.gamma == PAPER_GAMMA)
+def is_paper_setting(scenario: Scenario) -> bool:
+    """Return whether ``scenario`` is the paper's setting (the default scenario)."""
+    paper = default_scenario()
+    return (scenario.steps == paper.steps and scenario.N == paper.N
+            and scenario.gamma == paper.gamma and scenario.terminal == paper.terminal
+            and scenario.params == paper.params and scenario.forecast == paper.forecast
+            and np.array_equal(scenario.x0, paper.x0)
+            and np.array_equal(scenario.prices, paper.prices))
 
 
 def summary(result: ClosedLoopResult) -> Dict[str, Optional[float]]:
@@ -118,7 +120,7 @@ def main(args=None) -> int:
         results = core_runs(names, scenario, ns.backend, quiet=ns.quiet, desc='compare')
     except RuntimeError as exc:    # the full-horizon program not solved (e.g. prices 1e9)
         return usage_error('pgmpc_compare', exc, status=1)
-    print(format_table(results, is_paper_setting(ns)))
+    print(format_table(results, is_paper_setting(scenario)))
     if ns.json:
         print(json_line({name: summary(res) for name, res in results.items()}))
     return 0

@@ -53,12 +53,12 @@ import numpy as np
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
                                 add_x0_argument, json_line, make_parser, parse_names,
-                                parse_x0, prices_from_arg, usage_error)
+                                scenario_from_args, usage_error)
 from pgmpc_ros.cli.compare import summary
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import trajectory_violation
-from pgmpc_ros.energy.prices import write_prices
-from pgmpc_ros.energy.scenario import PAPER_STEPS, Scenario, ScenarioError
+from pgmpc_ros.energy.prices import write_price_series
+from pgmpc_ros.energy.scenario import Scenario, ScenarioError
 
 #: Controllers the demo runs through ROS (``policy`` is policy_node in mode control).
 ROS_CONTROLLERS = ('pgmpc', 'mpc', 'policy')
@@ -117,10 +117,12 @@ def node_parameters(scenario: Scenario, price_csv, controller: str = 'pgmpc',
         ``(plant, policy, pgmpc)`` parameter values by name.
 
     """
+    dt_s = float(scenario.params.dt * 3600.0)
     plant = dict(model_overrides(scenario, False), x0=[float(v) for v in scenario.x0],
-                 price_csv=str(price_csv), steps=int(scenario.steps), dt=DT_S,
+                 price_csv=str(price_csv), steps=int(scenario.steps), dt=dt_s,
                  horizon=int(scenario.N) + 1, lockstep=True,
-                 command_timeout=float(command_timeout))
+                 command_timeout=float(command_timeout), forecast=scenario.forecast,
+                 time_zone=scenario.tz)
     # In mode guide the policy node only answers queries (stamps copied from them): it
     # needs no clock, so it does not subscribe to /clock every step.
     policy = dict(model_overrides(scenario, True), use_sim_time=controller == 'policy',
@@ -130,7 +132,8 @@ def node_parameters(scenario: Scenario, price_csv, controller: str = 'pgmpc',
                  policy_source=policy_source, solver_backend=backend,
                  horizon=int(scenario.N), gamma=float(scenario.gamma),
                  tau=float(scenario.terminal.tau), rho=float(scenario.terminal.rho),
-                 control_period=DT_S)
+                 terminal_slack_penalty=float(scenario.terminal.slack_penalty),
+                 control_period=dt_s)
     return plant, policy, pgmpc
 
 
@@ -213,7 +216,8 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix='pgmpc_demo_') as tmp:
         price_csv = Path(tmp) / 'prices.csv'
-        write_prices(price_csv, scenario.prices)
+        # with timestamps: the plant's clock and day-ahead forecasts are the core's
+        write_price_series(price_csv, scenario.series)
         plant_values, policy_values, pgmpc_values = node_parameters(
             scenario, price_csv, controller, policy_source, backend, command_timeout)
         context = Context()
@@ -291,7 +295,9 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_demo``."""
     parser = make_parser('pgmpc_demo', __doc__, error_type=DemoError)
-    parser.add_argument('--steps', type=int, default=PAPER_STEPS, help='closed-loop steps')
+    parser.add_argument('--steps', type=int, default=None,
+                        help='closed-loop steps (default: 1152 on a profile, the whole '
+                             'period of a timestamped file)')
     add_prices_argument(parser)
     add_x0_argument(parser)
     parser.add_argument('--bag', metavar='DIR',
@@ -320,11 +326,6 @@ def parse_baselines(text: str) -> Sequence[str]:
                            allow_empty=True)
     except ScenarioError as exc:
         raise DemoError(str(exc)) from None
-
-
-def scenario_from_args(ns: argparse.Namespace) -> Scenario:
-    """Build and validate the scenario the flags describe."""
-    return Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0), steps=ns.steps)
 
 
 def ros_runs(scenario: Scenario, controllers: Sequence[str], bag_root=None,

@@ -31,13 +31,13 @@ import sys
 from typing import List
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_controllers_argument,
-                                add_json_argument, add_steps_argument,
-                                check_at_least, json_line, make_parser, parse_names,
+                                add_json_argument, add_prices_argument, add_steps_argument,
+                                json_line, make_parser, parse_names, scenario_from_args,
                                 usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.energy.mismatch import (config_dict, format_mismatch_table,
                                        MISMATCH_CONTROLLERS, mismatch_table, MismatchConfig)
-from pgmpc_ros.energy.scenario import default_scenario, ScenarioError
+from pgmpc_ros.energy.scenario import ScenarioError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,7 +45,9 @@ def build_parser() -> argparse.ArgumentParser:
     defaults = MismatchConfig()
     parser = make_parser('pgmpc_mismatch', __doc__)
     add_steps_argument(parser, default=None,
-                       help_text='closed-loop steps (default: the 24-day scenario, 1152)')
+                       help_text='closed-loop steps (default: 1152 on a profile, the whole '
+                                 'period of a timestamped file)')
+    add_prices_argument(parser)
     parser.add_argument('--eta2-plant', type=float, default=defaults.eta2_plant,
                         help="the plant's large-battery efficiency (model: 0.95)")
     parser.add_argument('--demand-noise', type=float, default=defaults.demand_noise,
@@ -90,9 +92,7 @@ def main(args=None) -> int:
         ns = build_parser().parse_args(args)
         config = config_from_args(ns)
         names = parse_controllers(ns.controllers)
-        if ns.steps is not None:
-            check_at_least(ns.steps, '--steps')
-        scenario = default_scenario(steps=ns.steps)
+        scenario = scenario_from_args(ns)
     except ScenarioError as exc:
         return usage_error('pgmpc_mismatch', exc)
     with progress_bar(2 * len(names) * scenario.steps, 'mismatch', quiet=ns.quiet) as bar:

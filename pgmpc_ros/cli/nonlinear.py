@@ -29,19 +29,19 @@ Bad input gives a one-line error on stderr and exit status 2.
 
 import sys
 import time
-from typing import Dict
+from typing import Dict, Optional
 
 import numpy as np
 
 from pgmpc_ros.cli.args import (add_horizon_argument, add_json_argument, add_prices_argument,
                                 add_steps_argument, add_terminal_arguments, add_x0_argument,
-                                check_at_least, json_line, make_parser, parse_x0,
-                                prices_from_arg, usage_error)
+                                json_line, make_parser, scenario_from_args, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, simulate
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
+from pgmpc_ros.energy.forecast import Forecaster, OnForecast
 from pgmpc_ros.energy.model import grid_only_input
-from pgmpc_ros.energy.scenario import make_terminal, ScenarioError
+from pgmpc_ros.energy.scenario import ScenarioError
 from pgmpc_ros.energy.soc_battery import soc_battery_ocp, SocBatteryParams, SocRulePolicy
 from pgmpc_ros.solvers.casadi_solver import CasadiSolver
 
@@ -54,7 +54,9 @@ def build_parser():
     parser = make_parser(PROG, __doc__)
     add_prices_argument(parser)
     add_x0_argument(parser)
-    add_steps_argument(parser)
+    add_steps_argument(parser, default=None,
+                       help_text='closed-loop steps (default: 1152 on a profile, the whole '
+                                 'period of a timestamped file)')
     add_horizon_argument(parser)
     add_terminal_arguments(parser)
     add_json_argument(parser)
@@ -63,7 +65,8 @@ def build_parser():
 
 
 def run_nonlinear(prices: np.ndarray, x0: np.ndarray, steps: int, N: int, terminal,
-                  quiet: bool = True) -> Dict[str, ClosedLoopResult]:
+                  quiet: bool = True, forecaster: Optional[Forecaster] = None
+                  ) -> Dict[str, ClosedLoopResult]:
     """
     Run PG-MPC, standard MPC and the rule policy on the state-of-charge dependent battery.
 
@@ -79,6 +82,8 @@ def run_nonlinear(prices: np.ndarray, x0: np.ndarray, steps: int, N: int, termin
         ``tau`` and ``rho``.
     quiet : bool
         No progress bar.
+    forecaster : Forecaster, optional
+        What the controllers plan on (None: the realised prices).
 
     Returns
     -------
@@ -106,6 +111,8 @@ def run_nonlinear(prices: np.ndarray, x0: np.ndarray, steps: int, N: int, termin
     results = {}
     with progress_bar(steps * len(controllers), desc=PROG, quiet=quiet) as bar:
         for name, controller in controllers.items():
+            if forecaster is not None:
+                controller = OnForecast(controller, forecaster)
             results[name] = simulate(ocp, controller, x0, w, steps, progress=step_hook(bar))
     return results
 
@@ -114,17 +121,15 @@ def main(args=None) -> int:
     """Run ``pgmpc_nonlinear``; return the exit status."""
     try:
         ns = build_parser().parse_args(args)
-        check_at_least(ns.steps, '--steps')
-        check_at_least(ns.horizon, '--horizon')
-        terminal = make_terminal(ns.tau, ns.rho)
-        prices, x0 = prices_from_arg(ns.prices), parse_x0(ns.x0)
+        sc = scenario_from_args(ns)
         start = time.perf_counter()
-        results = run_nonlinear(prices, x0, ns.steps, ns.horizon, terminal, ns.quiet)
+        results = run_nonlinear(sc.prices, sc.x0, sc.steps, sc.N, sc.terminal, ns.quiet,
+                                None if sc.forecast == 'perfect' else sc.forecaster())
     except ScenarioError as exc:
         return usage_error(PROG, exc)
     policy_cost = results['policy'].total_cost
     print(f'nonlinear battery (eta2c = 0.99 - 0.08 x2/x2_max), CasADi/IPOPT, '
-          f'{ns.steps} steps, N={ns.horizon}, tau={ns.tau:g}, rho={ns.rho:g}')
+          f'{sc.steps} steps, N={sc.N}, tau={sc.terminal.tau:g}, rho={sc.terminal.rho:g}')
     print(f'{"controller":<10} {"total cost":>12} {"vs policy":>10} {"max violation":>14} '
           f'{"solve p50 [ms]":>15}')
     for name, res in results.items():

@@ -34,11 +34,11 @@ from pathlib import Path
 import sys
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_prices_argument, add_steps_argument,
-                                add_terminal_arguments, add_x0_argument, make_parser, parse_x0,
-                                prices_from_arg, usage_error)
+                                add_terminal_arguments, add_x0_argument, make_parser,
+                                scenario_from_args, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs as run_core
 from pgmpc_ros.energy.runs import CONTROLLERS
-from pgmpc_ros.energy.scenario import make_terminal, PAPER_HORIZON, Scenario, ScenarioError
+from pgmpc_ros.energy.scenario import Scenario, ScenarioError
 
 IMAGE_SUFFIXES = ('.png', '.pdf', '.svg')
 
@@ -55,7 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     core = parser.add_argument_group('--from-core: run the core controllers instead of bags')
     core.add_argument('--from-core', action='store_true',
                       help='run optimum, pgmpc, mpc and policy on the scenario below')
-    add_steps_argument(core)
+    add_steps_argument(core, default=None,
+                       help_text='closed-loop steps (default: 1152 on a profile, the whole '
+                                 'period of a timestamped file)')
     add_prices_argument(core)
     add_x0_argument(core)
     add_terminal_arguments(core)
@@ -91,9 +93,7 @@ def main(args=None) -> int:
         ns = build_parser().parse_args(args)
         _check(ns)
         if ns.from_core:
-            scenario = Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0),
-                                steps=ns.steps, N=PAPER_HORIZON,
-                                terminal=make_terminal(ns.tau, ns.rho))
+            scenario = scenario_from_args(ns)
     except ScenarioError as exc:
         return usage_error('pgmpc_plot', exc)
     try:

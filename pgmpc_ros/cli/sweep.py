@@ -46,8 +46,7 @@ import numpy as np
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_horizon_argument,
                                 add_prices_argument, add_steps_argument, add_x0_argument,
-                                check_at_least, make_parser, parse_x0, prices_from_arg,
-                                usage_error)
+                                check_at_least, make_parser, scenario_from_args, usage_error)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
 from pgmpc_ros.energy.runs import run
@@ -325,7 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--rho0', type=float, default=PAPER_RHO,
                         help=f'rho of the tau stage (default {PAPER_RHO:g}; in grid mode the '
                              'nearest grid rho)')
-    add_steps_argument(parser)
+    add_steps_argument(parser, default=None,
+                       help_text='closed-loop steps (default: 1152 on a profile, the whole '
+                                 'period of a timestamped file)')
     add_horizon_argument(parser)
     add_prices_argument(parser)
     add_x0_argument(parser)
@@ -348,8 +349,7 @@ def _validate(ns: argparse.Namespace) -> Tuple[List[float], List[float], Scenari
     check_at_least(ns.workers, '--workers')
     if not (math.isfinite(ns.rho0) and ns.rho0 > 0.0):
         raise ScenarioError(f'--rho0 must be finite and > 0, got {ns.rho0:g}')
-    scenario = Scenario(prices=prices_from_arg(ns.prices), x0=parse_x0(ns.x0), steps=ns.steps,
-                        N=ns.horizon)
+    scenario = scenario_from_args(ns)
     ns.lipschitz = parse_lipschitz(ns.lipschitz, scenario)
     out = Path(ns.out_dir)
     if out.exists() and not out.is_dir():

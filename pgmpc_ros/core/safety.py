@@ -230,10 +230,12 @@ def check_state(x, stamp_step: int, last_step: Optional[int], now_step: int,
     return values
 
 
-def check_forecast(prices, needed_len: int, n_w: int = 1,
-                   allow_negative: bool = False) -> Verdict:
+def check_forecast(prices, needed_len: int, n_w: int = 1) -> Verdict:
     """
     Decide whether a received forecast ``w(k..)`` may be used.
+
+    Negative entries are data like any other: market prices fall below zero (the stage cost
+    stays bounded below on the bounded input set, see :mod:`pgmpc_ros.energy.model`).
 
     Parameters
     ----------
@@ -243,14 +245,11 @@ def check_forecast(prices, needed_len: int, n_w: int = 1,
         Rows needed (``N + 1`` for PG-MPC).
     n_w : int
         Numbers per row.
-    allow_negative : bool
-        Accept negative entries (prices are non-negative in the energy example).
 
     Returns
     -------
     Verdict
-        ``ok`` or the first reason found: not numbers, ragged, not finite, negative,
-        too short.
+        ``ok`` or the first reason found: not numbers, ragged, not finite, too short.
 
     """
     try:
@@ -263,9 +262,6 @@ def check_forecast(prices, needed_len: int, n_w: int = 1,
     if not all(map(math.isfinite, values)):
         bad = int(np.flatnonzero(~np.isfinite(arr))[0]) // n_w
         return Verdict(False, f'forecast row {bad} is not finite')
-    if not allow_negative and values and min(values) < 0.0:
-        bad = int(np.flatnonzero(arr < 0.0)[0]) // n_w
-        return Verdict(False, f'forecast row {bad} is negative: {arr[bad * n_w]:.6g}')
     rows = arr.size // n_w
     if rows < needed_len:
         return Verdict(False, f'forecast has {rows} rows, {needed_len} needed')

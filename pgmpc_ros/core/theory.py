@@ -705,12 +705,24 @@ def _min(values: np.ndarray) -> float:
 
 def check_transient_bound(ocp: EconomicOCP, policy: Policy, x0: np.ndarray,
                           stage_costs: Sequence[float], w: np.ndarray, d_claim: float,
-                          end: Optional[int] = None, Vbar: Optional[Sequence[float]] = None
-                          ) -> TransientBoundCheck:
-    """
+                          end: Optional[int] = None, Vbar: Optional[Sequence[float]] = None,
+                          cost_shift: float = 0.0) -> TransientBoundCheck:
+    r"""
     Evaluate the transient bound for every ``T`` along a run.
 
     ``sum_{k=0}^{T-1} gamma^k l_kappa(k, x) <= J_pi(x) + gamma^N sum_{k=0}^{T-1} gamma^k d``.
+
+    The paper proves it for a stage cost ``l >= 0``. A cost bounded below by ``-c`` (negative
+    prices) is checked as the shifted cost ``l + c >= 0``, for which the paper's results
+    hold; with ``J_pi`` summed to ``end`` that adds to every margin
+
+    .. math::
+
+        c \Big(\sum_{i=0}^{end-1} \gamma^i - \sum_{k=0}^{T-1} \gamma^k\Big) \ge 0,
+
+    the shifted cost still to come after ``T`` that the bound drops. The proof's sharper
+    inequality (with ``Vbar``) does not drop it and is the same for ``l`` and ``l + c``;
+    so is the cost-decrease inequality (:func:`check_cost_decrease`).
 
     Parameters
     ----------
@@ -731,6 +743,9 @@ def check_transient_bound(ocp: EconomicOCP, policy: Policy, x0: np.ndarray,
     Vbar : sequence of float, optional
         ``Vbar_N^0(psi(k; x))`` along the run (:attr:`CostDecreaseCheck.Vbar`); given, the
         proof's sharper inequality is checked as well.
+    cost_shift : float
+        ``c >= 0`` with ``l + c >= 0`` on the input set (0: ``l >= 0``; for the energy
+        example :func:`pgmpc_ros.energy.model.cost_shift`).
 
     Returns
     -------
@@ -743,16 +758,20 @@ def check_transient_bound(ocp: EconomicOCP, policy: Policy, x0: np.ndarray,
     T, gamma = costs.size, ocp.gamma
     if end is None:
         end = tail_end(w.shape[0], T, ocp.N, gamma)
+    if not (math.isfinite(cost_shift) and cost_shift >= 0.0):
+        raise ValueError(f'cost_shift must be finite and >= 0, got {cost_shift}')
     discount = gamma ** np.arange(T)
     lhs = np.cumsum(discount * costs)
     j0 = J_pi_at(ocp, policy, np.asarray(x0, float), w, 0, end)
     rhs = j0 + gamma ** ocp.N * d_claim * np.cumsum(discount)
+    to_come = cost_shift * (float(np.sum(gamma ** np.arange(end))) - np.cumsum(discount))
     tail = np.empty(0)
     if Vbar is not None:
         vbar = np.asarray(Vbar, dtype=float).reshape(-1)[:T + 1]
         n = vbar.size - 1
         tail = rhs[:n] - lhs[:n] - gamma ** np.arange(1, n + 1) * vbar[1:]
-    return TransientBoundCheck(margins=_frozen(rhs - lhs), tail_margins=_frozen(tail),
-                               discounted_cost=_frozen(lhs),
+    shifted_j0 = float(j0) + cost_shift * float(np.sum(gamma ** np.arange(end)))
+    return TransientBoundCheck(margins=_frozen(rhs - lhs + to_come),
+                               tail_margins=_frozen(tail), discounted_cost=_frozen(lhs),
                                bound=_frozen(rhs), J_pi_x0=float(j0), d=float(d_claim),
-                               scale=max(1.0, abs(float(j0))))
+                               scale=max(1.0, abs(float(j0)), abs(shifted_j0)))

@@ -61,9 +61,9 @@ def stamp_msg(stamp: Stamp) -> Time:
     return Time(sec=int(stamp[0]), nanosec=int(stamp[1]))
 
 
-def stamp_of_step(k: int, dt_s: float) -> Stamp:
+def stamp_of_step(k: int, dt_s: float, origin_s: int = 0) -> Stamp:
     """Return the ``(sec, nanosec)`` stamp of step ``k`` (see :mod:`pgmpc_ros.interface`)."""
-    return interface.stamp_of_step(k, dt_s)
+    return interface.stamp_of_step(k, dt_s, origin_s)
 
 
 def stamp_of(msg) -> Stamp:

@@ -32,8 +32,8 @@ from pgmpc_ros.core.safety import (check_forecast, check_stamp_ahead, check_stat
 
 #: Kinds of rejected input, as counted and reported (``rejected_<kind>``).
 KINDS = ('state_size', 'state_finite', 'state_bounds', 'state_stale', 'state_future',
-         'state_backwards', 'forecast_format', 'forecast_finite', 'forecast_negative',
-         'forecast_short', 'forecast_future')
+         'state_backwards', 'forecast_format', 'forecast_finite', 'forecast_short',
+         'forecast_future')
 
 # The first words of the core's reasons that name each kind (see core.safety).
 _STATE_WORDS = (('entries, expected', 'state_size'), ('not a list', 'state_size'),
@@ -41,7 +41,7 @@ _STATE_WORDS = (('entries, expected', 'state_size'), ('not a list', 'state_size'
                 ('stale', 'state_stale'), ('ahead of now', 'state_future'),
                 ('backwards', 'state_backwards'))
 _FORECAST_WORDS = (('not a list', 'forecast_format'), ('not a multiple', 'forecast_format'),
-                   ('not finite', 'forecast_finite'), ('negative', 'forecast_negative'),
+                   ('not finite', 'forecast_finite'),
                    ('ahead of now', 'forecast_future'), ('needed', 'forecast_short'))
 
 
@@ -119,7 +119,7 @@ class InputGate:
     def forecast(self, prices: np.ndarray, stamp_step: Optional[int] = None,
                  now_step: Optional[int] = None) -> Verdict:
         """
-        Check a received forecast: finite, non-negative, at least ``N + 1`` rows, not ahead.
+        Check a received forecast: finite, at least ``N + 1`` rows, not ahead.
 
         Parameters
         ----------

@@ -16,7 +16,12 @@
 ``plant_sim_node``: the energy example's plant on sim time.
 
 The plant owns time. At step ``k`` it publishes ``/clock = t(k)``, the state ``x(k)`` and
-the price forecast ``p(k..k+N)``, all stamped ``t(k) = k dt``. It then waits for the
+the price forecast ``p(k..k+N)``, all stamped ``t(k) = t0 + k dt``: ``t0 = 0`` on a profile
+without timestamps, the UNIX time of the first step on a market price file, so that every
+stamp is the site's real time, as on a site whose nodes run on the wall clock. The forecast
+is what the controller may know (``forecast``: ``perfect``, or ``day_ahead``: the prices
+published by 13:00 local time, the rest repeating the last known day, see
+:mod:`pgmpc_ros.energy.forecast`); the plant pays the realised price. It then waits for the
 command stamped ``t(k)``; the command is checked (size, finite, bounds, demand balance,
 next state within bounds) and, if it fails, counted, logged and replaced by the grid-only
 command. The plant applies ``x(k+1) = f(x(k), u(k))``, adds ``l(x(k), u(k))`` to the cost
@@ -50,9 +55,10 @@ import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.core.pgmpc import FEASIBILITY_TOL
 from pgmpc_ros.core.problem import state_violation
+from pgmpc_ros.energy.forecast import DEFAULT_TZ, Forecaster
 from pgmpc_ros.energy.model import energy_ocp, grid_only_input
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
-from pgmpc_ros.energy.prices import load_prices
+from pgmpc_ros.energy.prices import EPOCH, load_price_series, parse_instant, PriceSeries
 from pgmpc_ros.energy.scenario import PAPER_HORIZON, PAPER_STEPS, ScenarioError
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
@@ -80,7 +86,22 @@ WATCHDOG_PERIOD_S = 0.02
 
 SPECS = model_specs(PLANT_MODEL) + [
     ParamSpec('x0', [float(v) for v in DEFAULT_X0], 'initial battery energies [x1, x2]'),
-    ParamSpec('price_csv', '', "price CSV with a header 'price'; '' = the embedded profile"),
+    ParamSpec('price_csv', '', "price CSV: a 'price' column per step, or a 'timestamp' column "
+              '(ISO 8601 with a UTC offset) and a price column, any interval mapped onto dt; '
+              "'' = the embedded profile"),
+    ParamSpec('price_column', '', "price column of price_csv; '' = the only numeric one"),
+    ParamSpec('price_scale', 1.0, 'factor on the prices of price_csv (0.001: EUR/MWh to '
+              'EUR/kWh)', -1e12, 1e12),
+    ParamSpec('price_start', '', 'first instant of price_csv used (ISO 8601 with offset); '
+              "'' = its first row"),
+    ParamSpec('price_end', '', 'end instant of price_csv used (ISO 8601 with offset); '
+              "'' = the end of its last row"),
+    ParamSpec('price_fill', '', "'hold': fill gaps in price_csv with the last price; "
+              "'' = a gap is an error"),
+    ParamSpec('forecast', 'perfect', 'what the published forecast holds: perfect (the '
+              'realised prices) or day_ahead (known to the end of the day, from 13:00 local '
+              'time to the end of the next; the last known day repeats)'),
+    ParamSpec('time_zone', DEFAULT_TZ, 'IANA time zone of the market (day_ahead forecasts)'),
     ParamSpec('steps', PAPER_STEPS, 'steps to simulate; the node exits with 0 after them',
               1, 10_000_000),
     ParamSpec('dt', DEFAULT_DT_S, 'step length in seconds of sim time', 1e-3, 1e7),
@@ -150,15 +171,19 @@ class PlantSimNode(Node):
         self.horizon = int(values['horizon'])
         try:
             self.params = energy_params(values, self.dt_s)
-            self.prices = (default_prices() if not values['price_csv']
-                           else load_prices(values['price_csv']))
+            series = price_series(values, self.dt_s)
+            needed = self.steps + self.horizon - 1
+            if series.steps < needed:
+                raise NodeConfigError(
+                    f'price profile has {series.steps} rows but steps + horizon - 1 = '
+                    f'{needed} are needed')
+            self.forecaster = Forecaster(series, self.horizon - 1, values['forecast'],
+                                         values['time_zone'])
         except (ValueError, ScenarioError) as exc:
             raise NodeConfigError(str(exc)) from None
-        needed = self.steps + self.horizon - 1
-        if self.prices.size < needed:
-            raise NodeConfigError(
-                f'price profile has {self.prices.size} rows but steps + horizon - 1 = '
-                f'{needed} are needed')
+        self.prices = series.prices
+        #: UNIX time of step 0 in whole seconds (0: a profile without timestamps).
+        self.origin_s = int(series.epoch_s(0))
         self.ocp = energy_ocp(self.params, N=max(1, self.horizon - 1))
         x0 = np.array(values['x0'], dtype=float)
         if (x0.shape != (self.ocp.n_x,) or not np.all(np.isfinite(x0))
@@ -232,7 +257,7 @@ class PlantSimNode(Node):
                    for pub in (self._state_pub, self._forecast_pub, self._cost_pub))
 
     def _stamp(self, k: int):
-        return conv.stamp_of_step(k, self.dt_s)
+        return conv.stamp_of_step(k, self.dt_s, self.origin_s)
 
     def _publish_step(self) -> None:
         """Publish ``/clock``, the state and the forecast of the current step (serialized)."""
@@ -240,7 +265,7 @@ class PlantSimNode(Node):
         self._clock_pub.publish(conv.clock_cdr(stamp))
         self._state_pub.publish(conv.state_cdr(self._states[-1], stamp))
         if not self.done:
-            window = self.prices[self.k:self.k + self.horizon]
+            window = self.forecaster.window(self.k)[:, 0]
             self._forecast_pub.publish(conv.forecast_cdr(window, stamp))
         self._step_started = time.monotonic()
 
@@ -253,7 +278,7 @@ class PlantSimNode(Node):
             return
         if self.done or not self.started or stamp != self._stamp(self.k):
             self.stale += 1
-            step = interface.step_of_stamp(stamp[0], stamp[1], self.dt_s)
+            step = interface.step_of_stamp(stamp[0], stamp[1], self.dt_s, self.origin_s)
             self.get_logger().warning(
                 f'ignoring a command stamped for step {step} at step {self.k}',
                 throttle_duration_sec=5.0)
@@ -326,6 +351,26 @@ class PlantSimNode(Node):
             self.finished.set_result(self.k)
             return
         self._publish_step()
+
+
+def price_series(values: Dict[str, object], dt_s: float) -> PriceSeries:
+    """
+    Return the realised prices the ``price_*`` parameters name, on steps of ``dt_s`` seconds.
+
+    Raises
+    ------
+    ScenarioError
+        A bad file or parameter (one line naming the file and line).
+
+    """
+    if not values['price_csv']:
+        return PriceSeries(EPOCH, dt_s, default_prices(), source='embedded profile')
+    start = parse_instant(values['price_start'], 'price_start') if values['price_start'] \
+        else None
+    end = parse_instant(values['price_end'], 'price_end') if values['price_end'] else None
+    return load_price_series(values['price_csv'], values['price_column'] or None,
+                             values['price_scale'], dt_s, start, end,
+                             values['price_fill'] or None)
 
 
 def main(args=None) -> int:

@@ -108,11 +108,15 @@ def test_bad_arguments_give_one_line_and_status_2(capsys, argv, message):
 
 def test_paper_column_only_on_the_paper_setting():
     """The paper's totals are printed beside ours only when the run is the paper's."""
+    from pgmpc_ros.cli.args import scenario_from_args
     from pgmpc_ros.cli.compare import build_parser, format_table, is_paper_setting
     from pgmpc_ros.energy.runs import run
     from pgmpc_ros.energy.scenario import default_scenario
-    assert is_paper_setting(build_parser().parse_args([]))
-    assert not is_paper_setting(build_parser().parse_args(['--rho', '2.0']))
+
+    def paper(*argv):
+        return is_paper_setting(scenario_from_args(build_parser().parse_args(list(argv))))
+    assert paper() and paper('--rho', '1.5')
+    assert not paper('--rho', '2.0') and not paper('--forecast', 'day-ahead')
     results = {'policy': run('policy', default_scenario(steps=48))}
     table = format_table(results, paper=True)
     assert 'paper cost' in table.splitlines()[0]

@@ -77,3 +77,96 @@ def test_hourly_file_with_negative_prices_runs(capsys, tmp_path):
     for name, rec in record.items():
         assert rec['max_violation'] <= 1e-6, name
     assert record['optimum']['cost'] <= record['pgmpc']['cost'] + 1e-6
+
+
+SITE = """
+/**/plant_sim_node:
+  ros__parameters:
+    x0: [600.0, 12000.0]
+/**/pgmpc_node:
+  ros__parameters:
+    p_bar: 0.9
+    horizon: 12
+    tau: 900.0
+    rho: 0.8
+"""
+
+
+def hourly(tmp_path, hours=72, gap_after=None):
+    rows = HOURS.splitlines()[:hours]
+    if gap_after is not None:
+        del rows[gap_after:gap_after + 2]
+    path = tmp_path / 'hours.csv'
+    path.write_text('timestamp,price_eur_per_mwh\n' + '\n'.join(rows) + '\n')
+    return path
+
+
+def json_of(out):
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def test_params_file_sets_the_site_and_flags_override_it(capsys, tmp_path):
+    from pgmpc_ros.core.problem import TerminalIngredients
+    from pgmpc_ros.energy.model import EnergyParams
+    from pgmpc_ros.energy.prices import load_price_series
+    from pgmpc_ros.energy.runs import run
+    from pgmpc_ros.energy.scenario import Scenario
+    site, prices = tmp_path / 'site.yaml', hourly(tmp_path)
+    site.write_text(SITE)
+    rc, out, err = run_cli(capsys, '--prices', str(prices), '--price-scale', '0.01',
+                           '--params-file', str(site), '--rho', '1.2', '--steps', '30',
+                           '--controllers', 'pgmpc,policy', '--json', '--forecast',
+                           'day-ahead')
+    assert rc == 0, err
+    series = load_price_series(prices, scale=0.01)
+    scenario = Scenario(prices=series.prices, x0=[600.0, 12000.0], steps=30, N=12,
+                        terminal=TerminalIngredients(900.0, 1.2),
+                        params=EnergyParams(p_bar=0.9), start=series.start,
+                        forecast='day_ahead')
+    record = json_of(out)
+    assert record['pgmpc']['cost'] == run('pgmpc', scenario).total_cost
+    assert record['policy']['cost'] == run('policy', scenario).total_cost
+
+
+def test_a_timestamped_period_runs_whole_by_default(capsys, tmp_path):
+    prices = hourly(tmp_path)
+    rc, out, err = run_cli(capsys, '--prices', str(prices), '--price-scale', '0.01',
+                           '--start', '2024-01-02T00:00:00+01:00',
+                           '--end', '2024-01-03T12:00:00+01:00', '--horizon', '24',
+                           '--controllers', 'policy', '--json')
+    assert rc == 0, err
+    from pgmpc_ros.cli.args import scenario_from_args
+    from pgmpc_ros.cli.compare import build_parser
+    scenario = scenario_from_args(build_parser().parse_args([
+        '--prices', str(prices), '--start', '2024-01-02T00:00:00+01:00',
+        '--end', '2024-01-03T12:00:00+01:00', '--horizon', '24']))
+    assert scenario.steps == 72 - 24          # 36 hours of half-hour steps, less N
+
+
+def test_fill_hold_fills_and_says_so(capsys, tmp_path):
+    prices = hourly(tmp_path, gap_after=30)
+    rc, out, err = run_cli(capsys, '--prices', str(prices), '--steps', '8', '--horizon', '4',
+                           '--controllers', 'policy')
+    assert rc == 2 and ':32: gap: 2 missing' in err
+    rc, out, err = run_cli(capsys, '--prices', str(prices), '--steps', '8', '--horizon', '4',
+                           '--controllers', 'policy', '--fill', 'hold')
+    assert rc == 0 and 'filled 2 missing interval(s)' in err
+
+
+@pytest.mark.parametrize('argv, words', [
+    (['--start', 'yesterday'], "--start 'yesterday' is not ISO 8601"),
+    (['--start', '2024-01-02T00:00:00'], 'no UTC offset'),
+    (['--forecast', 'oracle'], 'perfect or day-ahead'),
+    (['--params-file', '/nonexistent/site.yaml'], 'parameter file not found'),
+    (['--fill', 'linear'], "invalid choice: 'linear'"),
+])
+def test_bad_market_flags_are_one_line_and_exit_2(capsys, tmp_path, argv, words):
+    prices = hourly(tmp_path)
+    rc, out, err = run_cli(capsys, '--prices', str(prices), '--steps', '4', *argv)
+    assert rc == 2 and out == ''
+    assert len(err.strip().splitlines()) == 1 and words in err, err
+
+
+def test_start_without_a_price_file_is_refused(capsys):
+    rc, out, err = run_cli(capsys, '--start', '2024-01-02T00:00:00Z')
+    assert rc == 2 and 'need --prices FILE' in err

@@ -35,7 +35,7 @@ def test_short_run_prints_three_rows_and_pgmpc_beats_the_policy(capsys):
 
 @pytest.mark.parametrize('argv, words', [
     (['--x0', '1,2,3'], 'two'),
-    (['--x0', '5000,10'], 'x0 must lie'),
+    (['--x0', '5000,10'], 'outside the battery bounds'),
     (['--rho', '0'], 'rho must be > 0'),
     (['--steps', '0'], '>= 1'),
     (['--steps', '5000'], 'rows'),

@@ -218,14 +218,14 @@ def test_a_stamp_too_far_ahead_is_refused_for_states_and_forecasts():
 
 def test_check_forecast_reasons():
     assert check_forecast(np.ones(49), 49).ok
-    cases = {'not finite': [1.0, np.nan, 1.0], 'negative': [1.0, -0.5, 1.0],
-             'rows': [1.0, 2.0], 'numbers': ['x', 1.0, 2.0]}
+    cases = {'not finite': [1.0, np.nan, 1.0], 'rows': [1.0, 2.0],
+             'numbers': ['x', 1.0, 2.0]}
     for word, prices in cases.items():
         verdict = check_forecast(prices, 3)
         COUNTS['bad forecasts tried'] += 1
         assert not verdict.ok and word in verdict.reason, (word, verdict)
     assert not check_forecast(np.ones(5), 2, n_w=2).ok
-    assert check_forecast([-1.0, 2.0], 2, allow_negative=True).ok
+    assert check_forecast([-1.0, 2.0], 2).ok       # market prices fall below zero
 
 
 def teardown_module():

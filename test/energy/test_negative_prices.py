@@ -68,3 +68,27 @@ def test_analytic_bound_covers_the_sampled_L_when_prices_change_sign():
     negative = -np.abs(w[:end, 0]) - 0.1
     assert rule_policy_lipschitz_bound(PARAMS, negative, GAMMA) == np.max(
         np.abs(negative)) / PARAMS.eta2
+
+
+def test_transient_bound_holds_for_the_shifted_cost_on_negative_prices():
+    # positive prices during the run, strongly negative after it: the policy's J_pi counts
+    # the paid-for tail, the closed loop's first T stages do not, so the bound for l fails
+    # and holds for l + c, the cost the paper's result is about
+    k = np.arange(STEPS + N + theory.truncation_length(GAMMA))
+    w = np.where(k < STEPS + N, 0.6 + 0.9 * np.sin(2 * np.pi * (k - 10) / 48),
+                 -2.0).reshape(-1, 1)
+    end = theory.tail_end(w.shape[0], STEPS, N, GAMMA)
+    terminal = TerminalIngredients(0.0, 1.0)
+    controller = PolicyGuidedMPC(OCP, POLICY, make_solver(OCP, terminal, 'production'),
+                                 terminal)
+    trace = theory.trace_pgmpc(controller, X0, w, STEPS)
+    decrease = theory.check_cost_decrease(OCP, POLICY, terminal, trace, w, 0.0, end)
+    assert decrease.holds()
+    c = cost_shift(PARAMS, float(w.min()))
+    plain = theory.check_transient_bound(OCP, POLICY, X0, trace.stage_costs, w, 0.0, end,
+                                         Vbar=decrease.Vbar)
+    shifted = theory.check_transient_bound(OCP, POLICY, X0, trace.stage_costs, w, 0.0, end,
+                                           Vbar=decrease.Vbar, cost_shift=c)
+    assert not plain.holds() and shifted.holds()
+    np.testing.assert_array_equal(shifted.tail_margins, plain.tail_margins)
+    assert np.all(shifted.margins > plain.margins)

@@ -112,7 +112,7 @@ FORECAST_FAULTS = {
     4: ('forecast_finite', forecast_values(lambda p: np.where(np.arange(p.size) == 7,
                                                               np.nan, p))),
     8: ('forecast_short', forecast_values(lambda p: p[:10])),
-    12: ('forecast_negative', forecast_values(lambda p: -p)),
+    12: ('forecast_finite', forecast_values(lambda p: np.full(p.size, np.inf))),
     16: ('', forecast_missing),     # the price feed stops for three steps
     17: ('', forecast_missing),
     18: ('', forecast_missing),
@@ -131,8 +131,7 @@ def test_bad_or_missing_forecasts_give_a_checked_command_without_a_solve(ros_con
     figures = audit(loop, STEPS)
     node, run = loop.pgmpc, loop.run
     assert {k: n for k, n in node.gate.counts.items() if n} == {
-        'forecast_finite': 1, 'forecast_short': 1, 'forecast_negative': 1,
-        'forecast_future': 1}
+        'forecast_finite': 2, 'forecast_short': 1, 'forecast_future': 1}
     # A command for every step but the one with no state at all.
     commanded = {c.header.stamp.sec // 1800 for c in loop.probe.commands} - {STEPS}
     assert run.missed == 1 and len(commanded) == STEPS - 1
