@@ -34,7 +34,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from pgmpc_ros.cli.demo import as_parameters, discovery_range, node_parameters
-from pgmpc_ros.energy.prices import write_prices
+from pgmpc_ros.energy.prices import write_price_series
 from pgmpc_ros.energy.scenario import Scenario
 
 #: Node arguments that give a site its own sim clock (``/clock`` -> ``<namespace>/clock``).
@@ -102,7 +102,7 @@ def run_fleet(scenarios: Sequence[Scenario], backend: str = 'production',
             started = time.perf_counter()
             for namespace, scenario in zip(namespaces, scenarios):
                 price_csv = Path(tmp) / f'{namespace.strip("/")}.csv'
-                write_prices(price_csv, scenario.prices)
+                write_price_series(price_csv, scenario.series)
                 plant_values, _, pgmpc_values = node_parameters(
                     scenario, price_csv, backend=backend, command_timeout=command_timeout)
                 site = {'context': context, 'namespace': namespace,

@@ -12,35 +12,37 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``python -m pgmpc_ros.cli.theory``: the sampled ``L`` of ``J_pi`` on the default scenario."""
+"""``python -m pgmpc_ros.cli.theory``: the sampled ``L`` of ``J_pi`` on a scenario's prices."""
 
-import argparse
 import sys
 
+from pgmpc_ros.cli.args import add_prices_argument, make_parser, scenario_from_args, usage_error
 from pgmpc_ros.core.theory import (lipschitz_estimate, policy_approximation_error, tail_end,
                                    truncation_length)
 from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
-from pgmpc_ros.energy.model import RulePolicy
-from pgmpc_ros.energy.scenario import default_scenario
+from pgmpc_ros.energy.model import cost_shift, RulePolicy
+from pgmpc_ros.energy.scenario import ScenarioError
+
+PROG = 'python -m pgmpc_ros.cli.theory'
 
 
 def main(args=None) -> int:
-    """Print the sampled ``L`` of ``J_pi`` on the default energy scenario."""
-    parser = argparse.ArgumentParser(
-        prog='python -m pgmpc_ros.cli.theory',
-        description='Sampled Lipschitz constant of J_pi on the default energy scenario.')
+    """Print the sampled ``L`` of ``J_pi`` on the scenario's prices (default: the embedded)."""
+    parser = make_parser(PROG, 'Sampled Lipschitz constant of J_pi on a scenario.')
     parser.add_argument('--gamma', type=float, default=0.97)
     parser.add_argument('--pairs', type=int, default=400)
     parser.add_argument('--seed', type=int, default=0)
     parser.add_argument('--steps', type=int, default=100)
     parser.add_argument('--horizon', type=int, default=24)
-    ns = parser.parse_args(args)
-    if not (0.0 < ns.gamma < 1.0) or ns.pairs < 1 or ns.steps < 1 or ns.horizon < 1:
-        print('error: need 0 < gamma < 1, pairs >= 1, steps >= 1, horizon >= 1',
-              file=sys.stderr)
-        return 2
-    base = default_scenario()
-    ocp = base.ocp.with_horizon(ns.horizon).with_gamma(ns.gamma)
+    add_prices_argument(parser)
+    try:
+        ns = parser.parse_args(args)
+        if not (0.0 < ns.gamma < 1.0) or ns.pairs < 1 or ns.steps < 1 or ns.horizon < 1:
+            raise ScenarioError('need 0 < gamma < 1, pairs >= 1, steps >= 1, horizon >= 1')
+        base = scenario_from_args(ns)
+    except ScenarioError as exc:
+        return usage_error(PROG, exc)
+    ocp = base.ocp
     w = base.prices.reshape(-1, 1)
     policy = RulePolicy(base.params)
     end = tail_end(w.shape[0], ns.steps, ns.horizon, ns.gamma)
@@ -56,8 +58,10 @@ def main(args=None) -> int:
     print(f'analytic bound for the rule policy: L <= {bound:.6f}')
     print(f'd(tau={base.terminal.tau:g}, rho={base.terminal.rho:g}) from L_sampled = '
           f'{policy_approximation_error(est, base.terminal):.3f}')
+    print(f'cost shift c = {cost_shift(base.params, float(w[:end, 0].min())):g} '
+          '(l + c >= 0 on the input set; 0 without negative prices)')
     return 0
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    sys.exit(main())

@@ -135,3 +135,21 @@ def test_no_figure_records_the_one_run(ros_isolated, capsys, tmp_path):
     out = capsys.readouterr().out.splitlines()
     assert out[-1] == f'bags: {root / "policy"}'
     assert not any(line.startswith('figure:') for line in out)
+
+
+def test_demo_on_a_market_file_with_day_ahead_forecasts_matches_core(ros_isolated, capsys,
+                                                                     tmp_path):
+    rows = ''.join(f'2024-01-0{1 + h // 24}T{h % 24:02d}:00:00+01:00,'
+                   f'{(1 + h // 24) * (h % 24) * 12.0 - 60.0}\n' for h in range(96))
+    prices = tmp_path / 'hours.csv'
+    prices.write_text('timestamp,price_eur_per_mwh\n' + rows)
+    argv = ['--prices', str(prices), '--price-scale', '0.01', '--start',
+            '2024-01-02T09:00:00+01:00', '--forecast', 'day-ahead', '--steps', '24']
+    assert demo.main(argv + ['--json', '--baselines', 'pgmpc']) == 0
+    record = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    from pgmpc_ros.cli.args import scenario_from_args
+    scenario = scenario_from_args(demo.build_parser().parse_args(argv))
+    assert scenario.forecast == 'day_ahead' and scenario.prices.min() < 0.0
+    core = run('pgmpc', scenario)
+    assert record['pgmpc']['source'] == 'ros' and record['pgmpc']['missed'] == 0
+    assert math.isclose(record['pgmpc']['cost'], core.total_cost, rel_tol=1e-6, abs_tol=1e-9)

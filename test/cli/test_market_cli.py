@@ -170,3 +170,16 @@ def test_bad_market_flags_are_one_line_and_exit_2(capsys, tmp_path, argv, words)
 def test_start_without_a_price_file_is_refused(capsys):
     rc, out, err = run_cli(capsys, '--start', '2024-01-02T00:00:00Z')
     assert rc == 2 and 'need --prices FILE' in err
+
+
+def test_theory_command_reports_the_cost_shift_of_negative_prices(capsys, tmp_path):
+    from pgmpc_ros.cli import theory
+    from pgmpc_ros.energy.model import cost_shift, EnergyParams
+    prices = hourly(tmp_path)
+    assert theory.main(['--prices', str(prices), '--price-scale', '0.01', '--pairs', '5',
+                        '--steps', '20', '--horizon', '12']) == 0
+    out = capsys.readouterr().out
+    # the lowest price of the file is -0.4 EUR/kWh after scaling
+    assert f'cost shift c = {cost_shift(EnergyParams(), -0.4):g} ' in out
+    assert theory.main(['--gamma', '1.0']) == 2
+    assert 'need 0 < gamma < 1' in capsys.readouterr().err
