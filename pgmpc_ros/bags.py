@@ -107,9 +107,9 @@ def stamp_ns_of_cdr(data) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-def step_of_ns(t_ns: int, dt_s: float) -> int:
-    """Return the step index of a time in ns (nearest step)."""
-    return int(round(t_ns * 1e-9 / dt_s))
+def step_of_ns(t_ns: int, dt_s: float, origin_s: int = 0) -> int:
+    """Return the step index of a time in ns (nearest step), step 0 at ``origin_s`` seconds."""
+    return int(round((int(t_ns) - int(origin_s) * 1_000_000_000) * 1e-9 / dt_s))
 
 
 class BagWriter:
@@ -128,11 +128,14 @@ class BagWriter:
         Step length (s), recorded in the bag's custom data and sidecar.
     label : str
         What the run is (e.g. the controller: ``'pgmpc'``), recorded likewise.
+    origin_s : int
+        Time of step 0 in whole seconds (0; a run on a market price file: the UNIX time of
+        its first step), recorded likewise: steps are counted from it.
 
     """
 
     def __init__(self, bag_dir, storage: str = 'mcap', compress: bool = False,
-                 dt_s: float = DEFAULT_DT_S, label: str = ''):
+                 dt_s: float = DEFAULT_DT_S, label: str = '', origin_s: int = 0):
         if storage not in _PLUGINS:
             raise BagError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
         if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
@@ -149,7 +152,9 @@ class BagWriter:
         if compress:
             self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.label = str(label)
+        self.origin_s = int(origin_s)
         self._writer.set_custom_data('pgmpc_ros.dt_s', repr(self.dt_s))
+        self._writer.set_custom_data('pgmpc_ros.origin_s', str(self.origin_s))
         self._writer.set_custom_data('pgmpc_ros.label', self.label)
         try:
             self._writer.open()
@@ -161,7 +166,8 @@ class BagWriter:
             # fell behind its deep history and lost messages. A commit still survives a
             # killed process, not a power cut (rosbag2's default sqlite3 preset is the same).
             self._writer.storage.conn.execute('PRAGMA synchronous=OFF')
-        info = {'dt_s': self.dt_s, 'storage': storage, 'label': self.label}
+        info = {'dt_s': self.dt_s, 'storage': storage, 'label': self.label,
+                'origin_s': self.origin_s}
         (self.path / SIDECAR).write_text(json.dumps(info) + '\n', encoding='utf-8')
         self._connections = {}
         self._pending = 0
@@ -323,6 +329,14 @@ def bag_dt_s(bag_dir) -> float:
         return float(_sidecar(bag_dir)['dt_s'])
     except (KeyError, TypeError, ValueError):
         return DEFAULT_DT_S
+
+
+def bag_origin_s(bag_dir) -> int:
+    """Return the time of step 0 (s) a bag was recorded with (its sidecar), else 0."""
+    try:
+        return int(_sidecar(bag_dir).get('origin_s', 0))
+    except (TypeError, ValueError):
+        return 0
 
 
 def bag_label(bag_dir) -> str:
@@ -528,7 +542,7 @@ def copy_bag(bag_dir, out_dir, topics: Optional[Sequence[str]] = None,
     types = bag_topics(src)
     keep = set(types) if topics is None else set(topics)
     with BagWriter(out_dir, storage=storage, compress=compress, dt_s=bag_dt_s(src),
-                   label=bag_label(src)) as writer:
+                   label=bag_label(src), origin_s=bag_origin_s(src)) as writer:
         for topic, msgtype in types.items():
             if topic in keep:
                 writer.add_topic(topic, msgtype)
@@ -634,6 +648,7 @@ def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
 
     """
     dt_s = bag_dt_s(bag_dir) if dt_s is None else dt_s
+    origin_s = bag_origin_s(bag_dir)
     types = bag_topics(bag_dir)
     wanted = set(types) if topics is None else set(topics)
     stamps, values = {t: [] for t in wanted}, {t: [] for t in wanted}
@@ -643,7 +658,8 @@ def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
             if decoded is not None:
                 stamps[msg.topic].append(int(msg.t_ns))
                 values[msg.topic].append(message_values(msg.msgtype, decoded))
-    return {t: TopicSeries(np.asarray([step_of_ns(ns, dt_s) for ns in stamps[t]], dtype=int),
+    return {t: TopicSeries(np.asarray([step_of_ns(ns, dt_s, origin_s) for ns in stamps[t]],
+                                      dtype=int),
                            _stack(values[t]), np.asarray(stamps[t], dtype=np.int64))
             for t in sorted(wanted)}
 
@@ -672,6 +688,7 @@ def read_diagnostics(bag_dir, dt_s: Optional[float] = None) -> list:
     A message whose bytes do not deserialize is skipped (see :class:`TopicSeries`).
     """
     dt_s = bag_dt_s(bag_dir) if dt_s is None else dt_s
+    origin_s = bag_origin_s(bag_dir)
     out = []
     for msg in read_messages(bag_dir):
         if msg.topic != interface.DIAGNOSTICS:
@@ -681,7 +698,7 @@ def read_diagnostics(bag_dir, dt_s: Optional[float] = None) -> list:
             continue
         for status in arr.status:
             level = status.level[0] if isinstance(status.level, bytes) else int(status.level)
-            out.append({'step': step_of_ns(msg.t_ns, dt_s), 'name': status.name,
+            out.append({'step': step_of_ns(msg.t_ns, dt_s, origin_s), 'name': status.name,
                         'level': level, 'message': status.message,
                         'values': {kv.key: kv.value for kv in status.values}})
     return out

@@ -143,10 +143,11 @@ def as_parameters(values: Dict[str, object]):
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
-def make_recorder(bag_dir, context, label: str):
+def make_recorder(bag_dir, context, label: str, dt_s: float = DT_S, origin_s: int = 0):
     """Return the bag recorder node writing to ``bag_dir`` (the one ``bag_recorder_node`` runs)."""
     from pgmpc_ros.nodes.bag_recorder_node import BagRecorderNode
-    return BagRecorderNode(str(bag_dir), dt_s=DT_S, label=label, context=context)
+    return BagRecorderNode(str(bag_dir), dt_s=dt_s, label=label, origin_s=origin_s,
+                           context=context)
 
 
 def _drain(executor, recorder, steps: int, timeout_s: float = 5.0) -> None:
@@ -241,7 +242,8 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
                 spinner = BackgroundSpinner(context, [policy_node], name='policy_node')
             recorder = None
             if bag_dir is not None:
-                recorder = make_recorder(bag_dir, context, controller)
+                recorder = make_recorder(bag_dir, context, controller,
+                                         plant_values['dt'], int(scenario.series.epoch_s(0)))
                 nodes.append(recorder)
             plant = PlantSimNode(context=context,
                                  parameter_overrides=as_parameters(plant_values))

@@ -119,7 +119,7 @@ class BagRecorderNode(Node):
     """Record topics to a bag, each message at the time of its step."""
 
     def __init__(self, bag_dir=None, topics=None, storage='mcap', *, dt_s=bags.DEFAULT_DT_S,
-                 compress=False, label='', flush_period=1.0, **kwargs):
+                 compress=False, label='', flush_period=1.0, origin_s=0, **kwargs):
         super().__init__('bag_recorder', **kwargs)
         read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         read_only = {'read_only': True}
@@ -135,6 +135,10 @@ class BagRecorderNode(Node):
                 description='step length (s) of the recorded run', **read_only,
                 floating_point_range=[FloatingPointRange(
                     from_value=1e-6, to_value=1e7, step=0.0)])),
+            ('origin', int(origin_s), ParameterDescriptor(
+                description='time (s) of step 0 of the recorded run: 0, or the UNIX time of '
+                            "the first step of a market price file (the plant's clock)",
+                **read_only)),
             ('compress', bool(compress), ParameterDescriptor(
                 description='zstd chunk compression (mcap only)', **read_only)),
             ('label', str(label), ParameterDescriptor(
@@ -153,7 +157,7 @@ class BagRecorderNode(Node):
         self.writer = bags.BagWriter(
             param('bag_dir').value, storage=param('storage').value,
             compress=param('compress').value, dt_s=param('dt').value,
-            label=param('label').value)
+            label=param('label').value, origin_s=param('origin').value)
         self._stamped = {t for t, m in self._types.items() if m in bags.STAMPED_TYPES}
         self._marks = bags.ClockMarks()
         self._last_step = -1
@@ -236,7 +240,7 @@ class BagRecorderNode(Node):
     def _write(self, topic: str, t_ns: int, data: bytes) -> None:
         if topic not in self._types:
             return
-        step = bags.step_of_ns(t_ns, self.writer.dt_s)
+        step = bags.step_of_ns(t_ns, self.writer.dt_s, self.writer.origin_s)
         if step > self._last_step:
             if self._last_step >= 0:
                 self.writer.checkpoint()

@@ -153,3 +153,18 @@ def test_demo_on_a_market_file_with_day_ahead_forecasts_matches_core(ros_isolate
     core = run('pgmpc', scenario)
     assert record['pgmpc']['source'] == 'ros' and record['pgmpc']['missed'] == 0
     assert math.isclose(record['pgmpc']['cost'], core.total_cost, rel_tol=1e-6, abs_tol=1e-9)
+
+
+def test_a_bag_of_a_market_run_counts_steps_from_its_first_step(ros_isolated, tmp_path):
+    from pgmpc_ros.energy.prices import parse_instant
+    from pgmpc_ros.energy.scenario import Scenario
+    start = parse_instant('2023-03-01T00:00:00+01:00')
+    scenario = Scenario(prices=np.linspace(-0.2, 3.0, 40), x0=[1200.0, 6720.0], steps=8,
+                        N=12, start=start, forecast='day_ahead')
+    bag_dir = tmp_path / 'bag'
+    result = demo.run_demo(scenario, bag_dir=bag_dir)
+    assert bags.bag_origin_s(bag_dir) == int(start.timestamp())
+    recorded = bags.read_run(bag_dir)
+    np.testing.assert_array_equal(recorded.state_steps, np.arange(9))
+    np.testing.assert_array_equal(recorded.command_steps, np.arange(8))
+    np.testing.assert_array_equal(recorded.u, result['inputs'])
