@@ -53,7 +53,7 @@ from pgmpc_ros.energy.prices import (EPOCH, FILL_MODES, load_price_series, parse
                                      PriceSeries)
 from pgmpc_ros.energy.scenario import (make_terminal, PAPER_HORIZON, PAPER_RHO, PAPER_STEPS,
                                        PAPER_TAU, Scenario, ScenarioError)
-from pgmpc_ros.energy.site_config import load_site, site_scenario, SiteConfig
+from pgmpc_ros.energy.site_config import load_site, PLANT_NODE, site_scenario, SiteConfig
 from pgmpc_ros.solvers.factory import BACKENDS
 
 #: Exit status of a command given bad input.
@@ -167,13 +167,15 @@ def parse_x0(text: Optional[str]) -> np.ndarray:
     return np.array(values)
 
 
-def site_from_args(ns: argparse.Namespace) -> SiteConfig:
+def site_from_args(ns: argparse.Namespace,
+                   forecast_default: Optional[str] = None) -> SiteConfig:
     """
     Return the site of ``--params-file`` with the flags given on the command line over it.
 
     A flag a command does not have, or left at None, keeps the file's value (without a
     file: the code default): ``--horizon``, ``--gamma``, ``--tau``, ``--rho``, ``--x0``,
-    ``--forecast``.
+    ``--forecast``. ``forecast_default``: the forecast mode when neither the flag nor the
+    file sets one (None: ``perfect``).
 
     Raises
     ------
@@ -196,6 +198,8 @@ def site_from_args(ns: argparse.Namespace) -> SiteConfig:
         changes['x0'] = tuple(parse_x0(ns.x0))
     if getattr(ns, 'forecast', None) is not None:
         changes['forecast'] = forecast_mode(ns.forecast)
+    elif forecast_default is not None and 'forecast' not in site.sections.get(PLANT_NODE, {}):
+        changes['forecast'] = forecast_mode(forecast_default)
     return site.replace(**changes)
 
 
@@ -203,12 +207,15 @@ def _instant(text: Optional[str], flag: str):
     return None if not text else parse_instant(text, flag)
 
 
-def series_from_args(ns: argparse.Namespace, site: SiteConfig) -> PriceSeries:
+def series_from_args(ns: argparse.Namespace, site: SiteConfig,
+                     period: bool = True) -> PriceSeries:
     """
     Return the prices of ``--prices`` (else the site's ``price_csv``) on the site's steps.
 
     The ``--price-*``, ``--start``, ``--end`` and ``--fill`` flags override the site's
     ``price_*`` parameters. Without a file: the embedded profile, step 0 at the UNIX epoch.
+    ``period=False``: the whole file, ``--start`` and ``--end`` left to the caller (a
+    command whose policy needs the prices before the period).
 
     Raises
     ------
@@ -223,8 +230,9 @@ def series_from_args(ns: argparse.Namespace, site: SiteConfig) -> PriceSeries:
     scale = getattr(ns, 'price_scale', None)
     scale = scale if scale is not None else (1.0 if own else site.price_scale)
     start = _instant(getattr(ns, 'start', None) or (None if own else site.price_start),
-                     '--start')
-    end = _instant(getattr(ns, 'end', None) or (None if own else site.price_end), '--end')
+                     '--start') if period else None
+    end = _instant(getattr(ns, 'end', None) or (None if own else site.price_end),
+                   '--end') if period else None
     fill = getattr(ns, 'fill', None) or (None if own else site.price_fill or None)
     if path is None:
         if start is not None or end is not None or column is not None:
@@ -389,16 +397,16 @@ def add_controllers_argument(parser, choices: Sequence[str]) -> None:
                         help='comma list of ' + ', '.join(choices))
 
 
-def add_prices_argument(parser) -> None:
+def add_prices_argument(parser, required: bool = False) -> None:
     """
-    Add the price and site flags to a parser or argument group.
+    Add the price and site flags to a parser or argument group (``required``: ``--prices``).
 
     ``--prices CSV`` (default: the params file's ``price_csv``, else the embedded profile),
     ``--price-column NAME``, ``--price-scale S``, ``--start ISO``, ``--end ISO``,
     ``--fill hold``, ``--forecast perfect|day-ahead`` and ``--params-file YAML``; read by
     :func:`scenario_from_args` (or :func:`site_from_args` and :func:`series_from_args`).
     """
-    parser.add_argument('--prices', metavar='CSV',
+    parser.add_argument('--prices', metavar='CSV', required=required,
                         help="price CSV: a 'price' column per step, or a 'timestamp' column "
                              '(ISO 8601 with a UTC offset) and a price column (default: '
                              "--params-file's price_csv, else the embedded profile)")

@@ -19,6 +19,7 @@ import subprocess
 import sys
 
 from pgmpc_ros.cli.compare import main
+from pgmpc_ros.energy.scenario import ScenarioError
 import pytest
 
 HOURS = ''.join(f'2024-01-0{1 + h // 24}T{h % 24:02d}:00:00+01:00,{(h % 24) * 10.0 - 40.0}\n'
@@ -183,3 +184,19 @@ def test_theory_command_reports_the_cost_shift_of_negative_prices(capsys, tmp_pa
     assert f'cost shift c = {cost_shift(EnergyParams(), -0.4):g} ' in out
     assert theory.main(['--gamma', '1.0']) == 2
     assert 'need 0 < gamma < 1' in capsys.readouterr().err
+
+
+def test_shared_market_helpers_for_commands_that_need_the_whole_file(tmp_path):
+    from pgmpc_ros.cli.args import (add_prices_argument, make_parser, series_from_args,
+                                    site_from_args)
+    parser = make_parser('pgmpc_x', None)
+    add_prices_argument(parser, required=True)
+    with pytest.raises(ScenarioError, match='--prices'):
+        parser.parse_args([])
+    prices = hourly(tmp_path)
+    ns = parser.parse_args(['--prices', str(prices), '--start', '2024-01-02T00:00:00+01:00'])
+    site = site_from_args(ns, forecast_default='day-ahead')
+    assert site.forecast == 'day_ahead'
+    assert site_from_args(ns).forecast == 'perfect'
+    assert series_from_args(ns, site, period=False).steps == 144
+    assert series_from_args(ns, site).steps == 96
