@@ -37,7 +37,7 @@ import numpy as np
 
 from pgmpc_ros.cli.bench.problems import tiled_scenario
 from pgmpc_ros.cli.fleet import rss_bytes, run_fleet
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 from pgmpc_ros.energy.scenario import default_scenario, Scenario
 
 
@@ -70,7 +70,7 @@ def fleet(sites: int, periods: int, with_ros: bool = True,
     scenarios = site_scenarios(sites, periods)
     rss0 = rss_bytes()
     tracemalloc.start()
-    members = [[sc, build_controller('pgmpc', sc), [sc.x0.copy()]] for sc in scenarios]
+    members = [[sc, scenario_controller('pgmpc', sc), [sc.x0.copy()]] for sc in scenarios]
     py_bytes = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     N = scenarios[0].N
