@@ -216,7 +216,6 @@ class StatusCounters:
     rejected_state_backwards: int
     rejected_forecast_format: int
     rejected_forecast_finite: int
-    rejected_forecast_negative: int
     rejected_forecast_short: int
     rejected_forecast_future: int
 

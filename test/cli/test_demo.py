@@ -135,3 +135,36 @@ def test_no_figure_records_the_one_run(ros_isolated, capsys, tmp_path):
     out = capsys.readouterr().out.splitlines()
     assert out[-1] == f'bags: {root / "policy"}'
     assert not any(line.startswith('figure:') for line in out)
+
+
+def test_demo_on_a_market_file_with_day_ahead_forecasts_matches_core(ros_isolated, capsys,
+                                                                     tmp_path):
+    rows = ''.join(f'2024-01-0{1 + h // 24}T{h % 24:02d}:00:00+01:00,'
+                   f'{(1 + h // 24) * (h % 24) * 12.0 - 60.0}\n' for h in range(96))
+    prices = tmp_path / 'hours.csv'
+    prices.write_text('timestamp,price_eur_per_mwh\n' + rows)
+    argv = ['--prices', str(prices), '--price-scale', '0.01', '--start',
+            '2024-01-02T09:00:00+01:00', '--forecast', 'day-ahead', '--steps', '24']
+    assert demo.main(argv + ['--json', '--baselines', 'pgmpc']) == 0
+    record = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    from pgmpc_ros.cli.args import scenario_from_args
+    scenario = scenario_from_args(demo.build_parser().parse_args(argv))
+    assert scenario.forecast == 'day_ahead' and scenario.prices.min() < 0.0
+    core = run('pgmpc', scenario)
+    assert record['pgmpc']['source'] == 'ros' and record['pgmpc']['missed'] == 0
+    assert math.isclose(record['pgmpc']['cost'], core.total_cost, rel_tol=1e-6, abs_tol=1e-9)
+
+
+def test_a_bag_of_a_market_run_counts_steps_from_its_first_step(ros_isolated, tmp_path):
+    from pgmpc_ros.energy.prices import parse_instant
+    from pgmpc_ros.energy.scenario import Scenario
+    start = parse_instant('2023-03-01T00:00:00+01:00')
+    scenario = Scenario(prices=np.linspace(-0.2, 3.0, 40), x0=[1200.0, 6720.0], steps=8,
+                        N=12, start=start, forecast='day_ahead')
+    bag_dir = tmp_path / 'bag'
+    result = demo.run_demo(scenario, bag_dir=bag_dir)
+    assert bags.bag_origin_s(bag_dir) == int(start.timestamp())
+    recorded = bags.read_run(bag_dir)
+    np.testing.assert_array_equal(recorded.state_steps, np.arange(9))
+    np.testing.assert_array_equal(recorded.command_steps, np.arange(8))
+    np.testing.assert_array_equal(recorded.u, result['inputs'])
