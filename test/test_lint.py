@@ -45,9 +45,24 @@ def test_pep257():
 
 @pytest.mark.linter
 @pytest.mark.skipif(shutil.which('xmllint') is None, reason='xmllint (libxml2-utils) missing')
-def test_xmllint():
+def test_xmllint(capsys):
+    """
+    package.xml against the format-3 schema its ``xml-model`` line names.
+
+    xmllint fetches the schema over HTTP. Where that host cannot be reached (CI and the
+    developers' machines reach package registries only) it cannot validate: the file must
+    then be well formed and the schema download the only complaint; the format-3 rules are
+    checked offline by test/test_package_xml.py (catkin_pkg, as rosdep and bloom read it).
+    """
     from ament_xmllint.main import main
-    assert main(argv=[str(ROOT / 'package.xml')]) == 0
+    if main(argv=[str(ROOT / 'package.xml')]) == 0:
+        return
+    errors = capsys.readouterr().err
+    unreachable = 'failed to load external entity "http://download.ros.org/schema/'
+    assert unreachable in errors and 'failed to compile' in errors, errors
+    well_formed = subprocess.run(['xmllint', '--noout', str(ROOT / 'package.xml')],
+                                 capture_output=True, text=True, timeout=60)
+    assert well_formed.returncode == 0, well_formed.stderr
 
 
 @pytest.mark.linter
