@@ -119,4 +119,3 @@ def test_license_file_is_the_apache_text():
     assert 'END OF TERMS AND CONDITIONS' in text
     assert len(text.split()) > 1500, 'not the full licence text'
     assert "license='Apache-2.0'" in (ROOT / 'setup.py').read_text(encoding='utf-8')
-
