@@ -19,6 +19,12 @@ Bags are rosbag2 directories written with rosbags: MCAP (default) or sqlite3. Ev
 message is logged at the time of its step ``t(k) = k * dt`` (see :mod:`pgmpc_ros.interface`),
 so a bag is read back as per-topic arrays keyed by step.
 
+For ROS tools (``ros2 bag play``, ``ros2 bag info``, the MCAP readers) a bag is written as
+rosbag2 on Jazzy writes it: each topic with the QoS its publishers offered
+(``offered_qos_profiles``, :func:`bag_qos`), which ``ros2 bag play`` republishes with (a
+latched topic stays transient local), each MCAP channel with the RIHS01 hash of its type
+(``topic_type_hash``), and ``ros_distro: jazzy``.
+
 Durability: rosbags writes ``metadata.yaml`` (and the MCAP summary and footer) only on
 close, and buffers MCAP chunks in memory (up to 1 MiB) and sqlite3 rows in one open
 transaction. :meth:`BagWriter.checkpoint` makes everything written so far durable (it
@@ -35,9 +41,11 @@ Main entry points: :class:`BagWriter`, :func:`read_topics` (topic -> ``(steps, v
 
 import bisect
 from dataclasses import dataclass
+from io import BytesIO
 import json
 import math
 from pathlib import Path
+import re
 import sqlite3
 import struct
 from typing import Mapping, NamedTuple, Optional, Sequence, Union
@@ -45,8 +53,12 @@ from typing import Mapping, NamedTuple, Optional, Sequence, Union
 import numpy as np
 from pgmpc_ros import interface
 from rosbags.highlevel import AnyReader
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                QosReliability, QosTime)
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores
 
@@ -66,6 +78,12 @@ STAMPED_TYPES = frozenset({
     'rosgraph_msgs/msg/Clock',
     'std_msgs/msg/Header',
 })
+
+#: The ROS distribution the bags are written for (metadata ``ros_distro``).
+ROS_DISTRO = 'jazzy'
+
+#: ``RMW_DURATION_INFINITE``: what rmw reports for a policy duration left unspecified.
+INFINITE_DURATION = QosTime(9223372036, 854775807)
 
 _PLUGINS = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -112,6 +130,98 @@ def step_of_ns(t_ns: int, dt_s: float) -> int:
     return int(round(t_ns * 1e-9 / dt_s))
 
 
+def _duration(value) -> QosTime:
+    """Return a policy duration (rclpy ``Duration``, ns or ``QosTime``) as rosbag2 writes it."""
+    if isinstance(value, QosTime):
+        return value
+    ns = int(getattr(value, 'nanoseconds', value))
+    if ns <= 0:
+        return INFINITE_DURATION
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def bag_qos(profile) -> Qos:
+    """
+    Return a QoS profile in the form a rosbag2 bag records a publisher's offer.
+
+    Parameters
+    ----------
+    profile : rclpy.qos.QoSProfile or rosbags Qos
+        The publisher's profile (read by attribute and policy name, so this module needs no
+        rclpy).
+
+    Returns
+    -------
+    rosbags.interfaces.Qos
+        History, depth, reliability and durability as given. A duration left unspecified
+        (0) and a ``SYSTEM_DEFAULT`` liveliness are written as rmw reports them for a live
+        publisher (``ros2 bag record`` takes the offer from the graph): infinite and
+        ``automatic``.
+
+    """
+    if isinstance(profile, Qos):
+        return profile
+    liveliness = profile.liveliness.name
+    return Qos(
+        history=QosHistory[profile.history.name],
+        depth=int(profile.depth),
+        reliability=QosReliability[profile.reliability.name],
+        durability=QosDurability[profile.durability.name],
+        deadline=_duration(profile.deadline),
+        lifespan=_duration(profile.lifespan),
+        liveliness=QosLiveliness['AUTOMATIC' if liveliness == 'SYSTEM_DEFAULT' else liveliness],
+        liveliness_lease_duration=_duration(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def _as_jazzy(metadata: str) -> str:
+    """Return rosbags' metadata text with ``ros_distro`` set to :data:`ROS_DISTRO`."""
+    return re.sub(r'(?m)^(\s*ros_distro:) rosbags$', rf'\1 {ROS_DISTRO}', metadata)
+
+
+class _McapStorage(McapWriter):
+    """rosbags' MCAP storage with the channel metadata of rosbag2's MCAP plugin."""
+
+    def add_connection(self, connection, offered_qos_profiles: str) -> None:
+        """Add a channel with ``offered_qos_profiles`` and ``topic_type_hash`` (RIHS01)."""
+        metadata = BytesIO()
+        for key, value in (('offered_qos_profiles', offered_qos_profiles),
+                           ('topic_type_hash', connection.digest)):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        channel = Channel(connection.id, connection.msgtype, connection.topic,
+                          connection.ext.serialization_format, metadata.getvalue())
+        self.channels.append(channel)
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, channel, self.schemas)
+
+    def close(self, version: int, metadata: str) -> None:
+        """Write the summary, with the metadata copy naming :data:`ROS_DISTRO`."""
+        super().close(version, _as_jazzy(metadata))
+
+
+class _Sqlite3Storage(Sqlite3Writer):
+    """rosbags' sqlite3 storage whose metadata copy names :data:`ROS_DISTRO`."""
+
+    def close(self, version: int, metadata: str) -> None:
+        """Write the metadata row and close."""
+        super().close(version, _as_jazzy(metadata))
+
+
+class _Rosbag2Writer(Writer):
+    """rosbags' writer with the storages above (as rosbag2 on Jazzy writes a bag)."""
+
+    STORAGE_PLUGINS = {StoragePlugin.SQLITE3: _Sqlite3Storage, StoragePlugin.MCAP: _McapStorage}
+
+    def close(self) -> None:
+        """Close the storage and write ``metadata.yaml`` naming :data:`ROS_DISTRO`."""
+        super().close()
+        text = self.metapath.read_text(encoding='utf-8')
+        tmp = self.metapath.with_suffix('.yaml.tmp')
+        tmp.write_text(_as_jazzy(text), encoding='utf-8')
+        tmp.replace(self.metapath)
+
+
 class BagWriter:
     """
     Write one rosbag2 bag with rosbags, with checkpoints that survive a kill.
@@ -144,8 +254,8 @@ class BagWriter:
             raise BagError(f'{self.path} exists already, not overwriting')
         self.storage = storage
         self.dt_s = float(dt_s)
-        self._writer = Writer(self.path, version=Writer.VERSION_LATEST,
-                              storage_plugin=_PLUGINS[storage])
+        self._writer = _Rosbag2Writer(self.path, version=Writer.VERSION_LATEST,
+                                      storage_plugin=_PLUGINS[storage])
         if compress:
             self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.label = str(label)
@@ -168,14 +278,25 @@ class BagWriter:
         self.counts = {}
         self.closed = False
 
-    def add_topic(self, topic: str, msgtype: str):
-        """Register ``topic`` with its message type (``pkg/msg/Type``), once."""
+    def add_topic(self, topic: str, msgtype: str, qos=None):
+        """
+        Register ``topic`` with its message type (``pkg/msg/Type``), once.
+
+        ``qos`` is the profile its publishers offer (see :func:`bag_qos`), or a sequence of
+        them (one per publisher, as rosbag2 records them); None: not known, none recorded.
+        """
         if topic in self._connections:
             return
         if msgtype not in typestore().types:
             raise BagError(f'unknown message type {msgtype!r} for topic {topic}')
+        if qos is None:
+            offered = []
+        elif isinstance(qos, (list, tuple)) and not isinstance(qos, Qos):
+            offered = [bag_qos(p) for p in qos]
+        else:
+            offered = [bag_qos(qos)]
         self._connections[topic] = self._writer.add_connection(
-            topic, msgtype, typestore=typestore())
+            topic, msgtype, typestore=typestore(), offered_qos_profiles=offered)
         self.counts[topic] = 0
 
     def write_raw(self, topic: str, t_ns: int, data) -> None:
@@ -363,6 +484,24 @@ def bag_topics(bag_dir) -> dict:
     return dict(_recover_types(path))
 
 
+def bag_offered_qos(bag_dir) -> dict:
+    """
+    Return topic -> the QoS profiles its publishers offered, as the bag records them.
+
+    The bag of a killed writer (no ``metadata.yaml``) gives ``{}``: its offers are not
+    recovered.
+    """
+    path = _bag_path(bag_dir)
+    if not is_complete(path):
+        return {}
+    try:
+        with AnyReader([path], default_typestore=typestore()) as reader:
+            return {c.topic: list(getattr(c.ext, 'offered_qos_profiles', []))
+                    for c in reader.connections}
+    except Exception as err:  # rosbags raises several types for a corrupt bag
+        raise BagError(f'cannot read bag {path}: {err}') from None
+
+
 def _bag_path(bag_dir) -> Path:
     path = Path(bag_dir)
     if not path.is_dir():
@@ -500,6 +639,8 @@ def copy_bag(bag_dir, out_dir, topics: Optional[Sequence[str]] = None,
     """
     Copy a bag (complete, or cut by a kill) to a new, complete bag.
 
+    The messages are copied byte for byte, with each topic's recorded QoS offers.
+
     The copy is written without checkpoints (one chunk per MiB), so with ``compress`` it is
     also compact: this is how the golden bags under ``test/golden/`` are made.
 
@@ -526,12 +667,13 @@ def copy_bag(bag_dir, out_dir, topics: Optional[Sequence[str]] = None,
     if storage is None:
         storage = 'sqlite3' if list(src.glob('*.db3')) else 'mcap'
     types = bag_topics(src)
+    offered = bag_offered_qos(src)
     keep = set(types) if topics is None else set(topics)
     with BagWriter(out_dir, storage=storage, compress=compress, dt_s=bag_dt_s(src),
                    label=bag_label(src)) as writer:
         for topic, msgtype in types.items():
             if topic in keep:
-                writer.add_topic(topic, msgtype)
+                writer.add_topic(topic, msgtype, offered.get(topic) or None)
         for msg in read_messages(src):
             if msg.topic in keep:
                 writer.write_raw(msg.topic, msg.t_ns, msg.data)

@@ -158,7 +158,7 @@ class BagRecorderNode(Node):
         self._marks = bags.ClockMarks()
         self._last_step = -1
         for topic, msgtype in self._types.items():
-            self.writer.add_topic(topic, msgtype)
+            self.writer.add_topic(topic, msgtype, topic_qos.TOPIC_QOS.get(topic))
             self.create_subscription(
                 message_class(msgtype), subscribed_name(topic),
                 lambda data, info, topic=topic: self._on_message(topic, data, info),

@@ -66,11 +66,17 @@ def state_of(k):
     return [100.0 + k, 2000.0 - 3.0 * k]
 
 
-def write_run(path, steps, storage='mcap', checkpoint=True, perturb=0.0, skip_cost=False):
-    """Write a synthetic run of ``steps`` steps with every topic of the interface."""
-    with bags.BagWriter(path, storage=storage, dt_s=DT, label='pgmpc') as writer:
+def write_run(path, steps, storage='mcap', checkpoint=True, perturb=0.0, skip_cost=False,
+              offered=None, compress=False):
+    """
+    Write a synthetic run of ``steps`` steps with every topic of the interface.
+
+    ``offered``: topic -> QoS profile its publishers offer (recorded in the bag), or None.
+    """
+    with bags.BagWriter(path, storage=storage, dt_s=DT, label='pgmpc',
+                        compress=compress) as writer:
         for topic, msgtype in interface.TOPIC_TYPES.items():
-            writer.add_topic(topic, msgtype)
+            writer.add_topic(topic, msgtype, (offered or {}).get(topic))
         for k in range(steps):
             t_ns = int(k * DT * 1e9)
             writer.write_msg(interface.CLOCK, t_ns,
@@ -301,6 +307,9 @@ def test_recorder_node_in_process(ros_context, tmp_path):
         _publish_steps(source, executor, pubs, range(10), Clock, JointState, Float64)
         assert _spin_until(executor, lambda: recorder.counts[interface.PLANT_COST] == 10)
     finally:
+        graph = {topic: [bags.bag_qos(info.qos_profile)
+                         for info in source.get_publishers_info_by_topic(topic)]
+                 for topic in (interface.CLOCK, interface.STATE, interface.PLANT_COST)}
         executor.shutdown()
         recorder.destroy_node()
         source.destroy_node()
@@ -311,6 +320,16 @@ def test_recorder_node_in_process(ros_context, tmp_path):
     # the unstamped cost is logged at the step of the latest /clock
     assert data[interface.PLANT_COST].steps.tolist() == list(range(10))
     assert bags.is_complete(tmp_path / 'rec')
+    # each topic with the QoS its publishers offer: the policies as the graph reports them
+    # (what `ros2 bag record` takes, and `ros2 bag play` republishes with: the state
+    # latched); the graph does not report the history (unknown, depth 0), the bag keeps
+    # the publisher's
+    offered = bags.bag_offered_qos(tmp_path / 'rec')
+    for topic, profiles in graph.items():
+        assert [p._replace(history=None, depth=None) for p in offered[topic]] == [
+            p._replace(history=None, depth=None) for p in profiles], topic
+        assert offered[topic] == [bags.bag_qos(qos.TOPIC_QOS[topic])], topic
+    assert offered[interface.STATE][0].durability.name == 'TRANSIENT_LOCAL'
 
 
 def test_recorder_in_a_site_namespace_records_that_site(ros_context, tmp_path):
@@ -437,3 +456,102 @@ def test_recorder_bad_parameter_is_one_line_exit_2(tmp_path):
         assert proc.returncode == 2, out
         assert out.strip().startswith('bag_recorder_node: ') and 'Traceback' not in out
     assert not (tmp_path / 'b').exists()
+
+
+def _expected_offer(profile) -> dict:
+    """Return rosbag2 Jazzy's YAML of a publisher's offer (metadata version 9)."""
+    infinite = {'sec': 9223372036, 'nsec': 854775807}
+    return {'history': profile.history.name.lower(), 'depth': profile.depth,
+            'reliability': profile.reliability.name.lower(),
+            'durability': profile.durability.name.lower(),
+            'deadline': infinite, 'lifespan': infinite, 'liveliness': 'automatic',
+            'liveliness_lease_duration': infinite, 'avoid_ros_namespace_conventions': False}
+
+
+def _official_type_hashes(ros_context) -> dict:
+    """Return message type -> RIHS01 hash as rclpy's type support reports it."""
+    import importlib
+    from rclpy.node import Node
+
+    node = Node('type_hashes', context=ros_context)
+    try:
+        hashes = {}
+        for i, msgtype in enumerate(sorted(set(interface.TOPIC_TYPES.values()))):
+            pkg, _, name = msgtype.split('/')
+            cls = getattr(importlib.import_module(f'{pkg}.msg'), name)
+            node.create_publisher(cls, f'type_hash_{i}', 1)
+            (info,) = node.get_publishers_info_by_topic(f'/type_hash_{i}')
+            hashes[msgtype] = str(info.topic_type_hash)
+        return hashes
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('storage', bags.STORAGES)
+def test_metadata_is_rosbag2_jazzy_with_offered_qos(ros_context, tmp_path, storage):
+    import yaml
+    from pgmpc_ros.nodes import qos
+
+    bag = write_run(tmp_path / 'bag', 3, storage=storage, offered=qos.TOPIC_QOS)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['version'] == 9 and info['ros_distro'] == 'jazzy'
+    assert info['storage_identifier'] == storage
+    topics = {t['topic_metadata']['name']: t['topic_metadata']
+              for t in info['topics_with_message_count']}
+    assert set(topics) == set(interface.TOPIC_TYPES)
+    hashes = _official_type_hashes(ros_context)
+    for topic, meta in topics.items():
+        assert meta['offered_qos_profiles'] == [_expected_offer(qos.TOPIC_QOS[topic])], topic
+        assert meta['type_description_hash'] == hashes[meta['type']], topic
+    state = topics[interface.STATE]['offered_qos_profiles'][0]
+    assert (state['reliability'], state['durability'], state['depth']) == (
+        'reliable', 'transient_local', 1)
+    clock = topics[interface.CLOCK]['offered_qos_profiles'][0]
+    assert (clock['reliability'], clock['durability']) == ('best_effort', 'volatile')
+    assert bags.read_run(bag).x.tolist() == [state_of(k) for k in range(3)]
+
+
+@pytest.mark.parametrize('compress', [False, True])
+def test_official_mcap_readers_decode_the_bag(ros_context, tmp_path, compress):
+    """The mcap + mcap-ros2-support readers (what Foxglove and rosbag2 tools build on)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from pgmpc_ros.nodes import qos
+    import yaml
+
+    bag = write_run(tmp_path / 'bag', 4, offered=qos.TOPIC_QOS, compress=compress)
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    meta = {t['topic_metadata']['name']: t['topic_metadata']
+            for t in info['topics_with_message_count']}
+    (mcap_file,) = bag.glob('*.mcap')
+    decoded = {}
+    with mcap_file.open('rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        for channel in summary.channels.values():
+            assert channel.message_encoding == 'cdr'
+            assert summary.schemas[channel.schema_id].encoding == 'ros2msg'
+            assert channel.metadata['topic_type_hash'] == (
+                meta[channel.topic]['type_description_hash'])
+            assert yaml.safe_load(channel.metadata['offered_qos_profiles']) == (
+                meta[channel.topic]['offered_qos_profiles'])
+        for _, channel, message, msg in reader.iter_decoded_messages():
+            decoded.setdefault(channel.topic, []).append((message.log_time, msg))
+    written = set(interface.TOPIC_TYPES) - {interface.POLICY_QUERY, interface.POLICY_ANSWER}
+    assert {t: len(m) for t, m in decoded.items()} == dict.fromkeys(written, 4)
+    states = [list(msg.position) for _, msg in decoded[interface.STATE]]
+    assert states == [state_of(k) for k in range(4)]
+    commands = decoded[interface.COMMAND]
+    assert [list(msg.name) for _, msg in commands] == [interface.INPUT_NAMES] * 4
+    assert [t for t, _ in commands] == [int(k * DT * 1e9) for k in range(4)]
+    assert [msg.status[0].level for _, msg in decoded[interface.DIAGNOSTICS]] == [0, 1, 0, 1]
+
+
+def test_copy_keeps_the_offered_qos(tmp_path):
+    from pgmpc_ros.nodes import qos
+
+    src = write_run(tmp_path / 'src', 2, offered=qos.TOPIC_QOS)
+    out = bags.copy_bag(src, tmp_path / 'out', storage='sqlite3')
+    assert bags.bag_offered_qos(out) == bags.bag_offered_qos(src)
+    assert bags.bag_offered_qos(out)[interface.COMMAND] == [bags.bag_qos(qos.COMMAND_QOS)]
+    assert bags.compare_bags(src, out, rtol=0.0, atol=0.0).ok

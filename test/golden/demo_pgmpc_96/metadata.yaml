@@ -16,7 +16,7 @@ rosbag2_bagfile_information:
   message_count: 674
   relative_file_paths:
   - demo_pgmpc_96.mcap
-  ros_distro: rosbags
+  ros_distro: jazzy
   starting_time:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
@@ -24,7 +24,22 @@ rosbag2_bagfile_information:
   - message_count: 97
     topic_metadata:
       name: /clock
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 1
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: best_effort
       serialization_format: cdr
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
@@ -32,7 +47,22 @@ rosbag2_bagfile_information:
   - message_count: 97
     topic_metadata:
       name: /plant/state
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: 
@@ -40,7 +70,22 @@ rosbag2_bagfile_information:
   - message_count: 96
     topic_metadata:
       name: /plant/price_forecast
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: 
@@ -48,7 +93,22 @@ rosbag2_bagfile_information:
   - message_count: 96
     topic_metadata:
       name: /pgmpc/command
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 1000
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: 
@@ -56,7 +116,22 @@ rosbag2_bagfile_information:
   - message_count: 96
     topic_metadata:
       name: /pgmpc/x_f
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: sensor_msgs/msg/JointState
       type_description_hash: 
@@ -64,7 +139,22 @@ rosbag2_bagfile_information:
   - message_count: 96
     topic_metadata:
       name: /diagnostics
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 10
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: diagnostic_msgs/msg/DiagnosticArray
       type_description_hash: 
@@ -72,7 +162,22 @@ rosbag2_bagfile_information:
   - message_count: 96
     topic_metadata:
       name: /plant/cost
-      offered_qos_profiles: []
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 854775807
+          sec: 9223372036
+        depth: 1
+        durability: transient_local
+        history: keep_last
+        lifespan:
+          nsec: 854775807
+          sec: 9223372036
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 854775807
+          sec: 9223372036
+        reliability: reliable
       serialization_format: cdr
       type: std_msgs/msg/Float64
       type_description_hash: 
