@@ -25,6 +25,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
@@ -37,7 +38,6 @@
   <test_depend>ament_pep257</test_depend>
   <test_depend>ament_copyright</test_depend>
   <test_depend>ament_xmllint</test_depend>
-  <test_depend>ament_index_python</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -93,6 +93,7 @@ setup(
             'pgmpc_sweep = pgmpc_ros.cli.sweep:main',
             'pgmpc_mismatch = pgmpc_ros.cli.mismatch:main',
             'pgmpc_nonlinear = pgmpc_ros.cli.nonlinear:main',
+            'pgmpc_replay = pgmpc_ros.cli.replay:main',
         ],
     },
 )

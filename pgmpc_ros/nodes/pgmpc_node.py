@@ -88,7 +88,8 @@ Reliability (issue 4):
   then falls back to the candidate, or to the safe input.
 """
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from functools import partial
 import math
 import sys
 import threading
@@ -203,6 +204,85 @@ def choice(values: dict, name: str, allowed) -> str:
     return values[name]
 
 
+@dataclass(frozen=True)
+class ControllerSetup:
+    """
+    What ``pgmpc_node`` builds from its parameter values (:func:`controller_setup`).
+
+    Attributes
+    ----------
+    name : 'pgmpc' or 'mpc'.
+    dt_s : step length in seconds (``control_period``).
+    params, ocp, terminal : the model numbers, the economic OCP and ``(tau, rho, penalty)``.
+    controller : the core controller (``reset()``, ``step(x, w) -> Decision``).
+    safe_input : the grid-only input, the fallback of ``safe_command``.
+    safety_models : the dynamics with ``eta2 -+ eta2_margin`` every command is checked with.
+
+    """
+
+    name: str
+    dt_s: float
+    params: object
+    ocp: object
+    terminal: TerminalIngredients
+    controller: object
+    safe_input: np.ndarray
+    safety_models: tuple
+
+
+def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
+    """
+    Build the controller of ``pgmpc_node`` from its parameter values (as declared).
+
+    The node and ``pgmpc_replay`` (a recording fed to a new build) build it here, so both
+    run the same controller for the same parameters.
+
+    Parameters
+    ----------
+    values : dict
+        Parameter name -> value, every name of :data:`SPECS`.
+    topic_policy : callable, optional
+        Called (after the model numbers are checked) to make the guiding policy; by default
+        ``policy_class`` is loaded inline.
+
+    Returns
+    -------
+    ControllerSetup
+        The controller and what its commands are checked with.
+
+    Raises
+    ------
+    NodeConfigError
+        A value or combination the controller cannot run with.
+
+    """
+    name = choice(values, 'controller', CONTROLLERS)
+    try:
+        dt_s = float(values['control_period'])
+        params = energy_params(values, dt_s)
+        ocp = energy_ocp(params, values['horizon'], values['gamma'])
+        terminal = TerminalIngredients(values['tau'], values['rho'],
+                                       values['terminal_slack_penalty'])
+    except ValueError as exc:
+        raise NodeConfigError(str(exc)) from None
+    if topic_policy is not None:
+        policy = topic_policy()
+    else:
+        try:
+            policy = load_policy(values['policy_class'], params=params)
+        except (ValueError, TypeError) as exc:
+            raise NodeConfigError(str(exc)) from None
+    try:
+        controller = make_controller(name, ocp, params, terminal, policy,
+                                     values['solver_backend'],
+                                     values['solver_time_limit'] or None)
+    except ValueError as exc:
+        raise NodeConfigError(str(exc)) from None
+    return ControllerSetup(name, dt_s, params, ocp, terminal, controller,
+                           grid_only_input(params),
+                           pessimistic_models(params, float(values['eta2_margin']), ocp.N))
+
+
 class PgmpcNode(Node):
     """The controller node (see the module docstring)."""
 
@@ -210,39 +290,19 @@ class PgmpcNode(Node):
         super().__init__('pgmpc_node', **kwargs)
         read_clock_raw(self)   # on sim time, /clock as bytes (see sim_clock)
         values = declare(self, SPECS)
-        self.controller_name = choice(values, 'controller', CONTROLLERS)
         self.policy_source = choice(values, 'policy_source', POLICY_SOURCES)
         self.trigger = choice(values, 'trigger', TRIGGERS)
-        try:
-            self.dt_s = float(values['control_period'])
-            self.params = energy_params(values, self.dt_s)
-            self.ocp = energy_ocp(self.params, values['horizon'], values['gamma'])
-            self.terminal = TerminalIngredients(values['tau'], values['rho'],
-                                                values['terminal_slack_penalty'])
-        except ValueError as exc:
-            raise NodeConfigError(str(exc)) from None
-
         self.topic_policy: Optional[TopicPolicy] = None
         self._policy_client: Optional[Node] = None
         self._policy_spinner: Optional[BackgroundSpinner] = None
+        topic_policy = None
         if self.policy_source == 'topic':
-            policy = self._start_policy_client(values['policy_timeout'])
-        else:
-            try:
-                policy = load_policy(values['policy_class'], params=self.params)
-            except (ValueError, TypeError) as exc:
-                raise NodeConfigError(str(exc)) from None
-        time_limit = values['solver_time_limit'] or None
-        try:
-            self.controller = make_controller(self.controller_name, self.ocp, self.params,
-                                              self.terminal, policy,
-                                              values['solver_backend'], time_limit)
-        except ValueError as exc:
-            raise NodeConfigError(str(exc)) from None
-        self.safe_input = grid_only_input(self.params)
-        #: Dynamics with eta2 -+ eta2_margin: every command keeps their next states in bounds.
-        self.safety_models = pessimistic_models(self.params, float(values['eta2_margin']),
-                                                self.ocp.N)
+            topic_policy = partial(self._start_policy_client, values['policy_timeout'])
+        setup = controller_setup(values, topic_policy)
+        self.controller_name, self.dt_s, self.params = (setup.name, setup.dt_s,
+                                                        setup.params)
+        self.ocp, self.terminal, self.controller = setup.ocp, setup.terminal, setup.controller
+        self.safe_input, self.safety_models = setup.safe_input, setup.safety_models
         self.solver_time_limit = float(values['solver_time_limit'])
         self.max_age_steps = int(math.floor(values['max_state_age'] / self.dt_s + 1e-9))
         self.forecast_timeout = float(values['forecast_timeout'])
