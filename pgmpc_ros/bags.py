@@ -57,6 +57,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
 from rosbags.rosbag2 import Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode, StoragePlugin
+from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.storage_mcap import Channel, McapWriter, write_channel, write_string
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.serde import SerdeError
@@ -488,12 +489,15 @@ def bag_offered_qos(bag_dir) -> dict:
     """
     Return topic -> the QoS profiles its publishers offered, as the bag records them.
 
-    The bag of a killed writer (no ``metadata.yaml``) gives ``{}``: its offers are not
-    recovered.
+    The bag of a killed writer (no ``metadata.yaml``) gives those of its storage file (the
+    MCAP channels, the sqlite3 topics table).
     """
     path = _bag_path(bag_dir)
     if not is_complete(path):
-        return {}
+        try:
+            return {topic: parse_qos(text) for topic, text in _recover(path)[2].items()}
+        except Exception as err:  # noqa: B902 - rosbags' YAML and field errors alike
+            raise BagError(f'cannot read the QoS offers of {path}: {err}') from None
     try:
         with AnyReader([path], default_typestore=typestore()) as reader:
             return {c.topic: list(getattr(c.ext, 'offered_qos_profiles', []))
@@ -509,29 +513,39 @@ def _bag_path(bag_dir) -> Path:
     return path
 
 
-def _recover_messages(path: Path) -> list:
+def _recover(path: Path):
+    """Return (topic types, messages, topic -> offered QoS text) of a killed writer's bag."""
     mcaps = sorted(path.glob('*.mcap'))
     dbs = sorted(path.glob('*.db3'))
     if mcaps:
-        return _scan_mcap(mcaps[0])[1]
+        return _scan_mcap(mcaps[0])
     if dbs:
-        return _scan_sqlite3(dbs[0])[1]
+        return _scan_sqlite3(dbs[0])
     raise BagError(f'{path} holds no .mcap or .db3 storage file')
+
+
+def _recover_messages(path: Path) -> list:
+    return _recover(path)[1]
 
 
 def _recover_types(path: Path) -> dict:
-    mcaps = sorted(path.glob('*.mcap'))
-    dbs = sorted(path.glob('*.db3'))
-    if mcaps:
-        return _scan_mcap(mcaps[0])[0]
-    if dbs:
-        return _scan_sqlite3(dbs[0])[0]
-    raise BagError(f'{path} holds no .mcap or .db3 storage file')
+    return _recover(path)[0]
 
 
 def _read_str(buf, pos):
     (n,) = struct.unpack_from('<I', buf, pos)
     return buf[pos + 4:pos + 4 + n].decode('utf-8'), pos + 4 + n
+
+
+def _channel_metadata(body, pos) -> dict:
+    """Return the metadata map of an MCAP channel record after its topic (at ``pos``)."""
+    _, pos = _read_str(body, pos)               # the message encoding
+    (size,) = struct.unpack_from('<I', body, pos)
+    pos, end, out = pos + 4, pos + 4 + size, {}
+    while pos < end:
+        key, pos = _read_str(body, pos)
+        out[key], pos = _read_str(body, pos)
+    return out
 
 
 def _scan_records(buf, channels, schemas, msgs):
@@ -549,12 +563,12 @@ def _scan_records(buf, channels, schemas, msgs):
             schemas[sid] = _read_str(body, 2)[0]
         elif op == 0x04:
             cid, sid = struct.unpack_from('<HH', body, 0)
-            topic, _ = _read_str(body, 4)
-            channels[cid] = (topic, schemas.get(sid, ''))
+            topic, at = _read_str(body, 4)
+            channels[cid] = (topic, schemas.get(sid, ''), _channel_metadata(body, at))
         elif op == 0x05:
             cid, _, log_time, _ = struct.unpack_from('<HIQQ', body, 0)
             if cid in channels:
-                topic, msgtype = channels[cid]
+                topic, msgtype, _ = channels[cid]
                 msgs.append(RawMessage(topic, msgtype, log_time, bytes(body[22:])))
         elif op == 0x06:
             _scan_chunk(body, channels, schemas, msgs)
@@ -581,7 +595,7 @@ def _scan_chunk(body, channels, schemas, msgs):
 
 
 def _scan_mcap(path: Path):
-    """Return (topic types, messages) of the complete records of a possibly cut MCAP file."""
+    """Return (types, messages, offered QoS texts) of the complete records of an MCAP file."""
     buf = path.read_bytes()
     if not buf.startswith(_MCAP_MAGIC):
         raise BagError(f'{path} is not an MCAP file (or is empty)')
@@ -590,12 +604,13 @@ def _scan_mcap(path: Path):
         _scan_records(buf[len(_MCAP_MAGIC):], channels, schemas, msgs)
     except (struct.error, UnicodeDecodeError) as err:
         raise BagError(f'cannot recover {path}: {err}') from None
-    return dict(channels.values()), msgs
+    return ({topic: msgtype for topic, msgtype, _ in channels.values()}, msgs,
+            {topic: meta.get('offered_qos_profiles', '') for topic, _, meta in channels.values()})
 
 
 def _scan_sqlite3(path: Path):
     """
-    Return (topic types, messages) of the committed rows of a sqlite3 bag file.
+    Return (types, messages, offered QoS texts) of the committed rows of a sqlite3 bag file.
 
     A writer killed inside a transaction that outgrew SQLite's page cache leaves a hot
     journal (``<file>-journal``) next to the file, and the file's pages half written:
@@ -618,20 +633,21 @@ def _scan_sqlite3(path: Path):
 
 
 def _read_sqlite3(path: Path, uri: str):
-    """Return (topic types, messages) of the sqlite3 database at ``uri`` (``path``: for errors)."""
+    """Return (types, messages, QoS texts) of the sqlite3 database ``uri`` (``path``: errors)."""
     try:
         con = sqlite3.connect(uri, uri=True)
         try:
-            topics = {tid: (name, typ) for tid, name, typ in
-                      con.execute('SELECT id, name, type FROM topics')}
+            topics = {tid: (name, typ, offered) for tid, name, typ, offered in con.execute(
+                'SELECT id, name, type, offered_qos_profiles FROM topics')}
             rows = con.execute(
                 'SELECT topic_id, timestamp, data FROM messages ORDER BY id').fetchall()
         finally:
             con.close()
     except sqlite3.Error as err:
         raise BagError(f'cannot recover {path}: {err}') from None
-    msgs = [RawMessage(*topics[tid], t, bytes(d)) for tid, t, d in rows if tid in topics]
-    return dict(topics.values()), msgs
+    msgs = [RawMessage(*topics[tid][:2], t, bytes(d)) for tid, t, d in rows if tid in topics]
+    return ({name: typ for name, typ, _ in topics.values()}, msgs,
+            {name: offered for name, _, offered in topics.values()})
 
 
 def copy_bag(bag_dir, out_dir, topics: Optional[Sequence[str]] = None,

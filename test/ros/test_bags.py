@@ -166,6 +166,7 @@ _KILLED_WRITER = textwrap.dedent("""
     sys.path.insert(0, {test_dir!r})
     import test_bags
     from pgmpc_ros import bags, interface
+    from pgmpc_ros.nodes import qos
     orig = bags.BagWriter.checkpoint
     count = [0]
     def checkpoint(self):
@@ -177,7 +178,7 @@ _KILLED_WRITER = textwrap.dedent("""
             print('checkpointed', flush=True)
             time.sleep(60)
     bags.BagWriter.checkpoint = checkpoint
-    test_bags.write_run({path!r}, 100, storage={storage!r})
+    test_bags.write_run({path!r}, 100, storage={storage!r}, offered=qos.TOPIC_QOS)
 """)
 
 
@@ -211,6 +212,11 @@ def test_sigkilled_bag_is_readable_up_to_last_checkpoint(tmp_path, storage, pend
     assert bags.is_complete(fixed)
     reference = write_run(tmp_path / 'reference', 37)
     assert bags.compare_bags(reference, fixed).ok
+    # the offers are recovered too (MCAP channels, sqlite3 topics table): still replayable
+    from pgmpc_ros.nodes import qos
+    offered = {t: [bags.bag_qos(qos.TOPIC_QOS[t])] for t in interface.TOPIC_TYPES}
+    assert bags.bag_offered_qos(bag) == offered
+    assert bags.bag_offered_qos(fixed) == offered
 
 
 def test_cut_mcap_file_yields_a_prefix(tmp_path):
