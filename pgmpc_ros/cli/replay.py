@@ -251,12 +251,11 @@ def replay(setup, values: dict, recording: Recording) -> Tuple[List[StepResult],
 
     Per step as ``PgmpcNode`` does it (``_on_state``, ``_solve``, ``_emit``): the input gate
     (the age is not checked: the recording's times are given), a fresh start after a step
-    without a command, ``step``, then ``safe_command``; a command the check blended or
-    replaced resets the controller. A state without a forecast of its stamp is skipped
-    (the node waits for it), as is one the gate refuses.
+    without a command, ``step``, then the node's command check
+    (:meth:`~pgmpc_ros.nodes.pgmpc_node.ControllerSetup.check`). A state without a forecast
+    of its stamp is skipped (the node waits for it), as is one the gate refuses.
     """
-    from pgmpc_ros.core.pgmpc import POLICY
-    from pgmpc_ros.core.safety import safe_command, STATE_TOL
+    from pgmpc_ros.core.safety import STATE_TOL
     from pgmpc_ros.nodes.input_check import InputGate
 
     dt_s = setup.dt_s
@@ -276,14 +275,11 @@ def replay(setup, values: dict, recording: Recording) -> Tuple[List[StepResult],
             setup.controller.reset()
         decision = setup.controller.step(x, w)
         last_step = k
-        u, report = safe_command(setup.ocp, x, decision.u, w[0], setup.safe_input,
-                                 setup.safety_models)
-        if not report.safe:
+        u, report, restart = setup.check(x, decision, w[0])
+        if restart:
             setup.controller.reset()
-            u = None
-        elif report.action in ('blended', 'fallback') and decision.level < POLICY:
-            setup.controller.reset()
-        results.append(StepResult(k, stamp, recording.commands.get(stamp), u))
+        results.append(StepResult(k, stamp, recording.commands.get(stamp),
+                                  u if report.safe else None))
     return results, skipped
 
 

@@ -229,6 +229,19 @@ class ControllerSetup:
     safe_input: np.ndarray
     safety_models: tuple
 
+    def check(self, x: np.ndarray, decision: Decision, w_k: np.ndarray) -> tuple:
+        """
+        Return ``(u, report, restart)``: the command ``safe_command`` lets through.
+
+        ``restart``: the controller must start afresh, because nothing safe was found or
+        the command was blended or replaced (the plan behind the centre was not applied).
+        """
+        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input,
+                                 self.safety_models)
+        restart = not report.safe or (report.action in ('blended', 'fallback')
+                                      and decision.level < POLICY)
+        return u, report, restart
+
 
 def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
     """
@@ -298,7 +311,7 @@ class PgmpcNode(Node):
         topic_policy = None
         if self.policy_source == 'topic':
             topic_policy = partial(self._start_policy_client, values['policy_timeout'])
-        setup = controller_setup(values, topic_policy)
+        setup = self._setup = controller_setup(values, topic_policy)
         self.controller_name, self.dt_s, self.params = (setup.name, setup.dt_s,
                                                         setup.params)
         self.ocp, self.terminal, self.controller = setup.ocp, setup.terminal, setup.controller
@@ -593,8 +606,7 @@ class PgmpcNode(Node):
         """Check the decided command with ``safe_command`` and publish it (the one place)."""
         if not self.context.ok():
             return      # shut down during the step (Ctrl-C while it waited for the policy)
-        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input,
-                                 self.safety_models)
+        u, report, restart = self._setup.check(x, decision, w_k)
         self.safety_counts[report.action] += 1
         self.last_report = report
         if not report.safe:
@@ -605,7 +617,7 @@ class PgmpcNode(Node):
                                     throttle_duration_sec=5.0)
             self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
             return
-        if report.action in ('blended', 'fallback') and decision.level < POLICY:
+        if restart:
             self._reset_controller()   # the plan behind the centre was not applied
         self.steps_done += 1
         self.level_counts[decision.level] += 1
