@@ -43,14 +43,12 @@ from dataclasses import dataclass
 import math
 import os
 from pathlib import Path
-import re
 import sys
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.cli.args import add_json_argument, json_line, make_parser, usage_error
-import yaml
 
 PROG = 'pgmpc_replay'
 #: The node whose parameters build the controller.
@@ -58,8 +56,6 @@ NODE_NAME = 'pgmpc_node'
 #: Default tolerances: the solver's optimum reproduces to ~1e-8 kW on one machine.
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-5
-#: Parameters every ROS node has, never reported as unknown.
-STANDARD_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
 
 Stamp = Tuple[int, int]
 
@@ -86,49 +82,6 @@ def default_params_file() -> Path:
         if (root / 'config' / 'pgmpc.yaml').is_file():
             return root / 'config' / 'pgmpc.yaml'
     raise ReplayError("the package's config/pgmpc.yaml is not installed: give --params-file")
-
-
-def _key_pattern(key: str):
-    """Return the regex of a params-file node key (``*``: one name, ``**``: any names)."""
-    pattern = ''
-    for part in str(key).strip('/').split('/'):
-        if part == '**':
-            pattern += '(?:/[^/]+)*'
-        else:
-            pattern += '/' + ('[^/]+' if part == '*' else re.escape(part))
-    return re.compile(pattern + '$')
-
-
-def node_parameters(data, node_fqn: str) -> Dict[str, object]:
-    """
-    Return the ``ros__parameters`` of every section of a params file that names the node.
-
-    Sections apply in the file's order (a later one overrides an earlier one).
-
-    Raises
-    ------
-    ReplayError
-        The file is empty or not a mapping of node sections, or no section names the node.
-
-    """
-    if not isinstance(data, dict) or not data:
-        raise ReplayError('the params file must be a mapping of node names to '
-                          '{ros__parameters: {...}}' + (' (it is empty)' if not data else ''))
-    values: Dict[str, object] = {}
-    matched = False
-    for key, section in data.items():
-        if not _key_pattern(key).match(node_fqn):
-            continue
-        params = section.get('ros__parameters') if isinstance(section, dict) else None
-        if not isinstance(params, dict):
-            raise ReplayError(f'section {key!r} of the params file has no ros__parameters '
-                              'mapping')
-        values.update(params)
-        matched = True
-    if not matched:
-        raise ReplayError(f'the params file has no section for {node_fqn} (keys: '
-                          f'{", ".join(map(str, data))})')
-    return values
 
 
 def declared_values(overrides: Dict[str, object]) -> Dict[str, object]:
@@ -173,18 +126,19 @@ def declared_values(overrides: Dict[str, object]) -> Dict[str, object]:
 
 def read_params(path: Path, node_fqn: str) -> Tuple[Dict[str, object], List[str]]:
     """Return the declared values for ``node_fqn`` from a params file and its unknown keys."""
+    from pgmpc_ros.nodes import params_file
     from pgmpc_ros.nodes.pgmpc_node import SPECS
 
     try:
-        data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
-    except OSError as exc:
-        raise ReplayError(f'cannot read params file {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ReplayError(f'params file {path} is not YAML: '
-                          f'{str(exc).splitlines()[0]}') from None
-    overrides = node_parameters(data, node_fqn)
+        data = params_file.load(path)
+    except params_file.ParamsFileError as exc:
+        raise ReplayError(str(exc)) from None
+    if not params_file.names_node(data, node_fqn):
+        raise ReplayError(f'params file {path} has no section for {node_fqn} (keys: '
+                          f'{", ".join(map(str, data))})')
+    overrides = params_file.node_parameters(data, node_fqn)
     known = {s.name for s in SPECS}
-    unknown = sorted(k for k in overrides if k not in known and k not in STANDARD_PARAMETERS)
+    unknown = params_file.unknown_keys(overrides, known)
     values = declared_values({k: v for k, v in overrides.items() if k in known})
     return values, unknown
 

@@ -154,8 +154,10 @@ def test_unknown_params_file_keys_are_warned_about(capsys, tmp_path):
 
 @pytest.mark.parametrize('text, words', [
     ('', 'empty'),
+    ('{}\n', 'empty'),
     ('5\n', 'must be a mapping'),
     ('[1, 2]\n', 'must be a mapping'),
+    ('/**/pgmpc_node: 3\n', 'no ros__parameters'),
     ('/**/plant_sim_node:\n  ros__parameters: {steps: 3}\n', 'no section for /pgmpc_node'),
     ('/**/pgmpc_node:\n  ros__parameters:\n    tau: 1680\n', "expecting type 'DOUBLE'"),
     ('/**/pgmpc_node:\n  ros__parameters:\n    tau: -1.0\n', 'tau'),
