@@ -34,12 +34,13 @@ keys:
   python3-catkin-pkg: {file: rosdep/python.yaml, pypi: catkin_pkg}
   python3-pytest: {file: rosdep/python.yaml, pypi: pytest}
   python3-hypothesis: {file: rosdep/python.yaml, pypi: hypothesis}
-# Python dependencies without a key in either file (no clarabel, rosbags, mcap or do-mpc
+# Python dependencies without a key in either file (no clarabel, rosbags, highspy, mcap or do-mpc
 # entry, with or without python3- and -pip): installed with pip, as package.xml's comment
 # and the README say.
 pip_only:
   clarabel: run
   rosbags: run
+  highspy: optional     # the HiGHS backend (extra 'highs')
   mcap: test
   mcap-ros2-support: test
   do-mpc: test

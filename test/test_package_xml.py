@@ -83,6 +83,16 @@ def test_python_keys_match_setup_requirements():
     assert not missing, f'not in setup.py install_requires or extras: {missing}'
 
 
+def test_every_run_requirement_has_a_key_or_a_pip_step():
+    """setup.py's install_requires, each resolved by a checked key or a documented pip step."""
+    setup = (ROOT / 'setup.py').read_text(encoding='utf-8')
+    block = setup[setup.index('install_requires=['):setup.index('extras_require=')]
+    keyed = {w['pypi'].lower() for w in KEYS['keys'].values() if w.get('pypi')}
+    uncovered = sorted(_requirement_names(block) - keyed - {n.lower() for n in KEYS['pip_only']}
+                       - {'setuptools'})
+    assert not uncovered, f'no rosdep key and no pip step for: {uncovered}'
+
+
 def test_pip_only_dependencies_are_documented_in_package_xml():
     """A dependency without a key is a pip step, written where rosdep users read."""
     text = PACKAGE_XML.read_text(encoding='utf-8')
