@@ -106,7 +106,7 @@ from pgmpc_ros.core.problem import RHO_MAX, SLACK_PENALTY_MAX, TerminalIngredien
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport, STATE_TOL
 from pgmpc_ros.energy.mismatch import pessimistic_models
 from pgmpc_ros.energy.model import energy_ocp, grid_only_input
-from pgmpc_ros.energy.runs import make_controller
+from pgmpc_ros.energy.runs import energy_controller
 from pgmpc_ros.energy.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
@@ -286,9 +286,9 @@ def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
         except (ValueError, TypeError) as exc:
             raise NodeConfigError(str(exc)) from None
     try:
-        controller = make_controller(name, ocp, params, terminal, policy,
-                                     values['solver_backend'],
-                                     values['solver_time_limit'] or None)
+        controller = energy_controller(name, ocp, params, terminal, policy,
+                                       values['solver_backend'],
+                                       values['solver_time_limit'] or None)
     except ValueError as exc:
         raise NodeConfigError(str(exc)) from None
     return ControllerSetup(name, dt_s, params, ocp, terminal, controller,

@@ -37,7 +37,7 @@ import time
 
 import numpy as np
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 from pgmpc_ros.energy.scenario import default_scenario
 
 #: Run in a fresh process per variant: what pgmpc_compare imports, then one optimum.
@@ -86,7 +86,7 @@ def tiled(steps: int, N: int):
 
 def loop(name: str, scenario, backend: str):
     """Return the closed loop of controller ``name`` under ``backend`` and its solver."""
-    controller = build_controller(name, scenario, backend)
+    controller = scenario_controller(name, scenario, backend)
     return simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps), \
         controller.solver
 

@@ -48,7 +48,7 @@ that each ``Decision.solve_s`` carries.
 
 from pgmpc_ros.cli.bench.command import build_parser, main
 from pgmpc_ros.cli.bench.fleet_sites import fleet, site_scenarios
-from pgmpc_ros.cli.bench.instruments import IterationCounter, RecordingSolver
+from pgmpc_ros.cli.bench.instruments import IterationCounter
 from pgmpc_ros.cli.bench.problems import pgmpc_loop, tiled_scenario
 from pgmpc_ros.cli.bench.report import format_report
 from pgmpc_ros.cli.bench.ros_loop import ROS_VARIANTS
@@ -56,5 +56,5 @@ from pgmpc_ros.cli.bench.solve_latency import PATHS
 from pgmpc_ros.cli.bench.suite import FULL, QUICK, run_bench
 
 __all__ = ['build_parser', 'main', 'fleet', 'site_scenarios', 'IterationCounter',
-           'RecordingSolver', 'pgmpc_loop', 'tiled_scenario', 'format_report',
+           'pgmpc_loop', 'tiled_scenario', 'format_report',
            'ROS_VARIANTS', 'PATHS', 'FULL', 'QUICK', 'run_bench']
