@@ -33,8 +33,9 @@ stopped, status 0.
 """
 
 import sys
-from typing import Optional, Sequence
+from typing import List, Optional, Sequence
 
+from pgmpc_ros.nodes import params_file
 from pgmpc_ros.nodes.parameters import NodeConfigError
 from pgmpc_ros.nodes.spinning import make_executor, until_shutdown
 
@@ -73,7 +74,56 @@ def init_rclpy(program: str, args: Optional[Sequence[str]] = None) -> bool:
     except rclpy_implementation.RCLError as exc:
         print(f'{program}: error: {_first_line(exc)}', file=sys.stderr)
         return False
+    except rclpy_implementation.UnknownROSArgsError as exc:
+        print(f'{program}: error: unknown ROS arguments {_first_line(exc)} (see --help, '
+              'and ros2 run --help for --ros-args)', file=sys.stderr)
+        return False
     return True
+
+
+def wants_help(args: Sequence[str]) -> bool:
+    """Return whether a command line asks for ``--help`` or ``-h`` (also after --ros-args)."""
+    return any(arg in ('--help', '-h') for arg in list(args)[1:])
+
+
+def help_text(program: str) -> str:
+    """Return a node executable's ``--help``: usage and its parameter table (the README's)."""
+    from pgmpc_ros.nodes import reference
+    lines = [f'usage: {program} [--ros-args [-p NAME:=VALUE] [--params-file FILE] '
+             '[-r __ns:=/SITE] ...]', '']
+    specs = dict(reference.node_specs()).get(program)
+    if specs is None:
+        lines.append(f'{program}: see the README (Bags) for its parameters.')
+    else:
+        lines += [f'{program} parameters (-p NAME:=VALUE; a DOUBLE needs a decimal point):', '',
+                  reference.parameter_table(specs)]
+    return '\n'.join(lines)
+
+
+def checked_params_files(program: str, args: Sequence[str]) -> Optional[List[dict]]:
+    """Return the ``--params-file`` contents of ``args``; None (one line printed) if refused."""
+    files = []
+    for path in params_file.params_files(args):
+        try:
+            files.append(params_file.load(path))
+        except params_file.ParamsFileError as exc:
+            if 'cannot read' in str(exc) or 'is not YAML' in str(exc):
+                continue            # rcl reports these in init, with its own words
+            print(f'{program}: error: {exc}', file=sys.stderr)
+            return None
+    return files
+
+
+def warn_unknown_parameters(node, files: Sequence[dict]) -> None:
+    """Log one WARN naming the params-file keys for this node that it does not declare."""
+    fqn = node.get_fully_qualified_name()
+    declared = set(node.list_parameters([], 0).names)
+    unknown = sorted({key for data in files
+                      for key in params_file.unknown_keys(
+                          params_file.node_parameters(data, fqn), declared)})
+    if unknown:
+        node.get_logger().warning(f'params file sets parameters {fqn} does not have, '
+                                  f'ignored: {", ".join(unknown)}')
 
 
 def config_errors() -> tuple:
@@ -110,21 +160,31 @@ def run_node(node_class, program: str, args: Optional[Sequence[str]] = None) -> 
 
     """
     import rclpy
-    if not init_rclpy(program, args):
+    argv = list(sys.argv if args is None else args)
+    if wants_help(argv):
+        print(help_text(program))
+        return 0
+    files = checked_params_files(program, argv)
+    if files is None or not init_rclpy(program, args):
         return USAGE_STATUS
     node = executor = None
     try:
         try:
             with until_shutdown(rclpy.get_default_context()):
                 node = node_class()
+                warn_unknown_parameters(node, files)
         except config_errors() as exc:
             print(f'{program}: error: {_first_line(exc)}', file=sys.stderr)
             return USAGE_STATUS
         if node is None:        # Ctrl-C or SIGTERM while the node was being built
             return STOPPED_STATUS
-        executor = make_executor(node.context)
-        executor.add_node(node)
-        return _spin(node, executor)
+        # stopped before the spin ends: as a stop during it (0, or 130 for a node that ends)
+        status = 0 if getattr(node, 'finished', None) is None else STOPPED_STATUS
+        with until_shutdown(node.context):      # also a Ctrl-C before the spin starts
+            executor = make_executor(node.context)
+            executor.add_node(node)
+            status = _spin(node, executor)
+        return status
     finally:
         if executor is not None:
             executor.shutdown()
