@@ -89,6 +89,7 @@ Reliability:
 """
 
 from dataclasses import dataclass, fields, replace
+from functools import partial
 import math
 import sys
 import threading
@@ -245,13 +246,104 @@ def choice(values: dict, name: str, allowed) -> str:
     return values[name]
 
 
+@dataclass(frozen=True)
+class ControllerSetup:
+    """
+    What ``pgmpc_node`` builds from its parameter values (:func:`controller_setup`).
+
+    Attributes
+    ----------
+    name : 'pgmpc' or 'mpc'.
+    dt_s : step length in seconds (``control_period``).
+    params, ocp, terminal : the model numbers, the economic OCP and ``(tau, rho, penalty)``.
+    controller : the core controller (``reset()``, ``step(x, w) -> Decision``).
+    safe_input : the grid-only input, the fallback of ``safe_command``.
+    safety_models : the dynamics with ``eta2 -+ eta2_margin`` every command is checked with.
+
+    """
+
+    name: str
+    dt_s: float
+    params: object
+    ocp: object
+    terminal: TerminalIngredients
+    controller: object
+    safe_input: np.ndarray
+    safety_models: tuple
+
+    def check(self, x: np.ndarray, decision: Decision, w_k: np.ndarray) -> tuple:
+        """
+        Return ``(u, report, restart)``: the command ``safe_command`` lets through.
+
+        ``restart``: the controller must start afresh, because nothing safe was found or
+        the command was blended or replaced (the plan behind the centre was not applied).
+        """
+        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input,
+                                 self.safety_models)
+        restart = not report.safe or (report.action in ('blended', 'fallback')
+                                      and decision.level < POLICY)
+        return u, report, restart
+
+
+def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
+    """
+    Build the controller of ``pgmpc_node`` from its parameter values (as declared).
+
+    The node and ``pgmpc_replay`` (a recording fed to a new build) build it here, so both
+    run the same controller for the same parameters.
+
+    Parameters
+    ----------
+    values : dict
+        Parameter name -> value, every name of :data:`SPECS`.
+    topic_policy : callable, optional
+        Called (after the model numbers are checked) to make the guiding policy; by default
+        ``policy_class`` is loaded inline.
+
+    Returns
+    -------
+    ControllerSetup
+        The controller and what its commands are checked with.
+
+    Raises
+    ------
+    NodeConfigError
+        A value or combination the controller cannot run with.
+
+    """
+    name = choice(values, 'controller', CONTROLLERS)
+    try:
+        dt_s = float(values['control_period'])
+        params = energy_params(values, dt_s)
+        ocp = energy_ocp(params, values['horizon'], values['gamma'])
+        terminal = TerminalIngredients(values['tau'], values['rho'],
+                                       values['terminal_slack_penalty'])
+    except ValueError as exc:
+        raise NodeConfigError(str(exc)) from None
+    if topic_policy is not None:
+        policy = topic_policy()
+    else:
+        try:
+            policy = load_policy(values['policy_class'], params=params)
+        except (ValueError, TypeError) as exc:
+            raise NodeConfigError(str(exc)) from None
+    try:
+        controller = energy_controller(name, ocp, params, terminal, policy,
+                                       values['solver_backend'],
+                                       values['solver_time_limit'] or None)
+    except ValueError as exc:
+        raise NodeConfigError(str(exc)) from None
+    return ControllerSetup(name, dt_s, params, ocp, terminal, controller,
+                           grid_only_input(params),
+                           pessimistic_models(params, float(values['eta2_margin']), ocp.N))
+
+
 class PgmpcNode(Node):
     """The controller node (see the module docstring)."""
 
     def __init__(self, **kwargs):
         super().__init__('pgmpc_node', **kwargs)
         values = declare(self, SPECS)
-        self.controller_name = choice(values, 'controller', CONTROLLERS)
         self.policy_source = choice(values, 'policy_source', POLICY_SOURCES)
         self.trigger = choice(values, 'trigger', TRIGGERS)
         self.topic_policy: Optional[TopicPolicy] = None
@@ -300,33 +392,15 @@ class PgmpcNode(Node):
             f'max_state_age={self.max_age_steps} steps')
 
     def _build_controller(self, values: dict) -> None:
-        """Build the model, the terminal ingredients, the policy and the core controller."""
-        try:
-            self.dt_s = float(values['control_period'])
-            self.params = energy_params(values, self.dt_s)
-            self.ocp = energy_ocp(self.params, values['horizon'], values['gamma'])
-            self.terminal = TerminalIngredients(values['tau'], values['rho'],
-                                                values['terminal_slack_penalty'])
-        except ValueError as exc:
-            raise NodeConfigError(str(exc)) from None
+        """Build the controller as :func:`controller_setup` does (a topic policy: a client)."""
+        topic_policy = None
         if self.policy_source == 'topic':
-            policy = self._start_policy_client(values['policy_timeout'])
-        else:
-            try:
-                policy = load_policy(values['policy_class'], params=self.params)
-            except (ValueError, TypeError) as exc:
-                raise NodeConfigError(str(exc)) from None
-        try:
-            self.controller = energy_controller(self.controller_name, self.ocp, self.params,
-                                                self.terminal, policy,
-                                                values['solver_backend'],
-                                                values['solver_time_limit'] or None)
-        except ValueError as exc:
-            raise NodeConfigError(str(exc)) from None
-        self.safe_input = grid_only_input(self.params)
-        #: Dynamics with eta2 -+ eta2_margin: every command keeps their next states in bounds.
-        self.safety_models = pessimistic_models(self.params, float(values['eta2_margin']),
-                                                self.ocp.N)
+            topic_policy = partial(self._start_policy_client, values['policy_timeout'])
+        setup = self._setup = controller_setup(values, topic_policy)
+        self.controller_name, self.dt_s, self.params = (setup.name, setup.dt_s,
+                                                        setup.params)
+        self.ocp, self.terminal, self.controller = setup.ocp, setup.terminal, setup.controller
+        self.safe_input, self.safety_models = setup.safe_input, setup.safety_models
 
     def _create_topics(self) -> None:
         """Create the publishers and the (raw: :func:`conv.stamped_vector`) subscriptions."""
@@ -578,8 +652,7 @@ class PgmpcNode(Node):
         """Check the decided command with ``safe_command`` and publish it (the one place)."""
         if not self.context.ok():
             return      # shut down during the step (Ctrl-C while it waited for the policy)
-        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input,
-                                 self.safety_models)
+        u, report, restart = self._setup.check(x, decision, w_k)
         self.safety_counts[report.action] += 1
         self.last_report = report
         if not report.safe:
@@ -590,7 +663,7 @@ class PgmpcNode(Node):
                                     throttle_duration_sec=5.0)
             self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
             return
-        if report.action in ('blended', 'fallback') and decision.level < POLICY:
+        if restart:
             self._reset_controller()   # the plan behind the centre was not applied
         self.steps_done += 1
         self.level_counts[decision.level] += 1
