@@ -42,7 +42,7 @@ setup(
         'tqdm>=4.60',
         'pyyaml>=5.4',
         # zoneinfo's time-zone database where the system has none (/usr/share/zoneinfo)
-        'tzdata',
+        'tzdata>=2023.3',
     ],
     extras_require={
         # On a ROS 2 Jazzy machine these come from apt/rosdep instead.

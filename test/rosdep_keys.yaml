@@ -40,6 +40,7 @@ keys:
 pip_only:
   clarabel: run
   rosbags: run
+  tzdata: run           # not looked up in ros/rosdistro; zoneinfo needs it only without the system's tz database
   highspy: optional     # the HiGHS backend (extra 'highs')
   mcap: test
   mcap-ros2-support: test
