@@ -12,19 +12,19 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
+r"""
 Backtests on a market's history: one continuous closed loop per controller over a period.
 
 Each controller runs once over the whole period (the batteries carry over from one month to
-the next), planning on what it may know at each step (``forecasts[k]``) and paying the
-realised price. Two references come with it: grid only (no battery use,
+the next), planning on what it may know at each step (the scenario's forecast mode) and
+paying the realised price. Two references come with it: grid only (no battery use,
 ``u = (E_ref, 0, 0, 0, 0)``) and the perfect-foresight optimum of the whole period, one
 program solved by the production solver. Figures are cut per calendar month (local time)
 and summed for the period:
 
 .. math::
 
-    \\text{capture} = \\frac{J_\\text{grid} - J}{J_\\text{grid} - J^\\star},
+    \text{capture} = \frac{J_\text{grid} - J}{J_\text{grid} - J^\star},
 
 the share of the optimum's savings a controller achieves; it stays meaningful when costs are
 negative. A month's share of the optimum is the optimum of the period cut at the month's
@@ -33,18 +33,23 @@ cut); the total cannot exceed 1 by more than the solver tolerance.
 """
 
 from dataclasses import dataclass, field
+from datetime import datetime
 from typing import Callable, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
 from pgmpc_ros.core.closed_loop import (ClosedLoopResult, full_horizon_optimum, simulate,
                                         trajectory_violation)
-from pgmpc_ros.core.pgmpc import Decision
-from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
-from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
-from pgmpc_ros.energy.policies import (DEFAULT_QUANTILE, DEFAULT_WINDOW, make_policy,
+from pgmpc_ros.core.problem import EconomicOCP
+from pgmpc_ros.energy.errors import ScenarioError
+from pgmpc_ros.energy.forecast import time_zone
+from pgmpc_ros.energy.model import EnergyParams, grid_only_input
+from pgmpc_ros.energy.policies import (guide_settings, GuideSettings, make_policy,
                                        ObservingController)
-from pgmpc_ros.energy.runs import make_controller
+from pgmpc_ros.energy.prices import PriceSeries
+from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.scenario import Scenario
+from pgmpc_ros.energy.site_config import CONTROLLER_NODE, site_scenario, SiteConfig
 from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
 
 #: Closed-loop controllers a backtest can run, in the order of its table.
@@ -52,135 +57,110 @@ BACKTEST_CONTROLLERS = ('pgmpc', 'mpc', 'policy')
 
 
 @dataclass(frozen=True)
-class GuideSettings:
+class Period:
     """
-    The guide policy of a site: ``p_bar_mode``, ``p_bar_window`` and ``p_bar_quantile``.
-
-    ``fixed`` is the paper's rule with ``EnergyParams.p_bar``; ``trailing_quantile`` the
-    rule with the threshold of :mod:`pgmpc_ros.energy.policies`.
-    """
-
-    mode: str = 'fixed'
-    window: int = DEFAULT_WINDOW
-    quantile: float = DEFAULT_QUANTILE
-
-
-@dataclass(frozen=True)
-class Site:
-    """
-    Everything of a site a backtest needs besides the market.
+    A backtest period: the scenario to run and the price record before it.
 
     Attributes
     ----------
-    params : EnergyParams
-        Model numbers (``p_bar`` is the fixed threshold).
-    x0 : tuple of float
-        Battery energies at the start of the period.
-    N : int
-        Prediction horizon.
-    gamma : float
-        Discount factor of the controllers' programs.
-    terminal : TerminalIngredients
-        ``tau`` and ``rho`` of PG-MPC.
+    scenario : Scenario
+        The site on the period: ``scenario.steps`` closed-loop steps from
+        ``scenario.start``, its prices ``N`` steps longer (the last windows), its forecast
+        mode and time zone.
+    history : numpy.ndarray
+        Realised prices before the period, oldest first (the guide policy's record).
     guide : GuideSettings
         The guide policy.
 
     """
 
-    params: EnergyParams
-    x0: Tuple[float, float]
-    N: int
-    gamma: float
-    terminal: TerminalIngredients
+    scenario: Scenario
+    history: np.ndarray = field(default_factory=lambda: np.zeros(0))
     guide: GuideSettings = GuideSettings()
 
     @property
-    def ocp(self) -> EconomicOCP:
-        """Return the energy problem of the site."""
-        return energy_ocp(self.params, self.N, self.gamma)
+    def prices(self) -> np.ndarray:
+        """Return the realised prices of the ``T`` steps of the period."""
+        return self.scenario.prices[:self.scenario.steps]
+
+    def months(self) -> Tuple[str, ...]:
+        """Return ``YYYY-MM`` of each step's start instant in the market's local time."""
+        zone = time_zone(self.scenario.tz)
+        series = self.scenario.series
+        return tuple(series.instant(k).astimezone(zone).strftime('%Y-%m')
+                     for k in range(self.scenario.steps))
 
 
-@dataclass(frozen=True)
-class Market:
+def market_period(series: PriceSeries, site: SiteConfig, start: Optional[datetime] = None,
+                  end: Optional[datetime] = None) -> Period:
     """
-    The prices of a period as the plant and the controllers see them.
+    Return the period ``[start, end)`` of a price series for a site.
 
-    Attributes
+    The prices before ``start`` become the guide policy's record; the ``N`` steps after
+    ``end`` (where the series has them) complete the last planning windows. A series that
+    ends before ``end + N`` steps shortens the period to the steps that have a full window.
+
+    Parameters
     ----------
-    prices : numpy.ndarray
-        Realised ``p(k)`` of the period's ``T`` steps (what the site pays).
-    forecasts : numpy.ndarray
-        Shape ``(T, N + 1)``: row ``k`` is what a controller knows at step ``k`` of
-        ``p(k..k+N)`` (its first entry is ``p(k)``).
-    months : tuple of str
-        ``YYYY-MM`` of each step in the site's local time.
-    history : numpy.ndarray
-        Realised prices before the period, oldest first (the guide policy's record).
+    series : PriceSeries
+        The market's realised prices on the site's steps (the whole file).
+    site : SiteConfig
+        The site (horizon, forecast mode, guide policy in its controller's parameters).
+    start, end : datetime.datetime, optional
+        Aware instants; default the series' start and end.
+
+    Returns
+    -------
+    Period
+        The period.
+
+    Raises
+    ------
+    ScenarioError
+        An instant off the step grid or outside the series, or no step with a full window.
 
     """
-
-    prices: np.ndarray
-    forecasts: np.ndarray
-    months: Tuple[str, ...]
-    history: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-    def __post_init__(self):
-        T = len(self.prices)
-        if T < 1:
-            raise ValueError('a backtest needs at least one step')
-        if self.forecasts.ndim != 2 or self.forecasts.shape[0] != T:
-            raise ValueError(f'forecasts must have one row per step ({T}), got shape '
-                             f'{self.forecasts.shape}')
-        if len(self.months) != T:
-            raise ValueError(f'months must label every step ({T}), got {len(self.months)}')
-        if not np.array_equal(self.forecasts[:, 0], self.prices):
-            raise ValueError("each forecast must start with the step's realised price")
-
-    @property
-    def steps(self) -> int:
-        """Return ``T``, the number of steps of the period."""
-        return len(self.prices)
+    first = 0 if start is None else _step_of(series, start, 'start')
+    last = series.steps if end is None else _step_of(series, end, 'end')
+    last = min(last, series.steps - site.N)
+    if last <= first:
+        raise ScenarioError(f'{series.source}: the period has no step with a full window of '
+                            f'N + 1 = {site.N + 1} prices')
+    part = PriceSeries(series.instant(first), series.dt_s,
+                       series.prices[first:last + site.N], source=series.source)
+    try:
+        guide = guide_settings(site.sections.get(CONTROLLER_NODE, {}))
+    except ValueError as exc:
+        raise ScenarioError(f'{site.source or "params"}: {exc}') from None
+    return Period(site_scenario(site, part, steps=last - first),
+                  np.array(series.prices[:first]), guide)
 
 
-class ForecastFeed:
-    """
-    A controller that plans on ``forecasts[k]`` instead of the realised prices.
-
-    :func:`~pgmpc_ros.core.closed_loop.simulate` hands each step the realised window
-    ``w(k..k+N)`` and charges the realised price; this wrapper replaces the window by what
-    the controller may know at step ``k`` (it counts the steps since ``reset``).
-    """
-
-    def __init__(self, controller, forecasts: np.ndarray):
-        self.controller = controller
-        self.forecasts = forecasts
-        self.name = controller.name
-        self._k = 0
-
-    def reset(self) -> None:
-        """Start again at step 0."""
-        self.controller.reset()
-        self._k = 0
-
-    def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
-        """Decide on the forecast of step ``k`` (``w`` is the realised window, unused)."""
-        window = self.forecasts[self._k].reshape(-1, 1)
-        self._k += 1
-        return self.controller.step(x, window)
+def _step_of(series: PriceSeries, instant: datetime, what: str) -> int:
+    """Return the step that starts at ``instant`` (its end, for ``series.steps``)."""
+    offset = (instant - series.start).total_seconds() / series.dt_s
+    k = int(round(offset))
+    if abs(offset - k) > 1e-9 or not 0 <= k <= series.steps:
+        raise ScenarioError(f'--{what} {instant.isoformat()} is not a step of the price '
+                            f'series ({series.instant(0).isoformat()} to '
+                            f'{series.instant(series.steps).isoformat()}, every '
+                            f'{series.dt_s:g} s)')
+    return k
 
 
-def closed_loop(name: str, site: Site, market: Market,
+def closed_loop(name: str, period: Period,
                 progress: Optional[Callable[[int], None]] = None) -> ClosedLoopResult:
     """
     Run controller ``name`` (``pgmpc``, ``mpc`` or ``policy``) over the whole period.
+
+    The controller plans on the scenario's forecast and its guide policy observes each
+    step's realised price (:class:`~pgmpc_ros.energy.policies.ObservingController`).
 
     Parameters
     ----------
     name : str
         One of :data:`BACKTEST_CONTROLLERS`.
-    site : Site
-        The site.
-    market : Market
+    period : Period
         The period.
     progress : callable, optional
         Called with the step index after each step.
@@ -194,26 +174,16 @@ def closed_loop(name: str, site: Site, market: Market,
     if name not in BACKTEST_CONTROLLERS:
         raise ValueError(f'unknown controller {name!r}; choose from '
                          f'{", ".join(BACKTEST_CONTROLLERS)}')
-    ocp = site.ocp
-    if market.forecasts.shape[1] < ocp.N + 1:
-        raise ValueError(f'forecasts cover {market.forecasts.shape[1]} steps, the horizon '
-                         f'needs N + 1 = {ocp.N + 1}')
-    guide = site.guide
-    policy = make_policy(site.params, guide.mode, guide.window, guide.quantile,
-                         market.history)
-    controller = make_controller(name, ocp, site.params, site.terminal, policy)
-    feed = ForecastFeed(ObservingController(controller, policy), market.forecasts)
-    # simulate reads the realised price of each step from these rows (the rows past the
-    # period are never charged: the feed supplies every planning window)
-    w = np.concatenate([market.prices, np.repeat(market.prices[-1:], ocp.N)])
-    return simulate(ocp, feed, np.asarray(site.x0, float), w, market.steps,
-                    progress=progress)
+    s, guide = period.scenario, period.guide
+    policy = make_policy(s.params, guide.mode, guide.window, guide.quantile, period.history)
+    controller = ObservingController(build_controller(name, s, policy=policy), policy)
+    return simulate(s.ocp, controller, s.x0, s.w, s.steps, progress=progress)
 
 
-def perfect_foresight_optimum(site: Site, market: Market) -> ClosedLoopResult:
+def perfect_foresight_optimum(period: Period) -> ClosedLoopResult:
     """Return the least total cost of the period: one program over all ``T`` steps."""
-    return full_horizon_optimum(site.ocp, np.asarray(site.x0, float), market.prices,
-                                market.steps, production_solver)
+    s = period.scenario
+    return full_horizon_optimum(s.ocp, s.x0, s.w, s.steps, production_solver)
 
 
 def production_solver(ocp: EconomicOCP) -> ClarabelSolver:
@@ -228,12 +198,12 @@ def grid_only_costs(params: EnergyParams, prices: np.ndarray) -> np.ndarray:
 
 
 def capture(grid_only: float, cost: float, optimum: float) -> float:
-    """
+    r"""
     Return the share of the optimum's savings that a cost achieves.
 
     .. math::
 
-        \\text{capture} = \\frac{J_\\text{grid} - J}{J_\\text{grid} - J^\\star}
+        \text{capture} = \frac{J_\text{grid} - J}{J_\text{grid} - J^\star}
 
     Parameters
     ----------
@@ -317,16 +287,14 @@ def period_figures(label: str, ocp: EconomicOCP, part: slice, grid: np.ndarray,
                          optimum=best, controllers=figures)
 
 
-def backtest(site: Site, market: Market, names: Sequence[str] = BACKTEST_CONTROLLERS,
+def backtest(period: Period, names: Sequence[str] = BACKTEST_CONTROLLERS,
              progress: Optional[Callable[[int], None]] = None) -> BacktestReport:
     """
     Run the named controllers, grid only and the optimum over the period.
 
     Parameters
     ----------
-    site : Site
-        The site.
-    market : Market
+    period : Period
         The period.
     names : sequence of str
         Controllers of :data:`BACKTEST_CONTROLLERS`.
@@ -339,15 +307,16 @@ def backtest(site: Site, market: Market, names: Sequence[str] = BACKTEST_CONTROL
         Per month and in total.
 
     """
-    runs = {name: closed_loop(name, site, market, progress) for name in names}
-    optimum = perfect_foresight_optimum(site, market)
-    grid = grid_only_costs(site.params, market.prices)
-    ocp = site.ocp
-    months = tuple(period_figures(label, ocp, part, grid, optimum, runs)
-                   for label, part in month_slices(market.months).items())
-    total = period_figures('total', ocp, slice(0, market.steps), grid, optimum, runs)
+    runs = {name: closed_loop(name, period, progress) for name in names}
+    optimum = perfect_foresight_optimum(period)
+    s = period.scenario
+    grid = grid_only_costs(s.params, period.prices)
+    labels = period.months()
+    months = tuple(period_figures(label, s.ocp, part, grid, optimum, runs)
+                   for label, part in month_slices(labels).items())
+    total = period_figures('total', s.ocp, slice(0, s.steps), grid, optimum, runs)
     return BacktestReport(months=months, total=total, runs=runs, optimum=optimum,
-                          grid_only=grid, month_of_step=tuple(market.months))
+                          grid_only=grid, month_of_step=labels)
 
 
 def report_json(report: BacktestReport) -> dict:

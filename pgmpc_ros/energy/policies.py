@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""
+r"""
 Guide policies whose price threshold follows the market.
 
 The paper's :class:`~pgmpc_ros.energy.model.RulePolicy` charges the large battery below a
@@ -22,7 +22,7 @@ idle (or always cycling) in another. :class:`TrailingQuantilePolicy` is the same
 
 .. math::
 
-    \\bar p(k) = Q_q\\{p(j) : k - W < j \\le k\\},
+    \bar p(k) = Q_q\{p(j) : k - W < j \le k\},
 
 the ``q``-quantile of the last ``W`` realised prices: causal (a site knows the price of the
 current step in every forecast mode), cheap (one quantile of ``W`` numbers per control step,
@@ -34,8 +34,9 @@ by :class:`ObservingController`, which wraps any controller of the closed loop.
 """
 
 from collections import deque
-from dataclasses import replace
-from typing import Iterable, Optional
+from dataclasses import dataclass, replace
+import math
+from typing import Iterable, Mapping, Optional
 
 import numpy as np
 
@@ -51,12 +52,12 @@ DEFAULT_QUANTILE = 0.4
 
 
 def trailing_quantile(prices: np.ndarray, quantile: float) -> float:
-    """
+    r"""
     Return the threshold ``Q_q`` of the prices of the trailing window.
 
     .. math::
 
-        \\bar p = Q_q\\{p(j) : k - W < j \\le k\\}
+        \bar p = Q_q\{p(j) : k - W < j \le k\}
 
     Parameters
     ----------
@@ -103,7 +104,7 @@ class TrailingQuantilePolicy:
 
     @property
     def p_bar(self) -> float:
-        """Return the threshold in force, ``p_bar(k)``."""
+        """Return the threshold in force at the current step."""
         return self._rule.params.p_bar
 
     def reset(self) -> None:
@@ -129,13 +130,52 @@ class TrailingQuantilePolicy:
         self._rule = RulePolicy(replace(self.params, p_bar=p_bar))
 
 
+@dataclass(frozen=True)
+class GuideSettings:
+    """
+    The guide policy of a site: ``p_bar_mode``, ``p_bar_window`` and ``p_bar_quantile``.
+
+    ``fixed`` is the paper's rule with ``EnergyParams.p_bar``; ``trailing_quantile`` the
+    rule with the threshold ``p_bar(k)`` of :class:`TrailingQuantilePolicy`.
+    """
+
+    mode: str = 'fixed'
+    window: int = DEFAULT_WINDOW
+    quantile: float = DEFAULT_QUANTILE
+
+    def __post_init__(self):
+        check_policy_parameters(self.mode, self.window, self.quantile)
+
+
+def guide_settings(parameters: Mapping[str, object]) -> GuideSettings:
+    """
+    Return the guide settings of a node's parameters (``p_bar_mode``, ...; defaults else).
+
+    Raises
+    ------
+    ValueError
+        A value of the wrong type or out of range (one line).
+
+    """
+    mode = parameters.get('p_bar_mode', 'fixed')
+    window = parameters.get('p_bar_window', DEFAULT_WINDOW)
+    quantile = parameters.get('p_bar_quantile', DEFAULT_QUANTILE)
+    if not isinstance(mode, str):
+        raise ValueError(f'p_bar_mode must be a string, got {mode!r}')
+    if isinstance(window, bool) or not isinstance(window, int):
+        raise ValueError(f'p_bar_window must be an integer (steps), got {window!r}')
+    if isinstance(quantile, bool) or not isinstance(quantile, float):
+        raise ValueError(f'p_bar_quantile must be a double (0.4, not 0), got {quantile!r}')
+    return GuideSettings(mode, window, quantile)
+
+
 def check_policy_parameters(mode: str, window: int, quantile: float) -> None:
     """Raise ``ValueError`` (one line) unless the guide policy parameters are usable."""
     if mode not in P_BAR_MODES:
         raise ValueError(f'p_bar_mode must be one of {", ".join(P_BAR_MODES)}, got {mode!r}')
     if isinstance(window, bool) or int(window) != window or window < 1:
         raise ValueError(f'p_bar_window must be an integer >= 1 (steps), got {window!r}')
-    if not (0.0 <= float(quantile) <= 1.0):
+    if not (math.isfinite(float(quantile)) and 0.0 <= float(quantile) <= 1.0):
         raise ValueError(f'p_bar_quantile must lie in [0, 1], got {quantile!r}')
 
 
