@@ -89,6 +89,8 @@ setup(
             'pgmpc_sweep = pgmpc_ros.cli.sweep:main',
             'pgmpc_mismatch = pgmpc_ros.cli.mismatch:main',
             'pgmpc_nonlinear = pgmpc_ros.cli.nonlinear:main',
+            'pgmpc_tune = pgmpc_ros.cli.tune:main',
+            'pgmpc_backtest = pgmpc_ros.cli.backtest:main',
         ],
     },
 )

@@ -71,12 +71,15 @@ class Period:
         Realised prices before the period, oldest first (the guide policy's record).
     guide : GuideSettings
         The guide policy.
+    source : str
+        The price file and column, for reports.
 
     """
 
     scenario: Scenario
     history: np.ndarray = field(default_factory=lambda: np.zeros(0))
     guide: GuideSettings = GuideSettings()
+    source: str = ''
 
     @property
     def prices(self) -> np.ndarray:
@@ -133,7 +136,7 @@ def market_period(series: PriceSeries, site: SiteConfig, start: Optional[datetim
     except ValueError as exc:
         raise ScenarioError(f'{site.source or "params"}: {exc}') from None
     return Period(site_scenario(site, part, steps=last - first),
-                  np.array(series.prices[:first]), guide)
+                  np.array(series.prices[:first]), guide, series.source)
 
 
 def _step_of(series: PriceSeries, instant: datetime, what: str) -> int:
