@@ -57,23 +57,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def read_base(path: Optional[str]) -> dict:
-    """Return the raw node mapping of the base parameter file (the shipped one by default)."""
+def read_yaml(path: Path) -> dict:
+    """Return the raw node mapping of a parameter file."""
     import yaml
-    source = Path(path) if path is not None else config_file('pgmpc.yaml')
-    return yaml.safe_load(source.read_text(encoding='utf-8'))
+    data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    if not isinstance(data, dict) or not all(
+            isinstance(body, dict) and isinstance(body.get('ros__parameters'), dict)
+            for body in data.values()):
+        raise ScenarioError(f'{path}: not a parameter file (node names to ros__parameters)')
+    return data
 
 
-def merge_into(raw: dict, sections: dict) -> dict:
-    """Write each node's tuned parameters into the raw file's section of that node."""
-    out = {key: {'ros__parameters': dict(body['ros__parameters'])} for key, body in raw.items()}
-    for node, values in sections.items():
-        keys = [k for k in out if str(k).rstrip('/').split('/')[-1] == node]
-        if not keys:
-            keys = [f'/**/{node}']
-            out[keys[0]] = {'ros__parameters': {}}
-        for key in keys:
-            out[key]['ros__parameters'].update(values)
+def _node(key) -> str:
+    return str(key).rstrip('/').split('/')[-1]
+
+
+def complete_file(base: Optional[dict], tuned: dict) -> dict:
+    """
+    Return the output file: the shipped defaults, the base file over them, the tuned values.
+
+    Each node of the shipped ``config/pgmpc.yaml`` keeps the base file's key for it (a
+    namespace such as ``/site_001/pgmpc_node``), else ``/**/<node>``; a parameter that the
+    base sets for every node (``/**``) is not repeated from the defaults, so it still holds.
+    """
+    shipped = read_yaml(config_file('pgmpc.yaml'))
+    base = base or {}
+    out = {key: {'ros__parameters': dict(body['ros__parameters'])}
+           for key, body in base.items()}
+    common = {name for key, body in base.items() if _node(key) in ('**', '*')
+              for name in body['ros__parameters']}
+    for key, body in shipped.items():
+        node = _node(key)
+        defaults = {k: v for k, v in body['ros__parameters'].items() if k not in common}
+        keys = [k for k in out if _node(k) == node] or [f'/**/{node}']
+        for target in keys:
+            own = out.get(target, {'ros__parameters': {}})['ros__parameters']
+            out[target] = {'ros__parameters': {**defaults, **own}}
+    for node, values in tuned.items():
+        for target in [k for k in out if _node(k) == node]:
+            out[target]['ros__parameters'].update(values)
     return out
 
 
@@ -97,11 +119,11 @@ def header(ns: argparse.Namespace, period: Period, result: TuneResult) -> List[s
     ]
 
 
-def write_tuned(ns: argparse.Namespace, raw: dict, period: Period,
+def write_tuned(ns: argparse.Namespace, base: Optional[dict], period: Period,
                 result: TuneResult) -> str:
-    """Write the tuned parameter file (the base ``raw`` with the tuned values) and return it."""
+    """Write the complete tuned parameter file and return its text."""
     import yaml
-    merged = merge_into(raw, tuned_sections(result, period.scenario.forecast))
+    merged = complete_file(base, tuned_sections(result, period.scenario.forecast))
     text = '\n'.join(header(ns, period, result)) + yaml.safe_dump(
         merged, sort_keys=False, default_flow_style=False)
     Path(ns.output).write_text(text, encoding='utf-8')
@@ -123,9 +145,7 @@ def main(args=None) -> int:
     try:
         ns = build_parser().parse_args(args)
         period, _site = period_from_args(ns, 'day-ahead')
-        raw = read_base(ns.params_file)
-        if not isinstance(raw, dict):
-            raise ScenarioError(f'{ns.params_file}: not a parameter file')
+        base = None if ns.params_file is None else read_yaml(Path(ns.params_file))
     except (ScenarioError, ValueError, OSError) as exc:
         return usage_error(PROG, exc)
     cells = (len(WINDOWS) * len(QUANTILES) + len(TAUS)
@@ -134,7 +154,7 @@ def main(args=None) -> int:
         result = tune(period, done=lambda _r: bar.update(1))
     print_cells(result)
     try:
-        write_tuned(ns, raw, period, result)
+        write_tuned(ns, base, period, result)
     except OSError as exc:
         return usage_error(PROG, exc)
     g = result.guide
