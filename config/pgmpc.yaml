@@ -41,6 +41,9 @@
     u_max: 100.0
     p_bar: 2.0
     u3_bar: 50.0
+    p_bar_mode: fixed         # fixed (p_bar) | trailing_quantile (inline / control mode)
+    p_bar_window: 336         # trailing_quantile: steps of past prices (7 days)
+    p_bar_quantile: 0.4       # trailing_quantile: quantile of them that is p_bar(k)
     controller: pgmpc         # pgmpc | mpc
     policy_source: inline     # inline | topic (ask policy_node)
     policy_class: pgmpc_ros.energy.model:RulePolicy
@@ -69,6 +72,9 @@
     u_max: 100.0
     p_bar: 2.0
     u3_bar: 50.0
+    p_bar_mode: fixed         # fixed (p_bar) | trailing_quantile (inline / control mode)
+    p_bar_window: 336         # trailing_quantile: steps of past prices (7 days)
+    p_bar_quantile: 0.4       # trailing_quantile: quantile of them that is p_bar(k)
     mode: guide               # guide | control
     policy_class: pgmpc_ros.energy.model:RulePolicy
     state_tolerance: 1.0      # control mode: kWh outside the bounds a state is still used

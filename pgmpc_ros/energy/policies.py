@@ -41,9 +41,12 @@ from typing import Iterable, Mapping, Optional
 import numpy as np
 
 from pgmpc_ros.core.pgmpc import Decision
+from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.energy.model import EnergyParams, RulePolicy
 
 P_BAR_MODES = ('fixed', 'trailing_quantile')
+#: ``policy_class`` of the paper's rule policy, whose threshold ``p_bar_mode`` chooses.
+RULE_POLICY_CLASS = 'pgmpc_ros.energy.model:RulePolicy'
 #: Default trailing window: 7 days of 30-minute steps.
 DEFAULT_WINDOW = 336
 #: Default quantile of the trailing window (the large battery charges at 50 and delivers
@@ -179,6 +182,25 @@ def check_policy_parameters(mode: str, window: int, quantile: float) -> None:
         raise ValueError(f'p_bar_quantile must lie in [0, 1], got {quantile!r}')
 
 
+def guide_policy(policy_class: str, params: EnergyParams, guide: GuideSettings):
+    """
+    Build the nodes' guide policy: ``policy_class`` for ``fixed``, else the trailing rule.
+
+    Raises
+    ------
+    ValueError
+        ``trailing_quantile`` with a ``policy_class`` other than the rule policy (the
+        threshold is the rule's), or a class that cannot be loaded.
+
+    """
+    if guide.mode == 'fixed':
+        return load_policy(policy_class, params=params)
+    if policy_class != RULE_POLICY_CLASS:
+        raise ValueError(f'p_bar_mode {guide.mode} sets the threshold of the rule policy '
+                         f'({RULE_POLICY_CLASS}), not of {policy_class}')
+    return make_policy(params, guide.mode, guide.window, guide.quantile)
+
+
 def make_policy(params: EnergyParams, mode: str = 'fixed', window: int = DEFAULT_WINDOW,
                 quantile: float = DEFAULT_QUANTILE, history: Optional[Iterable[float]] = None):
     """
@@ -207,14 +229,24 @@ def make_policy(params: EnergyParams, mode: str = 'fixed', window: int = DEFAULT
     return TrailingQuantilePolicy(params, window, quantile, history)
 
 
+def observe_price(policy, w: np.ndarray) -> None:
+    """
+    Tell a policy that keeps a price record the realised price ``p(k) = w[0, 0]`` of the step.
+
+    The controllers' data window starts with the current step, whose price is known in
+    every forecast mode. A policy without ``observe`` (the fixed rule) is left alone.
+    """
+    if hasattr(policy, 'observe'):
+        policy.observe(float(np.atleast_2d(np.asarray(w, dtype=float))[0, 0]))
+
+
 class ObservingController:
     """
     A closed-loop controller that first tells its guide policy the price of the step.
 
-    ``step(x, w)`` hands ``w[0] = p(k)`` to ``policy.observe`` (when the policy has it), then
-    asks the wrapped controller. The price of the current step is known in every forecast
-    mode, so the policy stays causal. A policy without ``observe`` (the fixed rule) is
-    left alone.
+    ``step(x, w)`` calls :func:`observe_price`, then the wrapped controller. ``reset``
+    resets the controller only: the price record belongs to the market, not to a run of
+    the controller (a controller started afresh mid-run keeps the threshold it had).
 
     Parameters
     ----------
@@ -231,13 +263,10 @@ class ObservingController:
         self.name = controller.name
 
     def reset(self) -> None:
-        """Reset the controller and the policy's price record."""
+        """Reset the controller (not the policy's price record)."""
         self.controller.reset()
-        if hasattr(self.policy, 'reset'):
-            self.policy.reset()
 
     def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
         """Observe ``p(k) = w[0, 0]``, then decide."""
-        if hasattr(self.policy, 'observe'):
-            self.policy.observe(float(np.atleast_2d(np.asarray(w, dtype=float))[0, 0]))
+        observe_price(self.policy, w)
         return self.controller.step(x, w)

@@ -216,12 +216,12 @@ def tuned_sections(result: TuneResult, forecast: str) -> Dict[str, Dict[str, obj
     """
     Return the tuned parameters of each node, to be written into a parameter file.
 
-    The controller and the policy node get the guide policy (``p_bar_mode``,
-    ``p_bar_window``, ``p_bar_quantile``), the controller ``tau`` and ``rho``, the plant the
-    forecast mode tuned for.
+    The controller gets the guide policy (``p_bar_mode``, ``p_bar_window``,
+    ``p_bar_quantile``; it evaluates the policy itself, ``policy_source: inline``), ``tau``
+    and ``rho``; the plant the forecast mode tuned for.
     """
-    guide = {'p_bar_mode': result.guide.mode, 'p_bar_window': int(result.guide.window),
-             'p_bar_quantile': float(result.guide.quantile)}
     return {'plant_sim_node': {'forecast': forecast},
-            'pgmpc_node': {**guide, 'tau': float(result.tau), 'rho': float(result.rho)},
-            'policy_node': dict(guide)}
+            'pgmpc_node': {'p_bar_mode': result.guide.mode,
+                           'p_bar_window': int(result.guide.window),
+                           'p_bar_quantile': float(result.guide.quantile),
+                           'tau': float(result.tau), 'rho': float(result.rho)}}

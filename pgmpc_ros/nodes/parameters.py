@@ -24,6 +24,7 @@ from dataclasses import dataclass, fields
 from typing import Dict, List, Optional, Sequence
 
 from pgmpc_ros.energy.model import EnergyParams
+from pgmpc_ros.energy.policies import DEFAULT_QUANTILE, DEFAULT_WINDOW
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
@@ -104,6 +105,18 @@ STATE_TOLERANCE_SPEC = ParamSpec(
     'kWh a received state may lie outside the battery bounds (a reading a hair below empty '
     'or above full; at least 1e-6): used as it is, no command may take it further out '
     '(states_outside); further out it is rejected', 0.0, 1e9)
+
+
+#: The guide policy's threshold (:mod:`pgmpc_ros.energy.policies`): the rule policy's
+#: ``p_bar`` (``fixed``) or a quantile of the last ``p_bar_window`` prices.
+GUIDE_SPECS = [
+    ParamSpec('p_bar_mode', 'fixed', "'fixed' (p_bar) or 'trailing_quantile' (p_bar(k) = the "
+              'p_bar_quantile of the last p_bar_window realised prices; the rule policy)'),
+    ParamSpec('p_bar_window', DEFAULT_WINDOW, 'trailing_quantile: steps of past prices',
+              1, 10_000_000),
+    ParamSpec('p_bar_quantile', DEFAULT_QUANTILE, 'trailing_quantile: quantile in [0, 1]',
+              0.0, 1.0),
+]
 
 
 def model_specs(names: Sequence[str]) -> List[ParamSpec]:

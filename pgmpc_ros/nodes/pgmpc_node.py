@@ -39,6 +39,9 @@ When it acts (parameter ``trigger``):
 ``policy_node`` (``mode: guide``) over topics with a blocking round trip; the answers
 arrive on a helper node ``<name>_policy_client`` spun by a thread of its own (see
 :mod:`pgmpc_ros.nodes.topic_policy`). Both give the identical closed loop.
+``p_bar_mode: trailing_quantile`` (inline only) makes the rule policy's threshold a quantile
+of the last ``p_bar_window`` realised prices, each heard from the step's forecast before the
+solve (:func:`pgmpc_ros.energy.policies.observe_price`), as in the core closed loop.
 
 ``tau`` and ``rho`` may be changed at runtime (validated, then applied with
 ``PolicyGuidedMPC.set_terminal``); everything else is read-only. A positive
@@ -100,11 +103,11 @@ import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
                                   PolicyGuidedMPC, SAFE, SOLVED)
-from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import RHO_MAX, SLACK_PENALTY_MAX, TerminalIngredients
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport, STATE_TOL
 from pgmpc_ros.energy.mismatch import pessimistic_models
 from pgmpc_ros.energy.model import energy_ocp, grid_only_input
+from pgmpc_ros.energy.policies import guide_policy, guide_settings, observe_price
 from pgmpc_ros.energy.runs import make_controller
 from pgmpc_ros.energy.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.interface import node_topic
@@ -112,9 +115,9 @@ from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.input_check import InputGate, KINDS
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
-                                        NodeConfigError, ParamSpec, POLICY_MODEL,
-                                        STATE_TOLERANCE_SPEC)
+from pgmpc_ros.nodes.parameters import (declare, energy_params, GUIDE_SPECS, init_rclpy,
+                                        model_specs, NodeConfigError, ParamSpec,
+                                        POLICY_MODEL, STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
 from pgmpc_ros.nodes.spinning import BackgroundSpinner, until_shutdown
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
@@ -144,7 +147,7 @@ COUNTERS = (('tau', 'rho', 'solver_time_limit', 'recentre_count', 'controller_re
 #: How often the node looks whether a held state has waited ``forecast_timeout`` (wall s).
 FORECAST_WATCH_PERIOD_S = 0.02
 
-SPECS = model_specs(POLICY_MODEL) + [
+SPECS = model_specs(POLICY_MODEL) + GUIDE_SPECS + [
     ParamSpec('controller', 'pgmpc', "'pgmpc' (PG-MPC) or 'mpc' (standard economic MPC)"),
     ParamSpec('policy_source', 'inline',
               "'inline' (policy_class in this node) or 'topic' (ask policy_node)"),
@@ -225,13 +228,22 @@ class PgmpcNode(Node):
         self.topic_policy: Optional[TopicPolicy] = None
         self._policy_client: Optional[Node] = None
         self._policy_spinner: Optional[BackgroundSpinner] = None
+        try:
+            guide = guide_settings(values)
+        except ValueError as exc:
+            raise NodeConfigError(str(exc)) from None
         if self.policy_source == 'topic':
+            if guide.mode != 'fixed':
+                raise NodeConfigError(f'p_bar_mode {guide.mode} needs policy_source inline '
+                                      '(the threshold follows the prices this node sees)')
             policy = self._start_policy_client(values['policy_timeout'])
         else:
             try:
-                policy = load_policy(values['policy_class'], params=self.params)
+                policy = guide_policy(values['policy_class'], self.params, guide)
             except (ValueError, TypeError) as exc:
                 raise NodeConfigError(str(exc)) from None
+        #: The guide policy; one with a price record hears each step's price (observe_price).
+        self.policy = policy
         time_limit = values['solver_time_limit'] or None
         try:
             self.controller = make_controller(self.controller_name, self.ocp, self.params,
@@ -445,6 +457,7 @@ class PgmpcNode(Node):
             self.topic_policy.begin_step(stamp)
         try:
             with self._lock:
+                observe_price(self.policy, w)
                 decision = self.controller.step(x, w)
         except Exception as exc:  # noqa: B902 - the node must outlive a faulty controller
             self.errors += 1

@@ -37,7 +37,10 @@ control mode a state older than the last step acted on while the clock agrees wi
 (the plant restarted) starts afresh (``clock_resets``).
 
 The policy is ``policy_class`` (``module:Class``, built with ``params=EnergyParams(...)``
-from the model parameters), by default the rule policy.
+from the model parameters), by default the rule policy. ``p_bar_mode: trailing_quantile``
+makes the rule's threshold a quantile of the last ``p_bar_window`` realised prices
+(:mod:`pgmpc_ros.energy.policies`); it needs mode ``control``, where each step's forecast
+starts with the realised price.
 """
 
 import sys
@@ -45,18 +48,18 @@ from typing import Optional
 
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import finite_floats
 from pgmpc_ros.core.safety import (check_forecast, check_state_values, safe_command,
                                    STATE_TOL)
 from pgmpc_ros.energy.model import energy_ocp, grid_only_input
+from pgmpc_ros.energy.policies import guide_policy, guide_settings, observe_price
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, init_rclpy, model_specs,
-                                        NodeConfigError, ParamSpec, POLICY_MODEL,
-                                        STATE_TOLERANCE_SPEC)
+from pgmpc_ros.nodes.parameters import (declare, energy_params, GUIDE_SPECS, init_rclpy,
+                                        model_specs, NodeConfigError, ParamSpec,
+                                        POLICY_MODEL, STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
 from pgmpc_ros.nodes.sim_clock import read_clock_raw
 from pgmpc_ros.nodes.spinning import until_shutdown
@@ -67,7 +70,7 @@ from sensor_msgs.msg import JointState
 
 MODES = ('guide', 'control')
 
-SPECS = model_specs(POLICY_MODEL) + [
+SPECS = model_specs(POLICY_MODEL) + GUIDE_SPECS + [
     ParamSpec('mode', 'guide', "'guide' (answer queries) or 'control' (drive the plant)"),
     ParamSpec('policy_class', DEFAULT_POLICY_CLASS,
               "guiding policy 'module:Class', built with params=EnergyParams(...)"),
@@ -85,9 +88,14 @@ class PolicyNode(Node):
         self.mode = choice(values, 'mode', MODES)
         try:
             self.params = energy_params(values)
-            self.policy = load_policy(values['policy_class'], params=self.params)
+            guide = guide_settings(values)
+            self.policy = guide_policy(values['policy_class'], self.params, guide)
         except (TypeError, ValueError) as exc:
             raise NodeConfigError(str(exc)) from None
+        if self.mode == 'guide' and guide.mode != 'fixed':
+            # queries carry rollout steps, not the step's realised price: no record to keep
+            raise NodeConfigError(f'p_bar_mode {guide.mode} runs in mode control or inline '
+                                  'in pgmpc_node (policy_source inline), not in mode guide')
         self.ocp = energy_ocp(self.params)
         self.answered = 0
         self.commands = 0
@@ -191,6 +199,7 @@ class PolicyNode(Node):
                                       throttle_duration_sec=5.0)
             return
         w = prices.reshape(-1, self.ocp.n_w)
+        observe_price(self.policy, w)
         u = self._evaluate(x, w[0], step)
         if u is None:
             return

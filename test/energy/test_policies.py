@@ -19,8 +19,9 @@ import numpy as np
 from pgmpc_ros.core.pgmpc import PolicyController
 from pgmpc_ros.core.problem import input_violation, state_violation
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, RulePolicy
-from pgmpc_ros.energy.policies import (guide_settings, GuideSettings, make_policy,
-                                       ObservingController, TrailingQuantilePolicy)
+from pgmpc_ros.energy.policies import (guide_policy, guide_settings, GuideSettings,
+                                       make_policy, ObservingController, RULE_POLICY_CLASS,
+                                       TrailingQuantilePolicy)
 import pytest
 
 PARAMS = EnergyParams()
@@ -85,7 +86,9 @@ def test_observing_controller_tells_the_policy_each_price():
     for p in (0.4, 0.1, 0.2, 0.3):
         controller.step(np.array([0.0, 1000.0]), np.array([[p], [9.0]]))
     assert policy.p_bar == pytest.approx(0.3)     # max of the last three, not the 9.0 ahead
-    controller.reset()
+    controller.reset()                            # a fresh controller, the same market
+    assert policy.p_bar == pytest.approx(0.3)
+    policy.reset()
     assert policy.p_bar == PARAMS.p_bar
 
 
@@ -95,6 +98,13 @@ def test_settings_from_parameters_and_bad_values():
                            'p_bar_quantile': 0.45}) == GuideSettings('trailing_quantile', 96,
                                                                      0.45)
     assert isinstance(make_policy(PARAMS, 'fixed'), RulePolicy)
+    assert isinstance(guide_policy(RULE_POLICY_CLASS, PARAMS, GuideSettings()), RulePolicy)
+    guide = GuideSettings('trailing_quantile', 9, 0.2)
+    tracking = guide_policy(RULE_POLICY_CLASS, PARAMS, guide)
+    assert (tracking.window, tracking.quantile) == (9, 0.2)
+    with pytest.raises(ValueError, match='sets the threshold of the rule policy'):
+        guide_policy('pgmpc_ros.energy.model:grid_only_input', PARAMS,
+                     GuideSettings('trailing_quantile'))
     assert isinstance(make_policy(PARAMS, 'trailing_quantile', 10, 0.5),
                       TrailingQuantilePolicy)
     for bad, words in [({'p_bar_mode': 'adaptive'}, 'p_bar_mode'),

@@ -70,5 +70,4 @@ def test_rho_grid_follows_the_price_level_and_tuned_sections():
     sections = tuned_sections(result, 'day_ahead')
     assert sections['pgmpc_node'] == {'p_bar_mode': 'trailing_quantile', 'p_bar_window': 96,
                                       'p_bar_quantile': 0.4, 'tau': 1680.0, 'rho': 0.3}
-    assert sections['policy_node']['p_bar_window'] == 96
     assert sections['plant_sim_node'] == {'forecast': 'day_ahead'}

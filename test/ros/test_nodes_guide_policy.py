@@ -1,0 +1,99 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""The nodes run the tuned parameter file; the trailing-quantile policy's node parameters."""
+
+import argparse
+from datetime import datetime
+
+import numpy as np
+from pgmpc_ros.cli import tune as tune_cli
+from pgmpc_ros.core.problem import TerminalIngredients
+from pgmpc_ros.energy.backtest import market_period
+from pgmpc_ros.energy.model import EnergyParams
+from pgmpc_ros.energy.policies import TrailingQuantilePolicy
+from pgmpc_ros.energy.prices import load_price_series
+from pgmpc_ros.energy.shipped import config_file, MARKET_EXCERPT
+from pgmpc_ros.energy.site_config import SiteConfig
+from pgmpc_ros.energy.tuning import tune
+from pgmpc_ros.nodes.parameters import NodeConfigError
+from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
+from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+from pgmpc_ros.nodes.policy_node import PolicyNode
+import pytest
+from rclpy.parameter import Parameter
+import yaml
+
+NODE_CLASSES = {'plant_sim_node': PlantSimNode, 'pgmpc_node': PgmpcNode,
+                'policy_node': PolicyNode}
+
+
+@pytest.fixture(scope='module')
+def tuned_file(tmp_path_factory):
+    series = load_price_series(config_file(MARKET_EXCERPT), scale=0.001)
+    site = SiteConfig(params=EnergyParams(), x0=(0.0, 0.0), forecast='day_ahead',
+                      terminal=TerminalIngredients(1680.0, 0.3))
+    period = market_period(series, site, datetime.fromisoformat('2023-02-06T00:00:00+01:00'),
+                           datetime.fromisoformat('2023-02-07T00:00:00+01:00'))
+    result = tune(period, workers=1, windows=(96,), quantiles=(0.35, 0.5),
+                  taus=(840.0,), rhos=(0.3,))
+    out = tmp_path_factory.mktemp('tuned') / 'tuned.yaml'
+    ns = argparse.Namespace(prices=str(config_file(MARKET_EXCERPT)), price_scale=0.001,
+                            output=str(out))
+    tune_cli.write_tuned(ns, None, period, result)
+    return out, result
+
+
+def overrides(path, node: str):
+    data = yaml.safe_load(path.read_text())
+    section = data[f'/**/{node}']['ros__parameters']
+    return [Parameter(name, value=value) for name, value in section.items()]
+
+
+def test_the_tuned_file_starts_the_three_nodes(ros_context, tuned_file):
+    path, result = tuned_file
+    started = {}
+    try:
+        for name, cls in NODE_CLASSES.items():
+            started[name] = cls(context=ros_context, parameter_overrides=overrides(path, name))
+        controller = started['pgmpc_node']
+        assert isinstance(controller.policy, TrailingQuantilePolicy)
+        assert (controller.policy.window, controller.policy.quantile) == (
+            result.guide.window, result.guide.quantile)
+        assert (controller.terminal.tau, controller.terminal.rho) == (result.tau, result.rho)
+        assert started['policy_node'].get_parameter('p_bar_mode').value == 'fixed'
+    finally:
+        for node in started.values():
+            node.destroy_node()
+
+
+def test_trailing_quantile_needs_the_prices_of_the_steps(ros_context):
+    trailing = [Parameter('p_bar_mode', value='trailing_quantile'),
+                Parameter('p_bar_window', value=48), Parameter('p_bar_quantile', value=0.5)]
+    with pytest.raises(NodeConfigError, match='needs policy_source inline'):
+        PgmpcNode(context=ros_context,
+                  parameter_overrides=[*trailing, Parameter('policy_source', value='topic')])
+    with pytest.raises(NodeConfigError, match='not in mode guide'):
+        PolicyNode(context=ros_context, parameter_overrides=trailing)
+    with pytest.raises(NodeConfigError, match='p_bar_mode must be one of'):
+        PgmpcNode(context=ros_context,
+                  parameter_overrides=[Parameter('p_bar_mode', value='adaptive')])
+    node = PolicyNode(context=ros_context,
+                      parameter_overrides=[*trailing, Parameter('mode', value='control')])
+    try:
+        assert isinstance(node.policy, TrailingQuantilePolicy)
+        assert node.policy.window == 48 and node.policy.quantile == 0.5
+        assert np.isfinite(node.policy.p_bar)
+    finally:
+        node.destroy_node()
