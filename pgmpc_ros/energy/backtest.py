@@ -47,7 +47,7 @@ from pgmpc_ros.energy.model import EnergyParams, grid_only_input
 from pgmpc_ros.energy.policies import (guide_settings, GuideSettings, make_policy,
                                        ObservingController)
 from pgmpc_ros.energy.prices import PriceSeries
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import build_controller, on_forecast
 from pgmpc_ros.energy.scenario import Scenario
 from pgmpc_ros.energy.site_config import CONTROLLER_NODE, site_scenario, SiteConfig
 from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
@@ -179,7 +179,8 @@ def closed_loop(name: str, period: Period,
                          f'{", ".join(BACKTEST_CONTROLLERS)}')
     s, guide = period.scenario, period.guide
     policy = make_policy(s.params, guide.mode, guide.window, guide.quantile, period.history)
-    controller = ObservingController(build_controller(name, s, policy=policy), policy)
+    controller = on_forecast(ObservingController(build_controller(name, s, policy=policy),
+                                                 policy), s)
     return simulate(s.ocp, controller, s.x0, s.w, s.steps, progress=progress)
 
 
