@@ -63,7 +63,7 @@ def test_tuned_file_is_a_complete_parameter_file_with_its_header(tuned):
     assert f'tau {site.terminal.tau:g}, rho {site.terminal.rho:g}' in lines[2]
     # the base file's sections and the shipped defaults it does not set both survive
     assert site.params.u3_bar == 50.0 and 'state_tolerance' in site.sections['policy_node']
-    assert 'p_bar_mode' not in site.sections['policy_node']
+    assert site.sections['policy_node']['p_bar_mode'] == 'fixed'     # evaluated inline
 
 
 def test_held_out_backtest_with_the_tuned_file(tuned, capsys, tmp_path):
