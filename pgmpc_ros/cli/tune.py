@@ -148,8 +148,8 @@ def main(args=None) -> int:
         base = None if ns.params_file is None else read_yaml(Path(ns.params_file))
     except (ScenarioError, ValueError, OSError) as exc:
         return usage_error(PROG, exc)
-    cells = (len(WINDOWS) * len(QUANTILES) + len(TAUS)
-             + len(set(rho_grid(period.prices, RHO_FACTORS))))
+    rhos = set(rho_grid(period.prices, RHO_FACTORS)) - {period.scenario.terminal.rho}
+    cells = len(WINDOWS) * len(QUANTILES) + len(TAUS) + len(rhos)
     with progress_bar(cells, 'tune', quiet=ns.quiet, unit='cell') as bar:
         result = tune(period, done=lambda _r: bar.update(1))
     print_cells(result)
