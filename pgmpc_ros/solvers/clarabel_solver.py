@@ -18,32 +18,63 @@ Production horizon solver: Clarabel called directly on a fixed sparsity pattern.
 The same problem as :class:`~pgmpc_ros.solvers.cvxpy_solver.CvxpySolver` (paper, eq.
 (pgmpc)), written once as the conic program ``min q^T z`` s.t. ``b - A z in K`` and, per
 step, only updated in ``q`` (prices, ``rho``) and ``b`` (``x``, ``x_f``, ``tau``) with
-``solver.update(q=..., b=...)``: no modelling layer, no canonicalisation, no new
-factorisation pattern. The formulation is leaner than the reference:
+``solver.update(q=..., b=...)``: no modelling layer, no canonicalisation, no new symbolic
+factorisation. What it does differently from the reference formulation, and why:
 
-* the equalities ``E u = e`` are eliminated through pivot columns (in the energy example
-  ``u1 = E_ref - u4 - u5``), so ``u = u_c + T v`` with the free inputs ``v``;
-* input bound rows that the other input constraints imply are dropped (``u1 <= 100``,
-  ``u4 <= 100``, ``u5 <= 100``; :func:`input_rows`), and so are infinite bounds;
-* the states stay sparse variables (``x+ = A x + B u`` as equality rows): the KKT system
-  is banded and its cost grows linearly in ``N``; they are scaled to the input range
-  (:func:`variable_scaling`);
-* ``t >= |x(N) - x_f|`` and ``|x(N) - x_f| <= tau`` are one second-order cone each;
-  ``tau`` enters ``b`` only and ``rho`` enters ``q`` only, so ``set_terminal`` is a data
-  update as well;
-* a soft terminal constraint (``slack_penalty > 0``) adds one column, the slack ``s``
-  with ``slack_penalty`` in ``q``, and replaces the second cone by the two rows
+* **Inputs eliminated.** The equalities ``E u = e`` are eliminated through pivot columns
+  (:func:`eliminate_inputs`; in the energy example ``u1 = E_ref - u4 - u5``), so
+  ``u = u_c + T v`` with the free inputs ``v`` as the only input variables; ``E u = e``
+  then holds to round-off by construction. This is the formulation, not a restoration:
+  the controllers apply a plan's first input through
+  :func:`~pgmpc_ros.core.problem.exact_input`, the package's one restoration of the
+  bounds and ``E u = e``, which removes the solver's round-off on the bounds.
+* **Redundant rows dropped.** Input bound rows that the other input constraints imply are
+  dropped (``u1 <= 100``, ``u4 <= 100``, ``u5 <= 100``; :func:`input_rows`), and so are
+  infinite bounds: 7 rows per step of 10.
+* **Banded KKT system.** The states stay sparse variables (``x+ = A x + B u`` as equality
+  rows), so the KKT system is banded and one interior-point iteration costs O(N); cold,
+  the iteration count grows slowly with ``N`` (about 15 at ``N <= 96``, 18 at 192 and 20
+  at 384 in ``pgmpc_bench``), which the warm start below takes back. The states are
+  scaled to the input range (:func:`variable_scaling`).
+* **Cones.** ``t >= |x(N) - x_f|`` and ``|x(N) - x_f| <= tau`` are one second-order cone
+  each; ``tau`` enters ``b`` only and ``rho`` enters ``q`` only, so ``set_terminal`` is a
+  data update as well.
+* **Soft terminal constraint.** With ``slack_penalty > 0`` one column is added, the slack
+  ``s`` with ``slack_penalty`` in ``q``, and the second cone is replaced by the two rows
   ``t <= tau + s`` and ``s >= 0``: with ``t >= |x(N) - x_f|`` that is
   ``|x(N) - x_f| <= tau + s`` (``t`` is the distance at the optimum since ``rho > 0``),
   without two cones active on the same vector. A hard constraint has no slack column, so
   its problem is exactly the one without the option; a change between hard and soft in
-  ``set_terminal`` rebuilds the solver;
-* a cost vector larger than ``COST_MAX`` (prices in other units) is divided down to it
-  for the solve (the same optimum; Clarabel's stopping criteria are relative);
-* from ``N >= WARM_START_MIN_N`` on, a solve that continues a run (``warm_u``, the
-  candidate ``zeta``, given) is warm-started by scaling the bound rows with the previous
-  solution one step on (:func:`warm_row_weights`); a warm solve that does not end
-  ``Solved`` is solved again cold.
+  ``set_terminal`` rebuilds the solver. Soft problems use tighter stopping rules
+  (:data:`SOFT_SETTINGS`).
+* **Cost scale.** A cost vector whose price entries exceed :data:`COST_MAX` (prices in
+  EUR/MWh instead of EUR/kWh) is divided down to it for the solve and the objective
+  multiplied back: Clarabel's stopping criteria are relative, and unscaled prices 100x the
+  example's gave "optimal" plans outside the constraints by more than the controller
+  accepts. Only the price entries decide the scale (a large slack penalty must not divide
+  them down); the example's prices are not touched. ``test_clarabel_solver.py`` runs
+  standard MPC at 100x and 1e6x the prices without a fallback.
+* **Settings.** Presolve is off (data updates need the original rows) and iterative
+  refinement is off (:data:`PRODUCTION_SETTINGS`: it roughly doubles the cost per
+  iteration on these banded problems without changing the solution beyond tolerance).
+* **Warm start.** From ``N >= WARM_START_MIN_N`` on, a solve that continues a run (the
+  controller passes the candidate ``zeta`` as ``warm_u``) is warm-started. Clarabel takes
+  no initial point, but it computes its own as a least-squares fit of the constraint rows
+  and measures its steps in their scale: each input and state bound row is scaled by
+  ``sqrt(z / s)`` of the previous solution, one step on (:func:`warm_row_weights`). That
+  leaves the feasible set, the objective and the central path as they are and maps the
+  previous optimum to its Nesterov-Todd scaling point, so the solve starts near the
+  shifted plan. It costs a data update of ``A`` (same pattern) per step, which does not
+  pay at short horizons (see :data:`WARM_START_MIN_N`). A warm solve that does not end
+  ``Solved`` is solved again cold, unless it ran out of time: with a time limit the cold
+  solve gets only the time the warm one left. The candidate's values are not used (they
+  warm-start only the CasADi/IPOPT path).
+* **Ties.** The horizon problem is an LP with ties (equal prices on different days), so a
+  warm and a cold solve may return different optimal plans of the same cost (objectives
+  within about 3e-8 relative): from ``WARM_START_MIN_N`` on, a plan depends on the
+  previous solve as well as on ``(x, w, x_f)``. Either is an optimum of the paper's
+  problem, which is all its guarantees ask of a solve. ``test_warm_start.py`` checks the
+  optima, the iteration saving, the threshold and the cold re-solve.
 """
 
 from dataclasses import dataclass
@@ -95,11 +126,12 @@ WARM_FLOOR = 3e-2
 WARM_CAP = 1e3
 #: Largest price entry of ``q`` handed to Clarabel; a larger cost vector is divided so that
 #: its price part is at most this (``rho`` and the slack penalty with it).
-#: Clarabel's stopping criteria are relative to the data: with prices 100x the example's
-#: (EUR/MWh instead of EUR/kWh) it returned "optimal" plans outside the constraints by up
-#: to 5e-6 kWh, more than the controller accepts (``FEASIBILITY_TOL``), and standard MPC fell
-#: back to the policy at 19 of 1152 steps (378 at 1e6x). Dividing the cost by a positive
-#: number leaves the optimum as it is; the example's prices (``|q| < 4``) are not touched.
+#: Clarabel's stopping criteria are relative to the data: with undivided prices 100x the
+#: example's (EUR/MWh instead of EUR/kWh) it returns "optimal" plans outside the constraints
+#: by up to 5e-6 kWh, more than the controller accepts (``FEASIBILITY_TOL``), and standard
+#: MPC falls back to the policy at 19 of 1152 steps (378 at 1e6x). Dividing the cost by a
+#: positive number leaves the optimum as it is; the example's prices (``|q| < 4``) are not
+#: touched.
 COST_MAX = 10.0
 
 
@@ -308,11 +340,11 @@ class ClarabelSolver:
     # -- construction -------------------------------------------------------------------
 
     def _build(self, extra: dict, time_limit: Optional[float]) -> None:
+        """Build the conic program and the Clarabel solver that holds it."""
         ocp, elim = self.ocp, self.elim
         N, n_x = ocp.N, ocp.n_x
         A, B = ocp.linear.A, ocp.linear.B
         n_v = elim.T.shape[1]
-        BT = B @ elim.T
         self._n_v = n_v
         self._x_off = N * n_v
         self._soft = self.terminal is not None and self.terminal.soft
@@ -320,14 +352,59 @@ class ClarabelSolver:
         n_z = N * (n_v + n_x) + n_extra
         self._t_col = N * (n_v + n_x)
         self._s_col = self._t_col + 1 if self._soft else None
+        blocks, b_parts, cones = self._dynamics_and_bound_rows()
+        rows = sum(blk.shape[0] for blk in blocks)
+        A_c = sparse.vstack(blocks, format='csr')
+        d_v, d_x, d_t = variable_scaling(ocp, elim)
+        self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N), np.full(n_extra, d_t)])
+        if self.terminal is not None:
+            A_c = sparse.hstack([A_c, sparse.csr_matrix((rows, n_extra))], format='csr')
+            A_c = self._add_terminal_rows(A_c, rows, n_z, b_parts, cones)
+        self._b = np.concatenate(b_parts)
+        self._q = np.zeros(n_z)
+        self._Ax0 = A
+        self._B_uc = B @ elim.u_c
+        # Per step only these change: q (prices, rho) and b rows of x(0), x_f and tau.
+        self._disc = ocp.gamma ** np.arange(N)
+        self._GT = ocp.linear.G @ elim.T
+        self._G_uc = ocp.linear.G @ elim.u_c
+        self._b_rows = list(range(n_x))
+        if self.terminal is not None:
+            # x_f in the first cone, tau, and x_f in the second cone (hard only).
+            last = self._tau_row + (0 if self._soft else self._n_t)
+            self._b_rows += list(range(self._row_soc + 1, last + 1))
+        settings = self._clarabel_settings(extra, time_limit)
+        P = sparse.csc_matrix((n_z, n_z))
+        A_c = (A_c @ sparse.diags(self._D)).tocsc()
+        A_c.sort_indices()
+        self._A = A_c if self._warm else None     # unscaled values, for warm starts only
+        self._A_scaled = False    # whether the solver holds A with warm row weights
+        self._previous = None     # (s, z) of the bound rows of the last solve, if solved
+        self._settings = settings
+        self._solver = clarabel.DefaultSolver(P, self._q, A_c, self._b, cones, settings)
+        if not self._solver.is_data_update_allowed():
+            raise RuntimeError('clarabel does not allow data updates with these settings')
+        self.n_variables, self.n_constraints = n_z, A_c.shape[0]
+        if self.terminal is not None:
+            self.set_terminal(self.terminal)
+
+    def _dynamics_and_bound_rows(self):
+        """
+        Return ``(blocks, b_parts, cones)`` of the dynamics, leftover equalities and bounds.
+
+        Sets the row span of the bounds (inputs, then states, in step order) that warm
+        starts weight.
+        """
+        ocp, elim = self.ocp, self.elim
+        N, n_x, n_v = ocp.N, ocp.n_x, self._n_v
+        A, B = ocp.linear.A, ocp.linear.B
         eye_N = sparse.identity(N, format='csr')
         shift = sparse.eye(N, N, k=-1, format='csr')
         blocks, b_parts, cones = [], [], []
         # Dynamics x(k+1) - A x(k) - B T v(k) = B u_c (+ A x(0) for k = 0): zero cone.
-        dyn = sparse.hstack([sparse.kron(eye_N, -BT),
-                             sparse.kron(eye_N, sparse.identity(n_x))
-                             - sparse.kron(shift, A)])
-        blocks.append(dyn)
+        blocks.append(sparse.hstack([sparse.kron(eye_N, -(B @ elim.T)),
+                                     sparse.kron(eye_N, sparse.identity(n_x))
+                                     - sparse.kron(shift, A)]))
         b_parts.append(np.tile(B @ elim.u_c, N))
         n_eq = N * n_x
         if elim.E_rest.shape[0]:
@@ -353,51 +430,45 @@ class ClarabelSolver:
         # one span, and the blocks in it.
         self._bound_span = slice(n_eq, rows)
         self._bound_blocks = (slice(0, N * G_u.shape[0]), slice(N * G_u.shape[0], rows - n_eq))
-        A_c = sparse.vstack(blocks, format='csr')
-        d_v, d_x, d_t = variable_scaling(ocp, elim)
-        self._D = np.concatenate([np.tile(d_v, N), np.tile(d_x, N), np.full(n_extra, d_t)])
-        if self.terminal is not None:
-            A_c = sparse.hstack([A_c, sparse.csr_matrix((rows, n_extra))], format='csr')
-        if self.terminal is not None:
-            idx = list(ocp.terminal_idx)
-            n_t = len(idx)
-            cols = [self._x_off + (N - 1) * n_x + i for i in idx]
-            sel_N = sparse.csr_matrix((np.full(n_t, -1.0), (np.arange(n_t), cols)),
-                                      shape=(n_t, n_z))
-            t_row = sparse.csr_matrix(([-1.0], ([0], [self._t_col])), shape=(1, n_z))
-            # (t, x(N) - x_f) in SOC, then the region:
-            self._row_soc = rows
-            self._n_t = n_t
-            self._tau_row = rows + 1 + n_t
-            if self._soft:
-                # tau + s - t >= 0 and s >= 0. With t >= |x(N) - x_f| this is the region
-                # |x(N) - x_f| <= tau + s (t = |x(N) - x_f| at the optimum, rho > 0); a
-                # second cone on the same vector would be degenerate once the slack is used.
-                s_col = self._s_col
-                region = [sparse.csr_matrix(([1.0, -1.0], ([0, 0], [self._t_col, s_col])),
-                                            shape=(1, n_z)),
-                          sparse.csr_matrix(([-1.0], ([0], [s_col])), shape=(1, n_z))]
-                cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.NonnegativeConeT(2)]
-                b_parts += [np.zeros(1 + n_t), np.zeros(2)]
-            else:
-                # (tau, x(N) - x_f) in SOC.
-                region = [sparse.csr_matrix((1, n_z)), sel_N]
-                cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.SecondOrderConeT(1 + n_t)]
-                b_parts += [np.zeros(1 + n_t), np.zeros(1 + n_t)]
-            A_c = sparse.vstack([A_c, t_row, sel_N] + region, format='csr')
-        self._b = np.concatenate(b_parts)
-        self._q = np.zeros(n_z)
-        self._Ax0 = A
-        self._B_uc = B @ elim.u_c
-        # Per step only these change: q (prices, rho) and b rows of x(0), x_f and tau.
-        self._disc = ocp.gamma ** np.arange(N)
-        self._GT = ocp.linear.G @ elim.T
-        self._G_uc = ocp.linear.G @ elim.u_c
-        self._b_rows = list(range(n_x))
-        if self.terminal is not None:
-            # x_f in the first cone, tau, and x_f in the second cone (hard only).
-            last = self._tau_row + (0 if self._soft else self._n_t)
-            self._b_rows += list(range(self._row_soc + 1, last + 1))
+        return blocks, b_parts, cones
+
+    def _add_terminal_rows(self, A_c, rows: int, n_z: int, b_parts: list, cones: list):
+        """
+        Return ``A_c`` with the rows of ``t >= |x(N) - x_f|`` and of the terminal region.
+
+        Appends their parts of ``b`` and their cones, and sets the row indices that
+        :meth:`set_terminal` and :meth:`solve` update.
+        """
+        ocp, N, n_x = self.ocp, self.ocp.N, self.ocp.n_x
+        idx = list(ocp.terminal_idx)
+        n_t = len(idx)
+        cols = [self._x_off + (N - 1) * n_x + i for i in idx]
+        sel_N = sparse.csr_matrix((np.full(n_t, -1.0), (np.arange(n_t), cols)),
+                                  shape=(n_t, n_z))
+        t_row = sparse.csr_matrix(([-1.0], ([0], [self._t_col])), shape=(1, n_z))
+        # (t, x(N) - x_f) in SOC, then the region:
+        self._row_soc = rows
+        self._n_t = n_t
+        self._tau_row = rows + 1 + n_t
+        if self._soft:
+            # tau + s - t >= 0 and s >= 0. With t >= |x(N) - x_f| this is the region
+            # |x(N) - x_f| <= tau + s (t = |x(N) - x_f| at the optimum, rho > 0); a
+            # second cone on the same vector would be degenerate once the slack is used.
+            s_col = self._s_col
+            region = [sparse.csr_matrix(([1.0, -1.0], ([0, 0], [self._t_col, s_col])),
+                                        shape=(1, n_z)),
+                      sparse.csr_matrix(([-1.0], ([0], [s_col])), shape=(1, n_z))]
+            cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.NonnegativeConeT(2)]
+            b_parts += [np.zeros(1 + n_t), np.zeros(2)]
+        else:
+            # (tau, x(N) - x_f) in SOC.
+            region = [sparse.csr_matrix((1, n_z)), sel_N]
+            cones += [clarabel.SecondOrderConeT(1 + n_t), clarabel.SecondOrderConeT(1 + n_t)]
+            b_parts += [np.zeros(1 + n_t), np.zeros(1 + n_t)]
+        return sparse.vstack([A_c, t_row, sel_N] + region, format='csr')
+
+    def _clarabel_settings(self, extra: dict, time_limit: Optional[float]):
+        """Return Clarabel's settings: fixed pattern, production, soft and ``extra`` ones."""
         settings = clarabel.DefaultSettings()
         settings.verbose = False
         settings.presolve_enable = False          # data updates need the original rows
@@ -407,19 +478,7 @@ class ClarabelSolver:
         soft_settings = SOFT_SETTINGS if self._soft else {}
         for key, value in {**PRODUCTION_SETTINGS, **soft_settings, **extra}.items():
             setattr(settings, key, value)
-        P = sparse.csc_matrix((n_z, n_z))
-        A_c = (A_c @ sparse.diags(self._D)).tocsc()
-        A_c.sort_indices()
-        self._A = A_c if self._warm else None     # unscaled values, for warm starts only
-        self._A_scaled = False    # whether the solver holds A with warm row weights
-        self._previous = None     # (s, z) of the bound rows of the last solve, if solved
-        self._settings = settings
-        self._solver = clarabel.DefaultSolver(P, self._q, A_c, self._b, cones, settings)
-        if not self._solver.is_data_update_allowed():
-            raise RuntimeError('clarabel does not allow data updates with these settings')
-        self.n_variables, self.n_constraints = n_z, A_c.shape[0]
-        if self.terminal is not None:
-            self.set_terminal(self.terminal)
+        return settings
 
     # -- HorizonSolver ------------------------------------------------------------------
 

@@ -13,13 +13,10 @@
 # limitations under the License.
 
 """
-Solver wrappers that record what a solver was asked and what it cost.
+The iteration counter of the benchmarks.
 
-:class:`RecordingSolver` sits between a controller and its
-:class:`~pgmpc_ros.core.solver.HorizonSolver`: every benchmark that replays the problems
-of a closed loop gets them from its ``calls``. It is the only recording solver of the
-benchmarks; every module reaches it through :func:`recording`, so that a public
-recording solver (in :mod:`pgmpc_ros.core.solver`) can replace it in this one module.
+(The benchmarks record a closed loop's problems with
+:class:`pgmpc_ros.core.solver.RecordingSolver`, the core's one recording solver.)
 
 :class:`IterationCounter` sits inside a production solver, in place of its
 ``clarabel.DefaultSolver``, and counts the interior-point iterations of each solve: a
@@ -29,63 +26,6 @@ dearer ones.
 
 import time
 from typing import List, Optional
-
-import numpy as np
-
-from pgmpc_ros.core.problem import TerminalIngredients
-from pgmpc_ros.core.solver import Plan
-
-
-class RecordingSolver:
-    """
-    A :class:`HorizonSolver` that passes calls on and keeps each problem it was given.
-
-    Attributes
-    ----------
-    inner : HorizonSolver
-        The solver that solves.
-    calls : list of tuple
-        ``(x, w, x_f, warm_u, plan)`` of each solve, copies of the arguments.
-    cpu_s : list of float
-        Thread CPU time of each solve, in seconds.
-
-    """
-
-    def __init__(self, inner):
-        self.inner = inner
-        self.calls = []
-        self.cpu_s = []
-
-    def solve(self, x, w, x_f=None, warm_u=None) -> Plan:
-        """Solve with the inner solver and record ``(x, w, x_f, warm_u, plan)``."""
-        start = time.thread_time()
-        plan = self.inner.solve(x, w, x_f, warm_u)
-        self.cpu_s.append(time.thread_time() - start)
-        self.calls.append((np.array(x), np.array(w), None if x_f is None else np.array(x_f),
-                           None if warm_u is None else np.array(warm_u), plan))
-        return plan
-
-    def set_terminal(self, terminal: TerminalIngredients) -> None:
-        """Pass on."""
-        self.inner.set_terminal(terminal)
-
-
-def recording(solver) -> RecordingSolver:
-    """
-    Return ``solver`` wrapped in the benchmarks' recording solver.
-
-    Parameters
-    ----------
-    solver : HorizonSolver
-        The solver to record.
-
-    Returns
-    -------
-    RecordingSolver
-        The wrapper; its ``calls`` and ``cpu_s`` grow with each solve.
-
-    """
-    return RecordingSolver(solver)
 
 
 class IterationCounter:
