@@ -55,7 +55,7 @@ TITLES = {'pgmpc': 'PG-MPC', 'mpc': 'MPC', 'policy': 'policy'}
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_backtest``."""
     parser = make_parser(PROG, __doc__)
-    add_market_arguments(parser, 'day-ahead')
+    add_market_arguments(parser)
     parser.add_argument('--controllers', default=','.join(BACKTEST_CONTROLLERS),
                         help='comma list of ' + ', '.join(BACKTEST_CONTROLLERS))
     add_json_argument(parser)
@@ -106,7 +106,7 @@ def main(args=None) -> int:
         report = backtest(period, names, progress=step_hook(bar))
     wall = time.perf_counter() - start
     zone = time_zone(s.tz)
-    unit = cost_unit(period.source, ns.price_scale)
+    unit = cost_unit(period.source, 1.0 if ns.price_scale is None else ns.price_scale)
     print(f'{s.steps} steps of {s.params.dt * 3600.0:g} s from '
           f'{s.start.astimezone(zone).isoformat()} to '
           f'{s.series.instant(s.steps).astimezone(zone).isoformat()}, forecast {s.forecast}, '

@@ -50,7 +50,7 @@ PROG = 'pgmpc_tune'
 def build_parser() -> argparse.ArgumentParser:
     """Return the command-line parser of ``pgmpc_tune``."""
     parser = make_parser(PROG, __doc__)
-    add_market_arguments(parser, 'day-ahead')
+    add_market_arguments(parser)
     parser.add_argument('-o', '--output', metavar='TUNED.yaml', required=True,
                         help="parameter file to write (the nodes' format)")
     add_quiet_argument(parser)
@@ -104,9 +104,10 @@ def header(ns: argparse.Namespace, period: Period, result: TuneResult) -> List[s
     s = period.scenario
     g = result.guide
     zone = time_zone(s.tz)
+    scale = 1.0 if ns.price_scale is None else ns.price_scale
     first, end = (s.series.instant(k).astimezone(zone).isoformat() for k in (0, s.steps))
     return [
-        f'# Tuned by pgmpc_tune on {Path(ns.prices).name} (price scale {ns.price_scale:g}, '
+        f'# Tuned by pgmpc_tune on {Path(ns.prices).name} (price scale {scale:g}, '
         f'forecast {s.forecast}).',
         f'# History: {first} to {end} '
         f'({s.steps} steps of {s.params.dt * 3600.0:g} s).',
