@@ -101,6 +101,8 @@ setup(
             'pgmpc_mismatch = pgmpc_ros.cli.mismatch:main',
             'pgmpc_nonlinear = pgmpc_ros.cli.nonlinear:main',
             'pgmpc_replay = pgmpc_ros.cli.replay:main',
+            'pgmpc_tune = pgmpc_ros.cli.tune:main',
+            'pgmpc_backtest = pgmpc_ros.cli.backtest:main',
         ],
     },
 )

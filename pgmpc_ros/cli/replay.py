@@ -49,6 +49,7 @@ from typing import Dict, List, Optional, Tuple
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.cli.args import add_json_argument, json_line, make_parser, usage_error
+from pgmpc_ros.energy.policies import observe_price
 
 PROG = 'pgmpc_replay'
 #: The node whose parameters build the controller.
@@ -227,6 +228,7 @@ def replay(setup, values: dict, recording: Recording) -> Tuple[List[StepResult],
         w = prices.reshape(-1, setup.ocp.n_w)
         if last_step is not None and k != last_step + 1:
             setup.controller.reset()
+        observe_price(setup.policy, w)      # as the node: the guide hears the step's price
         decision = setup.controller.step(x, w)
         last_step = k
         u, report, restart = setup.check(x, decision, w[0])

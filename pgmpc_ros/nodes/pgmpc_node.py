@@ -39,6 +39,9 @@ When it acts (parameter ``trigger``):
 ``policy_node`` (``mode: guide``) over topics with a blocking round trip; the answers
 arrive on a helper node ``<name>_policy_client`` spun by a thread of its own (see
 :mod:`pgmpc_ros.nodes.topic_policy`). Both give the identical closed loop.
+``p_bar_mode: trailing_quantile`` (inline only) makes the rule policy's threshold a quantile
+of the last ``p_bar_window`` realised prices, each heard from the step's forecast before the
+solve (:func:`pgmpc_ros.energy.policies.observe_price`), as in the core closed loop.
 
 ``tau`` and ``rho`` may be changed at runtime (validated, then applied with
 ``PolicyGuidedMPC.set_terminal``); everything else is read-only. A positive
@@ -101,11 +104,11 @@ import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
                                   PolicyGuidedMPC, SAFE, SOLVED)
-from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import RHO_MAX, SLACK_PENALTY_MAX, TerminalIngredients
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport, STATE_TOL
 from pgmpc_ros.energy.mismatch import pessimistic_models
 from pgmpc_ros.energy.model import energy_ocp, grid_only_input
+from pgmpc_ros.energy.policies import guide_policy, guide_settings, observe_price
 from pgmpc_ros.energy.runs import energy_controller
 from pgmpc_ros.energy.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAPER_TAU
 from pgmpc_ros.interface import node_topic
@@ -114,7 +117,7 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.input_check import InputGate, KINDS
 from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
+from pgmpc_ros.nodes.parameters import (declare, energy_params, GUIDE_SPECS, model_specs,
                                         NodeConfigError, ParamSpec, POLICY_MODEL,
                                         STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.spinning import BackgroundSpinner
@@ -134,7 +137,7 @@ DEFAULT_POLICY_CLASS = 'pgmpc_ros.energy.model:RulePolicy'
 #: How often the node looks whether a held state has waited ``forecast_timeout`` (wall s).
 FORECAST_WATCH_PERIOD_S = 0.02
 
-SPECS = model_specs(POLICY_MODEL) + [
+SPECS = model_specs(POLICY_MODEL) + GUIDE_SPECS + [
     ParamSpec('controller', 'pgmpc', "'pgmpc' (PG-MPC) or 'mpc' (standard economic MPC)"),
     ParamSpec('policy_source', 'inline',
               "'inline' (policy_class in this node) or 'topic' (ask policy_node)"),
@@ -257,6 +260,8 @@ class ControllerSetup:
     dt_s : step length in seconds (``control_period``).
     params, ocp, terminal : the model numbers, the economic OCP and ``(tau, rho, penalty)``.
     controller : the core controller (``reset()``, ``step(x, w) -> Decision``).
+    policy : the guide policy; one with a price record (``p_bar_mode: trailing_quantile``)
+        hears each step's price before the controller steps (:func:`observe_price`).
     safe_input : the grid-only input, the fallback of ``safe_command``.
     safety_models : the dynamics with ``eta2 -+ eta2_margin`` every command is checked with.
 
@@ -270,6 +275,7 @@ class ControllerSetup:
     controller: object
     safe_input: np.ndarray
     safety_models: tuple
+    policy: object = None
 
     def check(self, x: np.ndarray, decision: Decision, w_k: np.ndarray) -> tuple:
         """
@@ -320,11 +326,18 @@ def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
                                        values['terminal_slack_penalty'])
     except ValueError as exc:
         raise NodeConfigError(str(exc)) from None
+    try:
+        guide = guide_settings(values)
+    except ValueError as exc:
+        raise NodeConfigError(str(exc)) from None
     if topic_policy is not None:
+        if guide.mode != 'fixed':
+            raise NodeConfigError(f'p_bar_mode {guide.mode} needs policy_source inline '
+                                  '(the threshold follows the prices this node sees)')
         policy = topic_policy()
     else:
         try:
-            policy = load_policy(values['policy_class'], params=params)
+            policy = guide_policy(values['policy_class'], params, guide)
         except (ValueError, TypeError) as exc:
             raise NodeConfigError(str(exc)) from None
     try:
@@ -335,7 +348,8 @@ def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
         raise NodeConfigError(str(exc)) from None
     return ControllerSetup(name, dt_s, params, ocp, terminal, controller,
                            grid_only_input(params),
-                           pessimistic_models(params, float(values['eta2_margin']), ocp.N))
+                           pessimistic_models(params, float(values['eta2_margin']), ocp.N),
+                           policy)
 
 
 class PgmpcNode(Node):
@@ -401,6 +415,7 @@ class PgmpcNode(Node):
                                                         setup.params)
         self.ocp, self.terminal, self.controller = setup.ocp, setup.terminal, setup.controller
         self.safe_input, self.safety_models = setup.safe_input, setup.safety_models
+        self.policy = setup.policy
 
     def _create_topics(self) -> None:
         """Create the publishers and the (raw: :func:`conv.stamped_vector`) subscriptions."""
@@ -564,6 +579,7 @@ class PgmpcNode(Node):
             self.topic_policy.begin_step(stamp)
         try:
             with self._lock:
+                observe_price(self.policy, w)
                 decision = self.controller.step(x, w)
         except Exception as exc:  # noqa: B902 - the node must outlive a faulty controller
             self.errors += 1
