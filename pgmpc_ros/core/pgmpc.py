@@ -51,8 +51,18 @@ from pgmpc_ros.core.terminal import terminal_distance
 SOLVED, RECENTRED, CANDIDATE, POLICY, SAFE = 0, 1, 2, 3, 4
 FALLBACK_NAMES = ('solved', 'recentred', 'candidate', 'policy', 'safe')
 
-#: Round-off allowed between a solved plan and the constraints it satisfies.
+#: Round-off allowed between a solved plan and the constraints it satisfies: for its inputs
+#: and for its first predicted state, the one the applied input leads to (the safety
+#: filter's ``STATE_TOL`` on the next state is the same figure).
 FEASIBILITY_TOL = 1e-6
+#: Residual of one dynamics row a solver may leave, relative to the states' magnitude: the
+#: production solver's relative feasibility tolerance (Clarabel's ``tol_feas``). Predicting
+#: a plan's states again from its inputs adds these residuals up along the horizon
+#: (:func:`prediction_tolerance`): on the default scenario and on random price profiles the
+#: re-predicted states of optimal plans drift from the solver's by up to 5e-10 of their
+#: magnitude per step (1.5e-5 kWh at the end of a 48-step plan with ``x2`` near 3.4e4),
+#: enough to take a state the solver keeps 1.1e-7 out of ``X`` to 1.1e-6 out.
+PREDICTION_RTOL = 1e-8
 
 #: Solver statuses after which the terminal region is re-centred (it may be unreachable).
 #: Other failures (time limit, solver error, non-finite result) go to the candidate at once.
@@ -182,6 +192,68 @@ def predict(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np
     return states
 
 
+def prediction_tolerance(states: np.ndarray) -> np.ndarray:
+    r"""
+    Return the round-off allowed on each predicted state ``phi_hat(j)``, ``j = 1..n``.
+
+    .. math::
+
+        \epsilon_j = \epsilon_{feas} + (j - 1)\, \epsilon_{rel}
+        \max\bigl(1, \max_{k} \|\hat\phi(k)\|_\infty\bigr)
+
+    with :data:`FEASIBILITY_TOL` as :math:`\epsilon_{feas}` and :data:`PREDICTION_RTOL`
+    as :math:`\epsilon_{rel}`. The first predicted state, the one the applied input
+    leads to, keeps :data:`FEASIBILITY_TOL`; each later one may carry one more solver
+    residual of the dynamics, scaled with the magnitude of the states, as re-predicting
+    a solved plan from its inputs adds them up.
+
+    Parameters
+    ----------
+    states : numpy.ndarray
+        ``phi_hat(0..n)``, shape ``(n + 1, n_x)``, finite.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``epsilon_1..epsilon_n``, shape ``(n,)``.
+
+    """
+    scale = max(1.0, float(np.max(np.abs(states))))
+    return FEASIBILITY_TOL + (PREDICTION_RTOL * scale) * np.arange(states.shape[0] - 1)
+
+
+def in_U_N(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
+           x_f: Optional[np.ndarray], tau: Optional[float]) -> bool:
+    r"""
+    Return whether ``u`` is in ``U_N(x, x_f)`` up to round-off.
+
+    .. math::
+
+        \mathcal{U}_N(x, x_f) := \{\mathbf{u} \in U^N :
+        \hat\phi(k; x, \mathbf{u}) \in X, \ k = 1..N-1, \
+        \hat\phi(N; x, \mathbf{u}) \in X_f(x_f)\}
+
+    The inputs within :data:`FEASIBILITY_TOL` of ``U``; each predicted state
+    ``phi_hat(j)`` within ``epsilon_j`` (:func:`prediction_tolerance`) of ``X``; with a
+    centre, ``|phi_hat(N) - x_f| - tau`` at most ``epsilon_N``. False for a plan that is
+    not finite or of the wrong shape. This is the controllers' one check of a solved plan
+    and of the candidate: an optimal plan is not rejected over the residuals its
+    re-prediction adds up, and the first state, where the applied input leads, is held to
+    :data:`FEASIBILITY_TOL`.
+    """
+    if not input_sequence_violation(ocp, u) <= FEASIBILITY_TOL:     # False for NaN, inf
+        return False
+    states = predict(ocp, x, u, w)
+    X = states[1:]
+    if not np.isfinite(states).all():
+        return False
+    tol = prediction_tolerance(states)
+    excess = np.maximum(ocp.x_lb - X, X - ocp.x_ub).max(axis=1)
+    if np.any(excess > tol):
+        return False
+    return x_f is None or bool(terminal_distance(ocp, states[-1], x_f) - tau <= tol[-1])
+
+
 def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
                    x_f: Optional[np.ndarray], tau: Optional[float]) -> float:
     r"""
@@ -195,7 +267,9 @@ def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray
 
     The worst of: input bounds and equalities, the state bounds along the prediction
     (``k = 1..N``) and, with a centre, the terminal distance beyond ``tau``; without a
-    centre (standard MPC) the terminal condition is the state bounds only.
+    centre (standard MPC) the terminal condition is the state bounds only. An absolute
+    figure for reports and tests; the controllers decide with :func:`in_U_N`, whose
+    tolerance grows along the prediction.
     """
     states = predict(ocp, x, u, w)
     worst = max(input_sequence_violation(ocp, u), state_sequence_violation(ocp, states[1:]))
@@ -348,9 +422,7 @@ class PolicyGuidedMPC:
         if plan is not None:
             return self._accept(plan.u, plan.x, level, status, solve_s, w)
         if self.candidate is not None and centre_of_candidate is not None:
-            violation = plan_violation(ocp, x, self.candidate, w, centre_of_candidate,
-                                       self.terminal.tau)
-            if violation <= FEASIBILITY_TOL:   # False for NaN
+            if in_U_N(ocp, x, self.candidate, w, centre_of_candidate, self.terminal.tau):
                 self.x_f = centre_of_candidate
                 return self._accept(self.candidate, predict(ocp, x, self.candidate, w),
                                     CANDIDATE, status, solve_s, w)
@@ -465,8 +537,7 @@ def _plan_usable(ocp: EconomicOCP, x: np.ndarray, plan: Plan, w: np.ndarray) -> 
         return False
     if not (np.all(np.isfinite(u)) and np.all(np.isfinite(xs))):
         return False
-    violation = plan_violation(ocp, x, u, w, None, None)
-    return bool(violation <= FEASIBILITY_TOL)
+    return in_U_N(ocp, x, u, w, None, None)
 
 
 def _call_policy(policy: Policy, x: np.ndarray, w_k: np.ndarray) -> np.ndarray:

@@ -85,7 +85,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.core.pgmpc import predict, SOLVED
+from pgmpc_ros.core.pgmpc import predict, RECENTRED, SOLVED
 from pgmpc_ros.core.policy import J_pi, Policy
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.core.solver import RecordingSolver
@@ -530,9 +530,12 @@ class PGMPCTrace:
         ``x_f(0..T)``: ``x_f(k)`` is the centre of the solve at step ``k``; ``x_f(T)`` the
         one the controller holds after the last step. Shape ``(T + 1, n_x)``.
     objectives : numpy.ndarray
-        ``V_N^0(x(k), x_f(k))``: the solver's objective (NaN when no plan was solved).
+        ``V_N^0(x(k), x_f(k))``: the objective of the solved plan the step applied (NaN
+        when it applied none: a fallback step).
     plan_u : numpy.ndarray
-        ``u0(0..N-1)`` of each step (NaN without a plan), shape ``(T, N, n_u)``.
+        The input sequence behind each step's input, shape ``(T, N, n_u)``: ``u0(0..N-1)``
+        of a solved step, the candidate ``zeta`` at a step that fell back to it (not the
+        plan the controller rejected), NaN at a step without one (policy, safe input).
     levels : numpy.ndarray
         Fallback level of each step (0 = solved; see :mod:`pgmpc_ros.core.pgmpc`).
 
@@ -592,9 +595,12 @@ def trace_pgmpc(controller, x0: np.ndarray, w: np.ndarray, steps: int) -> PGMPCT
             centres[k] = decision.x_f
         plan = recorder.last if len(recorder.calls) > solves_before else None
         solves_before = len(recorder.calls)
-        if decision.plan_u is not None and plan is not None and plan.ok:
+        if decision.plan_u is not None:
+            plan_u[k] = decision.plan_u
+        # a solved step applies the last solve's plan; a fallback step's plan (the
+        # candidate) has no V_N^0, whatever the solver returned and the controller rejected
+        if decision.level in (SOLVED, RECENTRED) and plan is not None and plan.ok:
             objectives[k] = plan.objective
-            plan_u[k] = plan.u
 
     inner, controller.solver = controller.solver, recorder
     try:

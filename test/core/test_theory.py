@@ -209,6 +209,45 @@ def test_the_trace_is_the_closed_loop_of_simulate():
     assert recorder.last is recorder.calls[-1].plan
 
 
+class RejectedAt:
+    """The production solver, but its plan at call ``bad`` is 'optimal' and outside ``U``."""
+
+    def __init__(self, inner, bad):
+        self.inner, self.bad, self.calls = inner, bad, 0
+
+    def set_terminal(self, terminal):
+        self.inner.set_terminal(terminal)
+
+    def solve(self, x, w, x_f=None, warm_u=None):
+        from dataclasses import replace
+        plan = self.inner.solve(x, w, x_f, warm_u=warm_u)
+        self.calls += 1
+        if self.calls - 1 == self.bad:
+            u = plan.u.copy()
+            u[0, 2] = 1e4
+            return replace(plan, u=u)
+        return plan
+
+
+def test_the_trace_records_the_plan_applied_at_a_fallback_step():
+    from pgmpc_ros.core.pgmpc import CANDIDATE, SOLVED, zeta
+    terminal = TerminalIngredients(TAU, 1.5)
+    steps, bad = 6, 3
+    controller = PolicyGuidedMPC(OCP, POLICY, RejectedAt(make_solver(OCP, terminal), bad),
+                                 terminal)
+    trace = theory.trace_pgmpc(controller, X0, W, steps)
+    assert trace.levels[bad] == CANDIDATE
+    assert np.all(np.delete(trace.levels, bad) == SOLVED)
+    # the candidate built at the step before, not the rejected plan
+    x0_N = predict(OCP, trace.states[bad - 1], trace.plan_u[bad - 1], W[bad - 1:])[N]
+    candidate = zeta(POLICY, trace.plan_u[bad - 1], x0_N, W[bad - 1 + N])
+    np.testing.assert_array_equal(trace.plan_u[bad], candidate)
+    assert trace.plan_u[bad][0, 2] != 1e4
+    np.testing.assert_allclose(trace.inputs[bad], candidate[0], atol=1e-9)
+    assert np.isnan(trace.objectives[bad])
+    assert np.all(np.isfinite(np.delete(trace.objectives, bad)))
+
+
 class OffByOneCentre(PolicyGuidedMPC):
     """A bug on purpose: ``x_f+ = f(x0(N), pi(x0(N)))`` with the price of step k+N-1."""
 
