@@ -562,11 +562,12 @@ class ClarabelSolver:
         v = z[:self._x_off].reshape(N, n_v)
         u = elim.u_c[None, :] + v @ elim.T.T
         xs = np.vstack([x[None, :], z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)])
-        objective = (float(solution.obj_val) * cost_scale
-                     + float(self._disc @ (w @ self._G_uc)))
-        if not np.isfinite(objective):
+        with np.errstate(over='ignore', invalid='ignore'):   # checked just below
+            objective = (float(solution.obj_val) * cost_scale
+                         + float(self._disc @ (w @ self._G_uc)))
+        if not np.isfinite(objective):      # prices near the float range: no finite cost
             self._previous = None
-            return failed_plan(status, N, n_x, ocp.n_u, elapsed)
+            return failed_plan('numerical_error', N, n_x, ocp.n_u, elapsed)
         slack = max(0.0, float(z[self._s_col])) if self._soft else 0.0
         return Plan(ok=True, status=status, u=u, x=xs, objective=objective, solve_s=elapsed,
                     terminal_slack=slack)

@@ -26,8 +26,16 @@ from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 
 BACKENDS = ('production', 'clarabel', 'highs', 'cvxpy', 'casadi')
 
-#: The backend of the full-horizon optimum (the benchmark row of every table).
-OPTIMUM_BACKEND = 'cvxpy'
+#: The backend of the full-horizon optimum (the benchmark row of every table): the
+#: production solver's conic program, not the cvxpy reference, whose canonicalisation of a
+#: 1152-step program takes about 270 MB and 0.6-0.9 s where Clarabel takes 0.1 s.
+OPTIMUM_BACKEND = 'clarabel'
+#: Clarabel's stopping rules for the full-horizon optimum: its inputs are applied through
+#: ``exact_input`` and its states rolled out again through ``f``, which adds up the
+#: residuals of thousands of dynamics rows. With the defaults (1e-8) the rolled-out states
+#: of the 11,520-step optimum leave ``X`` by 2.4e-6; with these, by 2.3e-8 (1152 steps:
+#: 2.9e-7 and 2.3e-9), in no more solve time (fewer of its steps are ill-conditioned).
+OPTIMUM_SETTINGS = {'tol_feas': 1e-10, 'tol_gap_abs': 1e-10, 'tol_gap_rel': 1e-10}
 
 
 def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
@@ -72,5 +80,11 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
 
 
 def optimum_solver(ocp: EconomicOCP):
-    """Return the solver of the full-horizon optimum (:data:`OPTIMUM_BACKEND`) for ``ocp``."""
-    return make_solver(ocp, None, OPTIMUM_BACKEND)
+    """
+    Return the solver of the full-horizon optimum for ``ocp``.
+
+    :data:`OPTIMUM_BACKEND` with :data:`OPTIMUM_SETTINGS`, without warm starts (the
+    program is solved once).
+    """
+    from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
+    return ClarabelSolver(ocp, None, settings=OPTIMUM_SETTINGS, warm_start_min_n=None)

@@ -191,7 +191,8 @@ def test_with_gamma_below_one_the_optimum_is_still_the_least_total(capsys):
 
 def test_a_full_horizon_program_that_cannot_be_solved_is_one_line(capsys, tmp_path):
     path = tmp_path / 'huge.csv'
-    write_prices(path, np.full(200, 1e300))
+    # a finite price whose costs overflow: no solver has a finite optimum to return
+    write_prices(path, np.full(200, 1e307))
     rc, out, err = run_cli(capsys, '--prices', str(path), '--steps', '24',
                            '--controllers', 'optimum')
     assert rc == 1 and out == ''

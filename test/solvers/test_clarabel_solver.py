@@ -148,12 +148,26 @@ def test_closed_loop_total_equals_the_reference_on_the_default_scenario():
 
 
 def test_full_horizon_optimum_equals_the_reference():
+    """The optimum of every table (optimum_solver, Clarabel) is the cvxpy reference's."""
     scenario = default_scenario()
     results = [full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps,
                                     solver_factory=factory)
-               for factory in (ClarabelSolver, optimum_solver)]
+               for factory in (optimum_solver, CvxpySolver)]
+    assert isinstance(optimum_solver(scenario.ocp), ClarabelSolver)
     assert results[1].total_cost > 1000.0
-    assert abs(results[0].total_cost - results[1].total_cost) <= 1e-6 * results[1].total_cost
+    assert abs(results[0].total_cost - results[1].total_cost) <= 1e-9 * results[1].total_cost
+    # its inputs applied through exact_input and its states rolled out through f
+    assert results[0].max_violation <= 1e-8
+
+
+def test_the_long_optimum_keeps_the_constraints_when_rolled_out():
+    """11,520 steps (the default profile tiled): rolled out, within 1e-6 of X (2.3e-8)."""
+    base = default_scenario()
+    scenario = base.replace(prices=np.tile(base.prices[:base.steps], 11), steps=11520)
+    result = full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, 11520,
+                                  optimum_solver)
+    assert result.max_violation <= 1e-7
+    assert result.total_cost > 1e5
 
 
 def test_unreachable_centre_with_zero_radius_is_not_ok():
