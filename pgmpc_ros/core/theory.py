@@ -61,7 +61,11 @@ What the tests check (``test/core/test_theory.py``). With ``gamma = 0.97`` and `
 closed-loop step of the energy example, with the production, the reference (cvxpy) and the
 CasADi solver, within :data:`CHECK_RTOL` of the run's cost scale; a hypothesis test runs
 them over random price profiles and initial states; two tests make sure the checker fails
-on a wrong centre update and on a controller worse than the policy.
+on a wrong centre update and on a controller worse than the policy. In the paper's own
+setting (the default scenario: ``gamma = 1``, ``N = 48``, ``tau = 1680``, all 1152 steps)
+with ``L`` the rule policy's analytic bound 3.32: for ``rho = 1.5`` both inequalities hold
+with ``d = (L - rho) tau = 3065`` (the cost decrease uses up to 73 of it, and fails at 31
+steps without it), and for ``rho = L`` with ``d = 0``.
 
 ``python -m pgmpc_ros.cli.theory`` prints the sampled ``L`` on the default scenario::
 

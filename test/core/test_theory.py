@@ -15,6 +15,10 @@
 """
 The paper's closed-loop guarantees (section III) checked on closed-loop runs.
 
+In the paper's own setting (the default scenario: ``gamma = 1``, ``N = 48``, ``tau = 1680``)
+two slow tests run all 1152 steps: ``rho = 1.5`` below the analytic bound ``L = 3.32`` with
+``d = (L - rho) tau > 0``, and the corollary's ``d = 0`` with ``rho = L``.
+
 With ``gamma = 0.97`` and ``d = 0`` (``tau = 0``; or ``rho`` above the sampled ``L`` with a
 margin; or ``rho`` at the rule policy's analytic bound on ``L``) the cost-decrease
 inequality must hold at every step and the transient bound for every ``T``, within
@@ -32,6 +36,7 @@ from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, RulePolicy
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
+from pgmpc_ros.energy.scenario import default_scenario
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
 from pgmpc_ros.solvers.factory import make_solver
 import pytest
@@ -179,6 +184,61 @@ def test_guarantees_hold_at_every_step_on_the_energy_example(setting, backend, e
                 for k in range(STEPS)]
         gaps = [np.linalg.norm(e - c) for e, c in zip(ends, trace.centres[:STEPS])]
         assert max(gaps) > 1.0
+
+
+@functools.lru_cache(maxsize=None)
+def papers_setting():
+    """Return the default scenario (gamma = 1, N = 48), its profile, J_pi's end and ``L``."""
+    scenario = default_scenario()
+    w = scenario.prices.reshape(-1, 1)
+    end = theory.tail_end(w.shape[0], scenario.steps, scenario.N, scenario.gamma)
+    # an upper bound on L (the sampled estimate is a lower one): d from it is a valid claim
+    L = rule_policy_lipschitz_bound(scenario.params, w[:end, 0], scenario.gamma,
+                                    scenario.steps + scenario.N)
+    return scenario, w, end, L
+
+
+def papers_run(rho):
+    """Run PG-MPC on the whole default scenario with ``rho``; return the checks with ``d``."""
+    scenario, w, end, L = papers_setting()
+    ocp, policy = scenario.ocp, RulePolicy(scenario.params)
+    terminal = TerminalIngredients(scenario.terminal.tau, rho)
+    d_claim = theory.policy_approximation_error(L, terminal)
+    controller = PolicyGuidedMPC(ocp, policy, make_solver(ocp, terminal), terminal)
+    trace = theory.trace_pgmpc(controller, np.array(scenario.x0), w, scenario.steps)
+    decrease = theory.check_cost_decrease(ocp, policy, terminal, trace, w, d_claim, end)
+    transient = theory.check_transient_bound(ocp, policy, np.array(scenario.x0),
+                                             trace.stage_costs, w, d_claim, end,
+                                             Vbar=decrease.Vbar)
+    return trace, decrease, transient
+
+
+@pytest.mark.slow
+def test_guarantees_hold_in_the_papers_own_setting_with_d():
+    """The default scenario, rho = 1.5 < L: d > 0, all 1152 steps (10 s of CPU)."""
+    scenario, w, end, L = papers_setting()
+    assert (scenario.gamma, scenario.N, scenario.steps) == (1.0, 48, 1152)
+    assert scenario.terminal.rho == 1.5 < L and end == w.shape[0]
+    trace, decrease, transient = papers_run(scenario.terminal.rho)
+    assert decrease.d == pytest.approx((L - 1.5) * scenario.terminal.tau) and decrease.d > 0
+    assert np.all(trace.levels == 0)
+    assert decrease.margins.shape == (scenario.steps - 1,)
+    assert decrease.holds() and transient.holds()
+    # d is needed: without it the cost-decrease inequality fails at some steps
+    without = theory.check_cost_decrease(scenario.ocp, RulePolicy(scenario.params),
+                                         scenario.terminal, trace, w, 0.0, end)
+    assert without.min_margin < -100 * theory.CHECK_RTOL * without.scale
+
+
+@pytest.mark.slow
+def test_the_corollary_d_zero_holds_in_the_papers_setting_with_rho_at_L():
+    """The same run with rho = L (the analytic bound, 3.32): d = 0, all 1152 steps."""
+    scenario, w, end, L = papers_setting()
+    trace, decrease, transient = papers_run(L)
+    assert decrease.d == 0.0 and transient.d == 0.0
+    assert np.all(trace.levels == 0)
+    assert decrease.holds() and transient.holds()
+    assert transient.margins.shape == (scenario.steps,)
 
 
 def test_the_trace_is_the_closed_loop_of_simulate():
