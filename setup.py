@@ -35,6 +35,7 @@ setup(
         'numpy>=1.24',
         'cvxpy>=1.5',
         'clarabel>=0.9',
+        'highspy>=1.7',
         'casadi>=3.6',
         'rosbags>=0.10',
         'matplotlib>=3.7',
@@ -50,13 +51,8 @@ setup(
         'bench': [
             'do-mpc>=4.6',
         ],
-        # The HiGHS backend (solvers/highs_solver.py).
-        'highs': [
-            'highspy>=1.7',
-        ],
         'test': [
             'do-mpc>=4.6',
-            'highspy>=1.7',
             'pytest>=7',
             'hypothesis>=6',
             'ros-jazzy-ament-flake8',

@@ -44,7 +44,7 @@ from pgmpc_ros.core.policy import phi_pi, Policy
 from pgmpc_ros.core.problem import (EconomicOCP, exact_input, input_sequence_violation,
                                     input_violation, state_sequence_violation, state_violation,
                                     TerminalIngredients)
-from pgmpc_ros.core.solver import HorizonSolver, Plan
+from pgmpc_ros.core.solver import HorizonSolver, Plan, reset_solver
 from pgmpc_ros.core.terminal import terminal_distance
 
 # Fallback levels, in the order they are tried (see PolicyGuidedMPC.step).
@@ -361,9 +361,10 @@ class PolicyGuidedMPC:
         self._started = False
 
     def reset(self) -> None:
-        """Forget the centre and the candidate: the next step starts as at ``k = 0``."""
+        """Forget the centre, the candidate and the solver's past: start as at ``k = 0``."""
         self._forget()
         self._started = False
+        reset_solver(self.solver)
 
     def set_terminal(self, terminal: TerminalIngredients) -> None:
         """Change ``tau`` and ``rho`` from the next solve on."""
@@ -586,7 +587,8 @@ class StandardMPC:
         self.safe_input = safe_input
 
     def reset(self) -> None:
-        """Do nothing: standard MPC keeps no state between steps."""
+        """Forget the solver's past (standard MPC itself keeps no state between steps)."""
+        reset_solver(self.solver)
 
     def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
         """Solve from ``x`` over ``w(k..k+N-1)`` and return the first input."""

@@ -106,6 +106,15 @@ class HorizonSolver(Protocol):
 
         """
 
+    def reset(self) -> None:
+        """
+        Forget what earlier solves left behind (optional).
+
+        A solver whose solves depend on the ones before (a simplex basis, cuts, a previous
+        solution to warm-start from) has it; after it the next solves are those of a fresh
+        solver, bit for bit. The controllers call it, where present, in their ``reset``.
+        """
+
     def set_terminal(self, terminal: TerminalIngredients) -> None:
         """
         Change ``tau``, ``rho`` and ``slack_penalty`` from the next solve on.
@@ -177,6 +186,17 @@ class RecordingSolver:
                                     None if warm_u is None else np.array(warm_u), plan))
         return plan
 
+    def reset(self) -> None:
+        """Pass the reset on to ``inner`` (see :func:`reset_solver`)."""
+        reset_solver(self.inner)
+
     def set_terminal(self, terminal: TerminalIngredients) -> None:
         """Pass the change on to ``inner``."""
         self.inner.set_terminal(terminal)
+
+
+def reset_solver(solver: HorizonSolver) -> None:
+    """Call ``solver.reset()`` when the solver has one (:meth:`HorizonSolver.reset`)."""
+    reset = getattr(solver, 'reset', None)
+    if reset is not None:
+        reset()

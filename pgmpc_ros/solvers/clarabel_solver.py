@@ -482,6 +482,10 @@ class ClarabelSolver:
 
     # -- HorizonSolver ------------------------------------------------------------------
 
+    def reset(self) -> None:
+        """Forget the previous solution: the next solve is not warm-started."""
+        self._previous = None
+
     def set_terminal(self, terminal: TerminalIngredients) -> None:
         """
         Change ``tau`` (in ``b``), ``rho`` and ``slack_penalty`` (in ``q``).

@@ -15,9 +15,13 @@
 """
 One place that builds a horizon solver by backend name.
 
-``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use. ``highs``
-(:class:`~pgmpc_ros.solvers.highs_solver.HighsSolver`) needs the optional ``highspy``
-(extra ``highs``).
+``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use: HiGHS
+(:class:`~pgmpc_ros.solvers.highs_solver.HighsSolver`, a warm-started dual simplex, two to
+three times faster per step than Clarabel at N = 48) with Clarabel
+(:class:`~pgmpc_ros.solvers.clarabel_solver.ClarabelSolver`) as the fallback when a HiGHS
+solve fails (:class:`~pgmpc_ros.solvers.fallback_solver.FallbackSolver`). ``highs`` and
+``clarabel`` are each of them alone. The full-horizon optimum is Clarabel's
+(:func:`optimum_solver`): one interior-point solve of a long program beats a cold simplex.
 """
 
 from typing import Optional
@@ -60,15 +64,17 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
         The solver.
 
     """
-    if backend in ('production', 'clarabel'):
+    if backend == 'production':
+        from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
+        from pgmpc_ros.solvers.fallback_solver import FallbackSolver
+        from pgmpc_ros.solvers.highs_solver import HighsSolver
+        return FallbackSolver(HighsSolver(ocp, terminal, time_limit=time_limit),
+                              ClarabelSolver(ocp, terminal, time_limit=time_limit))
+    if backend == 'clarabel':
         from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
         return ClarabelSolver(ocp, terminal, time_limit=time_limit)
     if backend == 'highs':
-        try:
-            from pgmpc_ros.solvers.highs_solver import HighsSolver
-        except ImportError as exc:
-            raise ImportError(f'the highs backend needs highspy (pip install '
-                              f'pgmpc_ros[highs]): {exc}') from exc
+        from pgmpc_ros.solvers.highs_solver import HighsSolver
         return HighsSolver(ocp, terminal, time_limit=time_limit)
     if backend == 'cvxpy':
         from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver

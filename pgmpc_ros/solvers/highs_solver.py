@@ -318,6 +318,16 @@ class HighsSolver:
 
     # -- HorizonSolver ------------------------------------------------------------------
 
+    def reset(self) -> None:
+        """
+        Forget the basis and the added cuts: the next solves are a fresh solver's.
+
+        The LP is built again with the initial cut directions (the counters keep counting).
+        """
+        if self.terminal is not None:
+            self._directions = initial_directions(len(self.ocp.terminal_idx))
+        self._build()
+
     def set_terminal(self, terminal: TerminalIngredients) -> None:
         """
         Change ``tau``, ``rho`` and ``slack_penalty``: bounds and costs, no rebuild.

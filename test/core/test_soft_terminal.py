@@ -254,7 +254,7 @@ def test_node_parameter_is_read_only_and_reaches_the_solver(ros_context):
     try:
         assert default.get_parameter('terminal_slack_penalty').value == 0.0
         assert default.controller.solver.terminal.slack_penalty == 0.0
-        assert not default.controller.solver._soft
+        assert not default.controller.solver.primary._soft
     finally:
         default.destroy_node()
     node = PgmpcNode(context=ros_context, parameter_overrides=[

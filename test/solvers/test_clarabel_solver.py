@@ -219,9 +219,9 @@ def test_bad_calls_and_time_limit():
     assert not plan.ok and plan.status == 'time_limit'
 
 
-def test_factory_production_is_the_clarabel_solver():
+def test_factory_clarabel_is_the_production_fallback():
     ocp = energy_ocp(PARAMS, N=8)
-    assert isinstance(make_solver(ocp, TERMINAL, 'production'), ClarabelSolver)
+    assert isinstance(make_solver(ocp, TERMINAL, 'production').fallback, ClarabelSolver)
     assert isinstance(make_solver(ocp, None, 'clarabel'), ClarabelSolver)
     assert isinstance(make_solver(ocp, TERMINAL, 'cvxpy'), CvxpySolver)
 

@@ -32,7 +32,7 @@ from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
 from pgmpc_ros.solvers.factory import BACKENDS, make_solver
 import pytest
 
-# the backend needs the optional highspy (extra 'highs', part of 'test')
+# the production backend: highspy is a dependency
 highs_solver = pytest.importorskip('pgmpc_ros.solvers.highs_solver')
 HighsSolver = highs_solver.HighsSolver
 CUT_TOL = highs_solver.CUT_TOL
