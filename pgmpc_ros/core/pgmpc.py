@@ -98,8 +98,8 @@ def x_f0(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> np.n
     return states[ocp.N]
 
 
-def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
-               w_N: np.ndarray) -> np.ndarray:
+def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray, w_N: np.ndarray,
+               pi_N: Optional[np.ndarray] = None) -> np.ndarray:
     r"""
     Return the next centre from the last predicted state of the optimal trajectory.
 
@@ -119,6 +119,8 @@ def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
         The last predicted state ``x0(N)`` of the optimal trajectory (not the old ``x_f``).
     w_N : numpy.ndarray
         Step data ``w(k + N)``.
+    pi_N : numpy.ndarray, optional
+        ``pi(x0(N))`` when the caller has it already.
 
     Returns
     -------
@@ -126,10 +128,13 @@ def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
         The centre for the next step.
 
     """
-    return np.asarray(ocp.f(x0_N, policy(x0_N, w_N), w_N), dtype=float)
+    if pi_N is None:
+        pi_N = policy(x0_N, w_N)
+    return np.asarray(ocp.f(x0_N, pi_N, w_N), dtype=float)
 
 
-def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> np.ndarray:
+def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray,
+         pi_N: Optional[np.ndarray] = None) -> np.ndarray:
     r"""
     Return the candidate input sequence for the next step (paper, eq. warm_start).
 
@@ -151,6 +156,9 @@ def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> n
         ``x0(N)``.
     w_N : numpy.ndarray
         Step data ``w(k + N)``.
+    pi_N : numpy.ndarray, optional
+        ``pi(x0(N))`` when the caller has it already (the controller computes it once for
+        ``zeta`` and :func:`x_f_update`).
 
     Returns
     -------
@@ -158,7 +166,12 @@ def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> n
         The shifted input sequence, shape ``(N, n_u)``.
 
     """
-    return np.vstack([u0[1:], np.asarray(policy(x0_N, w_N), dtype=float)[None, :]])
+    if pi_N is None:
+        pi_N = policy(x0_N, w_N)
+    out = np.empty_like(u0, dtype=float)
+    out[:-1] = u0[1:]
+    out[-1] = pi_N
+    return out
 
 
 def predict(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -244,14 +257,17 @@ def in_U_N(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
     if not input_sequence_violation(ocp, u) <= FEASIBILITY_TOL:     # False for NaN, inf
         return False
     states = predict(ocp, x, u, w)
-    X = states[1:]
     if not np.isfinite(states).all():
         return False
-    tol = prediction_tolerance(states)
+    X = states[1:]
     excess = np.maximum(ocp.x_lb - X, X - ocp.x_ub).max(axis=1)
-    if np.any(excess > tol):
+    terminal = -np.inf if x_f is None else terminal_distance(ocp, states[-1], x_f) - tau
+    if not terminal == terminal:        # a centre that is not finite
         return False
-    return x_f is None or bool(terminal_distance(ocp, states[-1], x_f) - tau <= tol[-1])
+    if excess.max() <= FEASIBILITY_TOL and terminal <= FEASIBILITY_TOL:
+        return True                     # the common case: no tolerance to grow
+    tol = prediction_tolerance(states)
+    return bool(np.all(excess <= tol) and terminal <= tol[-1])
 
 
 def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
@@ -459,14 +475,15 @@ class PolicyGuidedMPC:
         x0_N, w_N = x_plan[N], w[N]
         x_f_used = self.x_f
         try:
-            self.x_f = x_f_update(self.ocp, self.policy, x0_N, w_N)
-            self.candidate = zeta(self.policy, u_plan, x0_N, w_N)
+            pi_N = np.asarray(self.policy(x0_N, w_N), dtype=float)
+            if pi_N.shape != (self.ocp.n_u,):
+                raise ValueError(f'pi(x0(N)) has shape {pi_N.shape}')
+            self.x_f = x_f_update(self.ocp, self.policy, x0_N, w_N, pi_N)
+            self.candidate = zeta(self.policy, u_plan, x0_N, w_N, pi_N)
         except Exception:  # a faulty policy: re-centre at the next step
             self._forget()
-        if (self.x_f is None or self.candidate is None
-                or self.x_f.shape != (self.ocp.n_x,) or not np.all(np.isfinite(self.x_f))
-                or self.candidate.shape != u_plan.shape
-                or not np.all(np.isfinite(self.candidate))):
+        if (self.x_f is None or self.x_f.shape != (self.ocp.n_x,)
+                or not (np.isfinite(self.x_f).all() and np.isfinite(pi_N).all())):
             self._forget()
         distance = terminal_distance(self.ocp, x0_N, x_f_used)
         slack = distance - self.terminal.tau
@@ -534,11 +551,9 @@ def _plan_usable(ocp: EconomicOCP, x: np.ndarray, plan: Plan, w: np.ndarray) -> 
     """Return whether a solved plan is finite, has the right shape and keeps the constraints."""
     N = ocp.N
     u, xs = np.asarray(plan.u, dtype=float), np.asarray(plan.x, dtype=float)
-    if u.shape != (N, ocp.n_u) or xs.shape != (N + 1, ocp.n_x):
+    if u.shape != (N, ocp.n_u) or xs.shape != (N + 1, ocp.n_x) or not np.isfinite(xs).all():
         return False
-    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(xs))):
-        return False
-    return in_U_N(ocp, x, u, w, None, None)
+    return in_U_N(ocp, x, u, w, None, None)    # u finite: checked there
 
 
 def _call_policy(policy: Policy, x: np.ndarray, w_k: np.ndarray) -> np.ndarray:

@@ -43,6 +43,7 @@ between solves, so each step is a dual simplex started from the previous optimal
 * Without terminal ingredients (standard MPC) there is no ``t`` and no cut.
 """
 
+import math
 import time
 from typing import Optional
 
@@ -406,10 +407,10 @@ class HighsSolver:
             status = self._run(start)
             if status != 'optimal' or centre is None:
                 return status, 0.0
-            values = self._h.getSolution().col_value
-            diff = np.array([values[c] for c in self._xN_cols]) - centre
-            distance = float(np.linalg.norm(diff))
-            gap = distance - values[self._t_col]
+            values = self._z
+            diff = values[self._xN_cols] - centre
+            distance = math.sqrt(float(diff @ diff))
+            gap = distance - float(values[self._t_col])
             if gap <= CUT_TOL:
                 return status, max(gap, 0.0)
             if rounds == MAX_CUT_ROUNDS:
@@ -448,8 +449,11 @@ class HighsSolver:
                 h.setOptionValue('time_limit', left)
             h.run()
             status = _model_status_word(h, h.getModelStatus(), self._bounded)
-            if status == 'optimal' and self._bound_miss() > RESIDUAL_TOL:
-                status = 'numerical_error'
+            if status == 'optimal':
+                # the column values once per run, as an array: the cuts and the plan read them
+                self._z = np.asarray(h.getSolution().col_value, dtype=float)
+                if self._bound_miss() > RESIDUAL_TOL:
+                    status = 'numerical_error'
             if status in ('optimal', 'infeasible', 'time_limit'):
                 return status
         h.clearSolver()         # the next solve starts from scratch, not from this basis
@@ -457,19 +461,17 @@ class HighsSolver:
 
     def _bound_miss(self) -> float:
         """Return how far the column values miss the bounds of the columns and plan rows."""
-        z = np.asarray(self._h.getSolution().col_value, dtype=float)
+        z = self._z
         r = self._A_plan @ z
-        return float(max(np.max(self._row_lower - r, initial=0.0),
-                         np.max(r - self._row_upper, initial=0.0),
-                         np.max(self._col_lower - z, initial=0.0),
-                         np.max(z - self._col_upper, initial=0.0)))
+        return max(0.0, float(np.maximum(self._row_lower - r, r - self._row_upper).max()),
+                   float(np.maximum(self._col_lower - z, z - self._col_upper).max()))
 
     def _plan(self, x: np.ndarray, w: np.ndarray, t_gap: float, elapsed: float) -> Plan:
         """Return the plan of the optimal LP solution in the solver."""
         ocp, elim = self.ocp, self.elim
         N, n_x = ocp.N, ocp.n_x
         h = self._h
-        z = np.asarray(h.getSolution().col_value, dtype=float)
+        z = self._z
         v = z[:self._x_off].reshape(N, self._n_v)
         u = elim.u_c[None, :] + v @ elim.T.T
         xs = np.vstack([x[None, :], z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)])
