@@ -37,7 +37,8 @@ def test_json_last_line_has_one_record_per_controller(capsys):
     assert list(record) == ['optimum', 'pgmpc', 'mpc', 'policy']
     for name, rec in record.items():
         assert set(rec) == {'cost', 'max_violation', 'solve_ms_p50', 'wall_s'}
-        assert rec['cost'] > 0 and rec['max_violation'] <= 1e-6 and rec['wall_s'] >= 0
+        # >= 0: over 60 steps the batteries can cover the demand (mpc's simplex plan: 0.0)
+        assert rec['cost'] >= 0 and rec['max_violation'] <= 1e-6 and rec['wall_s'] >= 0
     assert record['optimum']['solve_ms_p50'] is None and record['policy']['solve_ms_p50'] is None
     assert record['pgmpc']['solve_ms_p50'] > 0 and record['mpc']['solve_ms_p50'] > 0
     # The optimum is a lower bound on every closed loop of the same length.

@@ -253,8 +253,13 @@ def test_sigkilled_pgmpc_process_restarted_the_plant_finishes(ros_domain):
     np.testing.assert_array_equal(states[0], DEFAULT_X0)
     params = EnergyParams()
     ocp, prices, grid = energy_ocp(params, N=48), default_prices(), grid_only_input(params)
-    grid_steps = [k for k in range(PROC_STEPS)
-                  if np.array_equal(ocp.f(states[k], grid, prices[k:k + 1]), states[k + 1])]
+    # A command without battery flow (an exact simplex vertex) moves the state as grid only
+    # does: a step whose command the probe saw doing that is a commanded step.
+    flowless = {k for k, msg in zip(steps(interface.COMMAND), seen[interface.COMMAND])
+                if np.array_equal(ocp.f(states[k], conv.vector_of(msg), prices[k:k + 1]),
+                                  states[k])}
+    grid_steps = [k for k in range(PROC_STEPS) if k not in flowless
+                  and np.array_equal(ocp.f(states[k], grid, prices[k:k + 1]), states[k + 1])]
     # One block of grid-only steps while no controller ran: the killed process commanded
     # every step before it, the restarted one every step after it (rejected=0: accepted).
     assert len(grid_steps) == missed >= 1
