@@ -36,6 +36,7 @@ setup(
         'scipy>=1.10',
         'cvxpy>=1.5',
         'clarabel>=0.9',
+        'highspy>=1.7',
         'casadi>=3.6',
         'rosbags>=0.10',
         'matplotlib>=3.7',
@@ -54,13 +55,8 @@ setup(
         'bench': [
             'do-mpc>=4.6',
         ],
-        # The HiGHS backend (solvers/highs_solver.py).
-        'highs': [
-            'highspy>=1.7',
-        ],
         'test': [
             'do-mpc>=4.6',
-            'highspy>=1.7',
             'pytest>=7',
             'hypothesis>=6',
             # the official MCAP readers: bags are checked with them too

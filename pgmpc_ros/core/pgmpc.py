@@ -44,15 +44,25 @@ from pgmpc_ros.core.policy import phi_pi, Policy
 from pgmpc_ros.core.problem import (EconomicOCP, exact_input, input_sequence_violation,
                                     input_violation, state_sequence_violation, state_violation,
                                     TerminalIngredients)
-from pgmpc_ros.core.solver import HorizonSolver, Plan
+from pgmpc_ros.core.solver import HorizonSolver, Plan, reset_solver
 from pgmpc_ros.core.terminal import terminal_distance
 
 # Fallback levels, in the order they are tried (see PolicyGuidedMPC.step).
 SOLVED, RECENTRED, CANDIDATE, POLICY, SAFE = 0, 1, 2, 3, 4
 FALLBACK_NAMES = ('solved', 'recentred', 'candidate', 'policy', 'safe')
 
-#: Round-off allowed between a solved plan and the constraints it satisfies.
+#: Round-off allowed between a solved plan and the constraints it satisfies: for its inputs
+#: and for its first predicted state, the one the applied input leads to (the safety
+#: filter's ``STATE_TOL`` on the next state is the same figure).
 FEASIBILITY_TOL = 1e-6
+#: Residual of one dynamics row a solver may leave, relative to the states' magnitude: the
+#: production solver's relative feasibility tolerance (Clarabel's ``tol_feas``). Predicting
+#: a plan's states again from its inputs adds these residuals up along the horizon
+#: (:func:`prediction_tolerance`): on the default scenario and on random price profiles the
+#: re-predicted states of optimal plans drift from the solver's by up to 5e-10 of their
+#: magnitude per step (1.5e-5 kWh at the end of a 48-step plan with ``x2`` near 3.4e4),
+#: enough to take a state the solver keeps 1.1e-7 out of ``X`` to 1.1e-6 out.
+PREDICTION_RTOL = 1e-8
 
 #: Solver statuses after which the terminal region is re-centred (it may be unreachable).
 #: Other failures (time limit, solver error, non-finite result) go to the candidate at once.
@@ -88,8 +98,8 @@ def x_f0(ocp: EconomicOCP, policy: Policy, x: np.ndarray, w: np.ndarray) -> np.n
     return states[ocp.N]
 
 
-def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
-               w_N: np.ndarray) -> np.ndarray:
+def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray, w_N: np.ndarray,
+               pi_N: Optional[np.ndarray] = None) -> np.ndarray:
     r"""
     Return the next centre from the last predicted state of the optimal trajectory.
 
@@ -109,6 +119,8 @@ def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
         The last predicted state ``x0(N)`` of the optimal trajectory (not the old ``x_f``).
     w_N : numpy.ndarray
         Step data ``w(k + N)``.
+    pi_N : numpy.ndarray, optional
+        ``pi(x0(N))`` when the caller has it already.
 
     Returns
     -------
@@ -116,10 +128,13 @@ def x_f_update(ocp: EconomicOCP, policy: Policy, x0_N: np.ndarray,
         The centre for the next step.
 
     """
-    return np.asarray(ocp.f(x0_N, policy(x0_N, w_N), w_N), dtype=float)
+    if pi_N is None:
+        pi_N = policy(x0_N, w_N)
+    return np.asarray(ocp.f(x0_N, pi_N, w_N), dtype=float)
 
 
-def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> np.ndarray:
+def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray,
+         pi_N: Optional[np.ndarray] = None) -> np.ndarray:
     r"""
     Return the candidate input sequence for the next step (paper, eq. warm_start).
 
@@ -141,6 +156,9 @@ def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> n
         ``x0(N)``.
     w_N : numpy.ndarray
         Step data ``w(k + N)``.
+    pi_N : numpy.ndarray, optional
+        ``pi(x0(N))`` when the caller has it already (the controller computes it once for
+        ``zeta`` and :func:`x_f_update`).
 
     Returns
     -------
@@ -148,7 +166,12 @@ def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray) -> n
         The shifted input sequence, shape ``(N, n_u)``.
 
     """
-    return np.vstack([u0[1:], np.asarray(policy(x0_N, w_N), dtype=float)[None, :]])
+    if pi_N is None:
+        pi_N = policy(x0_N, w_N)
+    out = np.empty_like(u0, dtype=float)
+    out[:-1] = u0[1:]
+    out[-1] = pi_N
+    return out
 
 
 def predict(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -182,6 +205,71 @@ def predict(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np
     return states
 
 
+def prediction_tolerance(states: np.ndarray) -> np.ndarray:
+    r"""
+    Return the round-off allowed on each predicted state ``phi_hat(j)``, ``j = 1..n``.
+
+    .. math::
+
+        \epsilon_j = \epsilon_{feas} + (j - 1)\, \epsilon_{rel}
+        \max\bigl(1, \max_{k} \|\hat\phi(k)\|_\infty\bigr)
+
+    with :data:`FEASIBILITY_TOL` as :math:`\epsilon_{feas}` and :data:`PREDICTION_RTOL`
+    as :math:`\epsilon_{rel}`. The first predicted state, the one the applied input
+    leads to, keeps :data:`FEASIBILITY_TOL`; each later one may carry one more solver
+    residual of the dynamics, scaled with the magnitude of the states, as re-predicting
+    a solved plan from its inputs adds them up.
+
+    Parameters
+    ----------
+    states : numpy.ndarray
+        ``phi_hat(0..n)``, shape ``(n + 1, n_x)``, finite.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``epsilon_1..epsilon_n``, shape ``(n,)``.
+
+    """
+    scale = max(1.0, float(np.max(np.abs(states))))
+    return FEASIBILITY_TOL + (PREDICTION_RTOL * scale) * np.arange(states.shape[0] - 1)
+
+
+def in_U_N(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
+           x_f: Optional[np.ndarray], tau: Optional[float]) -> bool:
+    r"""
+    Return whether ``u`` is in ``U_N(x, x_f)`` up to round-off.
+
+    .. math::
+
+        \mathcal{U}_N(x, x_f) := \{\mathbf{u} \in U^N :
+        \hat\phi(k; x, \mathbf{u}) \in X, \ k = 1..N-1, \
+        \hat\phi(N; x, \mathbf{u}) \in X_f(x_f)\}
+
+    The inputs within :data:`FEASIBILITY_TOL` of ``U``; each predicted state
+    ``phi_hat(j)`` within ``epsilon_j`` (:func:`prediction_tolerance`) of ``X``; with a
+    centre, ``|phi_hat(N) - x_f| - tau`` at most ``epsilon_N``. False for a plan that is
+    not finite or of the wrong shape. This is the controllers' one check of a solved plan
+    and of the candidate: an optimal plan is not rejected over the residuals its
+    re-prediction adds up, and the first state, where the applied input leads, is held to
+    :data:`FEASIBILITY_TOL`.
+    """
+    if not input_sequence_violation(ocp, u) <= FEASIBILITY_TOL:     # False for NaN, inf
+        return False
+    states = predict(ocp, x, u, w)
+    if not np.isfinite(states).all():
+        return False
+    X = states[1:]
+    excess = np.maximum(ocp.x_lb - X, X - ocp.x_ub).max(axis=1)
+    terminal = -np.inf if x_f is None else terminal_distance(ocp, states[-1], x_f) - tau
+    if not terminal == terminal:        # a centre that is not finite
+        return False
+    if excess.max() <= FEASIBILITY_TOL and terminal <= FEASIBILITY_TOL:
+        return True                     # the common case: no tolerance to grow
+    tol = prediction_tolerance(states)
+    return bool(np.all(excess <= tol) and terminal <= tol[-1])
+
+
 def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
                    x_f: Optional[np.ndarray], tau: Optional[float]) -> float:
     r"""
@@ -195,7 +283,9 @@ def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray
 
     The worst of: input bounds and equalities, the state bounds along the prediction
     (``k = 1..N``) and, with a centre, the terminal distance beyond ``tau``; without a
-    centre (standard MPC) the terminal condition is the state bounds only.
+    centre (standard MPC) the terminal condition is the state bounds only. An absolute
+    figure for reports and tests; the controllers decide with :func:`in_U_N`, whose
+    tolerance grows along the prediction.
     """
     states = predict(ocp, x, u, w)
     worst = max(input_sequence_violation(ocp, u), state_sequence_violation(ocp, states[1:]))
@@ -287,9 +377,10 @@ class PolicyGuidedMPC:
         self._started = False
 
     def reset(self) -> None:
-        """Forget the centre and the candidate: the next step starts as at ``k = 0``."""
+        """Forget the centre, the candidate and the solver's past: start as at ``k = 0``."""
         self._forget()
         self._started = False
+        reset_solver(self.solver)
 
     def set_terminal(self, terminal: TerminalIngredients) -> None:
         """Change ``tau`` and ``rho`` from the next solve on."""
@@ -348,9 +439,7 @@ class PolicyGuidedMPC:
         if plan is not None:
             return self._accept(plan.u, plan.x, level, status, solve_s, w)
         if self.candidate is not None and centre_of_candidate is not None:
-            violation = plan_violation(ocp, x, self.candidate, w, centre_of_candidate,
-                                       self.terminal.tau)
-            if violation <= FEASIBILITY_TOL:   # False for NaN
+            if in_U_N(ocp, x, self.candidate, w, centre_of_candidate, self.terminal.tau):
                 self.x_f = centre_of_candidate
                 return self._accept(self.candidate, predict(ocp, x, self.candidate, w),
                                     CANDIDATE, status, solve_s, w)
@@ -386,14 +475,15 @@ class PolicyGuidedMPC:
         x0_N, w_N = x_plan[N], w[N]
         x_f_used = self.x_f
         try:
-            self.x_f = x_f_update(self.ocp, self.policy, x0_N, w_N)
-            self.candidate = zeta(self.policy, u_plan, x0_N, w_N)
+            pi_N = np.asarray(self.policy(x0_N, w_N), dtype=float)
+            if pi_N.shape != (self.ocp.n_u,):
+                raise ValueError(f'pi(x0(N)) has shape {pi_N.shape}')
+            self.x_f = x_f_update(self.ocp, self.policy, x0_N, w_N, pi_N)
+            self.candidate = zeta(self.policy, u_plan, x0_N, w_N, pi_N)
         except Exception:  # a faulty policy: re-centre at the next step
             self._forget()
-        if (self.x_f is None or self.candidate is None
-                or self.x_f.shape != (self.ocp.n_x,) or not np.all(np.isfinite(self.x_f))
-                or self.candidate.shape != u_plan.shape
-                or not np.all(np.isfinite(self.candidate))):
+        if (self.x_f is None or self.x_f.shape != (self.ocp.n_x,)
+                or not (np.isfinite(self.x_f).all() and np.isfinite(pi_N).all())):
             self._forget()
         distance = terminal_distance(self.ocp, x0_N, x_f_used)
         slack = distance - self.terminal.tau
@@ -461,12 +551,9 @@ def _plan_usable(ocp: EconomicOCP, x: np.ndarray, plan: Plan, w: np.ndarray) -> 
     """Return whether a solved plan is finite, has the right shape and keeps the constraints."""
     N = ocp.N
     u, xs = np.asarray(plan.u, dtype=float), np.asarray(plan.x, dtype=float)
-    if u.shape != (N, ocp.n_u) or xs.shape != (N + 1, ocp.n_x):
+    if u.shape != (N, ocp.n_u) or xs.shape != (N + 1, ocp.n_x) or not np.isfinite(xs).all():
         return False
-    if not (np.all(np.isfinite(u)) and np.all(np.isfinite(xs))):
-        return False
-    violation = plan_violation(ocp, x, u, w, None, None)
-    return bool(violation <= FEASIBILITY_TOL)
+    return in_U_N(ocp, x, u, w, None, None)    # u finite: checked there
 
 
 def _call_policy(policy: Policy, x: np.ndarray, w_k: np.ndarray) -> np.ndarray:
@@ -515,7 +602,8 @@ class StandardMPC:
         self.safe_input = safe_input
 
     def reset(self) -> None:
-        """Do nothing: standard MPC keeps no state between steps."""
+        """Forget the solver's past (standard MPC itself keeps no state between steps)."""
+        reset_solver(self.solver)
 
     def step(self, x: np.ndarray, w: np.ndarray) -> Decision:
         """Solve from ``x`` over ``w(k..k+N-1)`` and return the first input."""

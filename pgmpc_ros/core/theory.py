@@ -61,7 +61,11 @@ What the tests check (``test/core/test_theory.py``). With ``gamma = 0.97`` and `
 closed-loop step of the energy example, with the production, the reference (cvxpy) and the
 CasADi solver, within :data:`CHECK_RTOL` of the run's cost scale; a hypothesis test runs
 them over random price profiles and initial states; two tests make sure the checker fails
-on a wrong centre update and on a controller worse than the policy.
+on a wrong centre update and on a controller worse than the policy. In the paper's own
+setting (the default scenario: ``gamma = 1``, ``N = 48``, ``tau = 1680``, all 1152 steps)
+with ``L`` the rule policy's analytic bound 3.32: for ``rho = 1.5`` both inequalities hold
+with ``d = (L - rho) tau = 3065`` (the cost decrease uses up to 73 of it, and fails at 31
+steps without it), and for ``rho = L`` with ``d = 0``.
 
 ``python -m pgmpc_ros.cli.theory`` prints the sampled ``L`` on the default scenario::
 
@@ -85,7 +89,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.core.pgmpc import predict, SOLVED
+from pgmpc_ros.core.pgmpc import predict, RECENTRED, SOLVED
 from pgmpc_ros.core.policy import J_pi, Policy
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.core.solver import RecordingSolver
@@ -530,9 +534,12 @@ class PGMPCTrace:
         ``x_f(0..T)``: ``x_f(k)`` is the centre of the solve at step ``k``; ``x_f(T)`` the
         one the controller holds after the last step. Shape ``(T + 1, n_x)``.
     objectives : numpy.ndarray
-        ``V_N^0(x(k), x_f(k))``: the solver's objective (NaN when no plan was solved).
+        ``V_N^0(x(k), x_f(k))``: the objective of the solved plan the step applied (NaN
+        when it applied none: a fallback step).
     plan_u : numpy.ndarray
-        ``u0(0..N-1)`` of each step (NaN without a plan), shape ``(T, N, n_u)``.
+        The input sequence behind each step's input, shape ``(T, N, n_u)``: ``u0(0..N-1)``
+        of a solved step, the candidate ``zeta`` at a step that fell back to it (not the
+        plan the controller rejected), NaN at a step without one (policy, safe input).
     levels : numpy.ndarray
         Fallback level of each step (0 = solved; see :mod:`pgmpc_ros.core.pgmpc`).
 
@@ -592,9 +599,12 @@ def trace_pgmpc(controller, x0: np.ndarray, w: np.ndarray, steps: int) -> PGMPCT
             centres[k] = decision.x_f
         plan = recorder.last if len(recorder.calls) > solves_before else None
         solves_before = len(recorder.calls)
-        if decision.plan_u is not None and plan is not None and plan.ok:
+        if decision.plan_u is not None:
+            plan_u[k] = decision.plan_u
+        # a solved step applies the last solve's plan; a fallback step's plan (the
+        # candidate) has no V_N^0, whatever the solver returned and the controller rejected
+        if decision.level in (SOLVED, RECENTRED) and plan is not None and plan.ok:
             objectives[k] = plan.objective
-            plan_u[k] = plan.u
 
     inner, controller.solver = controller.solver, recorder
     try:

@@ -15,9 +15,13 @@
 """
 One place that builds a horizon solver by backend name.
 
-``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use. ``highs``
-(:class:`~pgmpc_ros.solvers.highs_solver.HighsSolver`) needs the optional ``highspy``
-(extra ``highs``).
+``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use: HiGHS
+(:class:`~pgmpc_ros.solvers.highs_solver.HighsSolver`, a warm-started dual simplex, two to
+three times faster per step than Clarabel at N = 48) with Clarabel
+(:class:`~pgmpc_ros.solvers.clarabel_solver.ClarabelSolver`) as the fallback when a HiGHS
+solve fails (:class:`~pgmpc_ros.solvers.fallback_solver.FallbackSolver`). ``highs`` and
+``clarabel`` are each of them alone. The full-horizon optimum is Clarabel's
+(:func:`optimum_solver`): one interior-point solve of a long program beats a cold simplex.
 """
 
 from typing import Optional
@@ -26,8 +30,16 @@ from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 
 BACKENDS = ('production', 'clarabel', 'highs', 'cvxpy', 'casadi')
 
-#: The backend of the full-horizon optimum (the benchmark row of every table).
-OPTIMUM_BACKEND = 'cvxpy'
+#: The backend of the full-horizon optimum (the benchmark row of every table): the
+#: production solver's conic program, not the cvxpy reference, whose canonicalisation of a
+#: 1152-step program takes about 270 MB and 0.6-0.9 s where Clarabel takes 0.1 s.
+OPTIMUM_BACKEND = 'clarabel'
+#: Clarabel's stopping rules for the full-horizon optimum: its inputs are applied through
+#: ``exact_input`` and its states rolled out again through ``f``, which adds up the
+#: residuals of thousands of dynamics rows. With the defaults (1e-8) the rolled-out states
+#: of the 11,520-step optimum leave ``X`` by 2.4e-6; with these, by 2.3e-8 (1152 steps:
+#: 2.9e-7 and 2.3e-9), in no more solve time (fewer of its steps are ill-conditioned).
+OPTIMUM_SETTINGS = {'tol_feas': 1e-10, 'tol_gap_abs': 1e-10, 'tol_gap_rel': 1e-10}
 
 
 def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
@@ -52,15 +64,17 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
         The solver.
 
     """
-    if backend in ('production', 'clarabel'):
+    if backend == 'production':
+        from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
+        from pgmpc_ros.solvers.fallback_solver import FallbackSolver
+        from pgmpc_ros.solvers.highs_solver import HighsSolver
+        return FallbackSolver(HighsSolver(ocp, terminal, time_limit=time_limit),
+                              ClarabelSolver(ocp, terminal, time_limit=time_limit))
+    if backend == 'clarabel':
         from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
         return ClarabelSolver(ocp, terminal, time_limit=time_limit)
     if backend == 'highs':
-        try:
-            from pgmpc_ros.solvers.highs_solver import HighsSolver
-        except ImportError as exc:
-            raise ImportError(f'the highs backend needs highspy (pip install '
-                              f'pgmpc_ros[highs]): {exc}') from exc
+        from pgmpc_ros.solvers.highs_solver import HighsSolver
         return HighsSolver(ocp, terminal, time_limit=time_limit)
     if backend == 'cvxpy':
         from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
@@ -72,5 +86,11 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
 
 
 def optimum_solver(ocp: EconomicOCP):
-    """Return the solver of the full-horizon optimum (:data:`OPTIMUM_BACKEND`) for ``ocp``."""
-    return make_solver(ocp, None, OPTIMUM_BACKEND)
+    """
+    Return the solver of the full-horizon optimum for ``ocp``.
+
+    :data:`OPTIMUM_BACKEND` with :data:`OPTIMUM_SETTINGS`, without warm starts (the
+    program is solved once).
+    """
+    from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
+    return ClarabelSolver(ocp, None, settings=OPTIMUM_SETTINGS, warm_start_min_n=None)

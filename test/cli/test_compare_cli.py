@@ -37,7 +37,8 @@ def test_json_last_line_has_one_record_per_controller(capsys):
     assert list(record) == ['optimum', 'pgmpc', 'mpc', 'policy']
     for name, rec in record.items():
         assert set(rec) == {'cost', 'max_violation', 'solve_ms_p50', 'wall_s'}
-        assert rec['cost'] > 0 and rec['max_violation'] <= 1e-6 and rec['wall_s'] >= 0
+        # >= 0: over 60 steps the batteries can cover the demand (mpc's simplex plan: 0.0)
+        assert rec['cost'] >= 0 and rec['max_violation'] <= 1e-6 and rec['wall_s'] >= 0
     assert record['optimum']['solve_ms_p50'] is None and record['policy']['solve_ms_p50'] is None
     assert record['pgmpc']['solve_ms_p50'] > 0 and record['mpc']['solve_ms_p50'] > 0
     # The optimum is a lower bound on every closed loop of the same length.
@@ -194,7 +195,8 @@ def test_with_gamma_below_one_the_optimum_is_still_the_least_total(capsys):
 
 def test_a_full_horizon_program_that_cannot_be_solved_is_one_line(capsys, tmp_path):
     path = tmp_path / 'huge.csv'
-    write_prices(path, np.full(200, 1e300))
+    # a finite price whose costs overflow: no solver has a finite optimum to return
+    write_prices(path, np.full(200, 1e307))
     rc, out, err = run_cli(capsys, '--prices', str(path), '--steps', '24',
                            '--controllers', 'optimum')
     assert rc == 1 and out == ''

@@ -4,6 +4,7 @@ rosbag2_bagfile_information:
   custom_data:
     pgmpc_ros.dt_s: '1800.0'
     pgmpc_ros.label: pgmpc
+    pgmpc_ros.origin_s: '0'
   duration:
     nanoseconds: 172800000000000
   files:
