@@ -15,14 +15,16 @@
 """
 One place that builds a horizon solver by backend name.
 
-``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use.
+``production`` is the path the controllers, ``pgmpc_compare`` and the nodes use. ``highs``
+(:class:`~pgmpc_ros.solvers.highs_solver.HighsSolver`) needs the optional ``highspy``
+(extra ``highs``).
 """
 
 from typing import Optional
 
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 
-BACKENDS = ('production', 'clarabel', 'cvxpy', 'casadi')
+BACKENDS = ('production', 'clarabel', 'highs', 'cvxpy', 'casadi')
 
 #: The backend of the full-horizon optimum (the benchmark row of every table).
 OPTIMUM_BACKEND = 'cvxpy'
@@ -53,6 +55,13 @@ def make_solver(ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None
     if backend in ('production', 'clarabel'):
         from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
         return ClarabelSolver(ocp, terminal, time_limit=time_limit)
+    if backend == 'highs':
+        try:
+            from pgmpc_ros.solvers.highs_solver import HighsSolver
+        except ImportError as exc:
+            raise ImportError(f'the highs backend needs highspy (pip install '
+                              f'pgmpc_ros[highs]): {exc}') from exc
+        return HighsSolver(ocp, terminal, time_limit=time_limit)
     if backend == 'cvxpy':
         from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
         return CvxpySolver(ocp, terminal, time_limit=time_limit)
