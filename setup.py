@@ -56,7 +56,12 @@ setup(
         'highs': [
             'highspy>=1.7',
         ],
+        # Grids of pgmpc_sweep and pgmpc_tune on a Dask cluster (--scheduler ADDRESS).
+        'dask': [
+            'dask[distributed]>=2024.1',
+        ],
         'test': [
+            'dask[distributed]>=2024.1',
             'do-mpc>=4.6',
             'highspy>=1.7',
             'pytest>=7',

@@ -19,10 +19,12 @@ The paper's advice (section IV) is sequential: choose ``tau`` first, then ``rho`
 ``--mode sequential`` does exactly that: sweep ``tau`` at ``rho = --rho0``, keep the
 cheapest ``tau``, then sweep ``rho`` at it. ``--mode grid`` (default) runs every cell and
 reports the same sequential pick (read off the grid) beside the grid's best cell.
-Cells run in parallel worker processes. Writes ``sweep.csv`` and ``sweep.png`` (heatmaps
-of total cost and % above the full-horizon optimum; cells with ``d = 0`` hatched: ``tau = 0``
-always, ``rho >= L`` for a bound ``L`` on the Lipschitz constant of ``J_pi``: ``--lipschitz
-L``, or by default the rule policy's analytic bound from :mod:`pgmpc_ros.energy.lipschitz`).
+Cells run in parallel worker processes, or on a Dask cluster with ``--scheduler ADDRESS``
+(:mod:`pgmpc_ros.cli.cells`; the same figures either way). Writes ``sweep.csv`` and
+``sweep.png`` (heatmaps of total cost and % above the full-horizon optimum; cells with
+``d = 0`` hatched: ``tau = 0`` always, ``rho >= L`` for a bound ``L`` on the Lipschitz
+constant of ``J_pi``: ``--lipschitz L``, or by default the rule policy's analytic bound
+from :mod:`pgmpc_ros.energy.lipschitz`).
 
 Example::
 
@@ -32,15 +34,13 @@ Bad input gives a one-line error on stderr and exit status 2.
 """
 
 import argparse
-from concurrent.futures import as_completed, ProcessPoolExecutor
 import csv
 from dataclasses import dataclass
+from functools import partial
 import math
-import multiprocessing
-import os
 from pathlib import Path
 import sys
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -48,6 +48,7 @@ from pgmpc_ros.cli.args import (add_backend_argument, add_horizon_argument,
                                 add_prices_argument, add_steps_argument, add_x0_argument,
                                 check_at_least, make_parser, parse_x0, prices_from_arg,
                                 usage_error)
+from pgmpc_ros.cli.cells import add_engine_arguments, CellEngine
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
 from pgmpc_ros.energy.runs import run
@@ -154,49 +155,33 @@ def vs_optimum(cost: float, optimum: Optional[float]) -> str:
     return f'({pct:+.1f}% vs optimum)' if math.isfinite(pct) else '(no % vs optimum)'
 
 
-class Sweep:
-    """Run cells on a process pool (or in this process with one worker), with a bar."""
+def evaluate_pair(scenario: Scenario, stage: str, backend: str,
+                  pair: Tuple[float, float]) -> Cell:
+    """Run PG-MPC with ``pair = (tau, rho)`` (one cell of :meth:`CellEngine.run`)."""
+    return evaluate(scenario, pair[0], pair[1], stage, backend)
 
-    def __init__(self, scenario: Scenario, workers: int, backend: str, bar):
+
+class Sweep:
+    """Run the cells of a sweep on a :class:`~pgmpc_ros.cli.cells.CellEngine`, with a bar."""
+
+    def __init__(self, scenario: Scenario, engine: CellEngine, backend: str, bar):
         self.scenario = scenario
+        self.engine = engine
         self.backend = backend
         self.bar = bar
-        self.pool = None
-        if workers > 1:
-            self.pool = ProcessPoolExecutor(
-                max_workers=workers, mp_context=multiprocessing.get_context('spawn'))
 
     def optimum(self):
         """Start the full-horizon optimum; return a callable giving its cost."""
-        if self.pool is None:
-            cost = optimum_cost(self.scenario)
-            return lambda: cost
-        future = self.pool.submit(optimum_cost, self.scenario)
-        return future.result
+        return self.engine.submit(optimum_cost, self.scenario).result
 
     def cells(self, pairs: Sequence[Tuple[float, float]], stage: str) -> List[Cell]:
         """Evaluate ``(tau, rho)`` pairs; return the cells in the order of ``pairs``."""
-        done: Dict[Tuple[float, float], Cell] = {}
-        if self.pool is None:
-            for tau, rho in pairs:
-                done[(tau, rho)] = evaluate(self.scenario, tau, rho, stage, self.backend)
-                self._tick(done[(tau, rho)])
-        else:
-            futures = {self.pool.submit(evaluate, self.scenario, tau, rho, stage,
-                                        self.backend): (tau, rho) for tau, rho in pairs}
-            for future in as_completed(futures):
-                done[futures[future]] = future.result()
-                self._tick(done[futures[future]])
-        return [done[pair] for pair in pairs]
+        return self.engine.run(partial(evaluate_pair, self.scenario, stage, self.backend),
+                               list(pairs), self._tick)
 
     def _tick(self, cell: Cell) -> None:
         self.bar.update(1)
         self.bar.set_postfix_str(f'tau={cell.tau:g} rho={cell.rho:g} cost={cell.cost:,.0f}')
-
-    def close(self) -> None:
-        """Shut the pool down."""
-        if self.pool is not None:
-            self.pool.shutdown(cancel_futures=True)
 
 
 def nearest(values: Sequence[float], target: float) -> float:
@@ -235,7 +220,8 @@ def sequential_pick(cells: Sequence[Cell], rho0: float) -> Tuple[float, float]:
 
 def run_sweep(scenario: Scenario, taus: Sequence[float], rhos: Sequence[float],
               mode: str = 'grid', rho0: float = PAPER_RHO, workers: int = 1,
-              backend: str = 'production', quiet: bool = False):
+              backend: str = 'production', quiet: bool = False,
+              scheduler: Optional[str] = None):
     """
     Evaluate the sweep; return ``(cells, optimum cost, (tau, rho) picked)``.
 
@@ -255,6 +241,8 @@ def run_sweep(scenario: Scenario, taus: Sequence[float], rhos: Sequence[float],
         Solver backend.
     quiet : bool
         No progress bar.
+    scheduler : str, optional
+        Address of a Dask scheduler whose workers run the cells (``workers`` unused).
 
     Returns
     -------
@@ -265,8 +253,8 @@ def run_sweep(scenario: Scenario, taus: Sequence[float], rhos: Sequence[float],
     total = len(taus) * len(rhos) if mode == 'grid' else \
         len(taus) + len([r for r in rhos if r != rho0])
     with progress_bar(total, 'sweep', quiet=quiet, unit='cell') as bar:
-        sweep = Sweep(scenario, workers, backend, bar)
-        try:
+        with CellEngine(workers, scheduler) as engine:
+            sweep = Sweep(scenario, engine, backend, bar)
             optimum = sweep.optimum()
             if mode == 'grid':
                 cells = sweep.cells([(t, r) for t in taus for r in rhos], 'grid')
@@ -278,8 +266,6 @@ def run_sweep(scenario: Scenario, taus: Sequence[float], rhos: Sequence[float],
                 cells = first + second
                 pick = (tau, best_rho([c for c in cells if c.tau == tau]))
             optimum_value = optimum()
-        finally:
-            sweep.close()
     return cells, optimum_value, pick
 
 
@@ -334,8 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
                              'rho >= L are marked d = 0 (tau = 0 always is); auto (default): '
                              "the rule policy's analytic bound over the episode's prices; "
                              'none: mark tau = 0 only')
-    parser.add_argument('--workers', type=int, default=os.cpu_count() or 1,
-                        help='worker processes (default: all CPUs)')
+    add_engine_arguments(parser)
     add_backend_argument(parser)
     parser.add_argument('--out-dir', default='.', help='where sweep.csv and sweep.png go')
     add_quiet_argument(parser)
@@ -403,7 +388,9 @@ def main(args=None) -> int:
     workers = min(ns.workers, len(taus) * len(rhos))
     try:
         cells, optimum, pick = run_sweep(scenario, taus, rhos, ns.mode, ns.rho0, workers,
-                                         ns.backend, ns.quiet)
+                                         ns.backend, ns.quiet, ns.scheduler)
+    except ScenarioError as exc:
+        return usage_error('pgmpc_sweep', exc)
     except KeyboardInterrupt:
         print('pgmpc_sweep: interrupted', file=sys.stderr)
         return 130

@@ -22,11 +22,12 @@ Example::
 
 Stages (:mod:`pgmpc_ros.energy.tuning`): the trailing-quantile policy's window and
 quantile, then ``tau`` at the site's ``rho``, then ``rho``. The cells of a stage run in a
-process pool, with a progress bar on stderr when it is a terminal (``--quiet``: none). The
-output is a complete parameter file in the nodes' format (the base ``--params-file``, else
-the shipped ``config/pgmpc.yaml``, with the tuned values), its comment header recording the
-period and the chosen figures; the same history gives the same file. Bad input is one line
-on stderr and exit status 2.
+process pool (``--workers``) or on a Dask cluster (``--scheduler ADDRESS``, the same file
+either way; :mod:`pgmpc_ros.cli.cells`), with a progress bar on stderr when it is a
+terminal (``--quiet``: none). The output is a complete parameter file in the nodes'
+format (the base ``--params-file``, else the shipped ``config/pgmpc.yaml``, with the tuned
+values), its comment header recording the period and the chosen figures; the same history
+gives the same file. Bad input is one line on stderr and exit status 2.
 """
 
 import argparse
@@ -34,7 +35,8 @@ from pathlib import Path
 import sys
 from typing import List, Optional
 
-from pgmpc_ros.cli.args import make_parser, usage_error
+from pgmpc_ros.cli.args import check_at_least, make_parser, usage_error
+from pgmpc_ros.cli.cells import add_engine_arguments, CellEngine
 from pgmpc_ros.cli.market import add_market_arguments, period_from_args
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar
 from pgmpc_ros.energy.backtest import Period
@@ -53,6 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_market_arguments(parser, 'day-ahead')
     parser.add_argument('-o', '--output', metavar='TUNED.yaml', required=True,
                         help="parameter file to write (the nodes' format)")
+    add_engine_arguments(parser)
     add_quiet_argument(parser)
     return parser
 
@@ -126,12 +129,14 @@ def main(args=None) -> int:
         raw = read_base(ns.params_file)
         if not isinstance(raw, dict):
             raise ScenarioError(f'{ns.params_file}: not a parameter file')
+        check_at_least(ns.workers, '--workers')
+        engine = CellEngine(ns.workers, ns.scheduler)
     except (ScenarioError, ValueError, OSError) as exc:
         return usage_error(PROG, exc)
     cells = (len(WINDOWS) * len(QUANTILES) + len(TAUS)
              + len(set(rho_grid(period.prices, RHO_FACTORS))))
-    with progress_bar(cells, 'tune', quiet=ns.quiet, unit='cell') as bar:
-        result = tune(period, done=lambda _r: bar.update(1))
+    with progress_bar(cells, 'tune', quiet=ns.quiet, unit='cell') as bar, engine:
+        result = tune(period, engine.run, done=lambda _r: bar.update(1))
     print_cells(result)
     try:
         write_tuned(ns, raw, period, result)

@@ -25,13 +25,13 @@ the site's forecast mode and keeps the lowest total cost:
 2. PG-MPC with that policy over a grid of ``tau`` at the site's ``rho``;
 3. PG-MPC over a grid of ``rho`` around the level of the prices, at the chosen ``tau``.
 
-Cells of a stage run in a process pool; each cell is a deterministic closed loop and ties go
-to the earlier cell of the grid, so the result does not depend on the pool.
+Cells of a stage run on an engine the caller gives (this process, a process pool or a Dask
+cluster: :mod:`pgmpc_ros.cli.cells`); each cell is a deterministic closed loop and ties go
+to the earlier cell of the grid, so the result does not depend on the engine.
 """
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
-import os
+from functools import partial
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -111,27 +111,26 @@ def run_cell(period: Period, cell: Cell) -> CellResult:
     return CellResult(cell, run.total_cost, run.max_violation)
 
 
-def _run_cell_packed(args) -> CellResult:
-    return run_cell(*args)
+#: How a stage's cells run: ``engine(fn, cells, done) -> [fn(cell) for cell in cells]`` in
+#: the order of the cells, ``done`` called with each result as it finishes. The command
+#: line passes its pool or cluster (:func:`pgmpc_ros.cli.cells.run_cells`).
+Engine = Callable[[Callable, Sequence, Optional[Callable]], List]
 
 
-def run_cells(period: Period, cells: Sequence[Cell], workers: int,
+def in_process(fn: Callable, cells: Sequence, done: Optional[Callable] = None) -> List:
+    """Run ``fn`` on each cell in this process, in order (the default :data:`Engine`)."""
+    results = []
+    for cell in cells:
+        results.append(fn(cell))
+        if done is not None:
+            done(results[-1])
+    return results
+
+
+def run_cells(period: Period, cells: Sequence[Cell], engine: Engine = in_process,
               done: Optional[Callable[[CellResult], None]] = None) -> List[CellResult]:
-    """Run the cells in a pool of ``workers`` processes (1: in this process), in order."""
-    if workers <= 1 or len(cells) <= 1:
-        results = []
-        for cell in cells:
-            results.append(run_cell(period, cell))
-            if done is not None:
-                done(results[-1])
-        return results
-    with ProcessPoolExecutor(max_workers=min(workers, len(cells))) as pool:
-        results = []
-        for result in pool.map(_run_cell_packed, [(period, cell) for cell in cells]):
-            results.append(result)
-            if done is not None:
-                done(result)
-        return results
+    """Run the cells on ``engine``; return their results in the order of ``cells``."""
+    return engine(partial(run_cell, period), list(cells), done)
 
 
 def best(results: Sequence[CellResult]) -> CellResult:
@@ -163,7 +162,7 @@ def stage_cells(stage: str, guide: GuideSettings, tau: float, rho: float,
     return [Cell('pgmpc', guide, tau, r) for r in grid]
 
 
-def tune(period: Period, workers: int = 0,
+def tune(period: Period, engine: Engine = in_process,
          done: Optional[Callable[[CellResult], None]] = None,
          windows: Sequence[int] = WINDOWS, quantiles: Sequence[float] = QUANTILES,
          taus: Sequence[float] = TAUS,
@@ -175,8 +174,8 @@ def tune(period: Period, workers: int = 0,
     ----------
     period : Period
         The history (its scenario gives the site, forecast mode and the base ``rho``).
-    workers : int
-        Processes per stage; 0: one per CPU.
+    engine : callable
+        How the cells of a stage run (:data:`Engine`; default: in this process).
     done : callable, optional
         Called with each finished cell (a progress bar).
     windows, quantiles : sequences
@@ -192,18 +191,17 @@ def tune(period: Period, workers: int = 0,
         The choice and every cell.
 
     """
-    workers = workers or os.cpu_count() or 1
     base = period.scenario.terminal
     rhos = tuple(rhos) if rhos is not None else rho_grid(period.prices)
     policy = run_cells(period, stage_cells('policy', None, base.tau, base.rho,
                                            [(w, q) for w in windows for q in quantiles]),
-                       workers, done)
+                       engine, done)
     guide = best(policy).cell.guide
-    by_tau = run_cells(period, stage_cells('tau', guide, 0.0, base.rho, taus), workers, done)
+    by_tau = run_cells(period, stage_cells('tau', guide, 0.0, base.rho, taus), engine, done)
     tau = best(by_tau).cell.tau
     known = {r.cell.rho: r for r in by_tau if r.cell.tau == tau}
     by_rho = run_cells(period, stage_cells('rho', guide, tau, 0.0,
-                                           [r for r in rhos if r not in known]), workers, done)
+                                           [r for r in rhos if r not in known]), engine, done)
     chosen = best(sorted([*by_rho, *known.values()], key=lambda r: r.cell.rho))
     optimum = perfect_foresight_optimum(period).total_cost
     grid = float(grid_only_costs(period.scenario.params, period.prices).sum())
