@@ -48,6 +48,7 @@ def test_quick_run_has_every_row(quick_run):
     report = '\n'.join(lines[:-1])
     for key, label in bench.PATHS.items():
         assert f'({key}) {label}' in report
+    assert set(bench.PATHS) == set('abcdefg')
     paths = res['latency']['paths']
     assert set(paths) == set(bench.PATHS)
     for key in ('a', 'b', 'c', 'f'):
@@ -123,8 +124,74 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
     ros = res['ros']
     assert 'skipped' in ros or (positive(ros['ratio']) and ros['missed'] == 0)
     for key in ('c_over_a_p50', 'c_over_a_cpu_p50', 'horizon_cpu_exponent', 'ros_over_core',
-                'ros_over_core_cpu', 'ros_over_core_min', 'ros_over_core_at_most_1_25'):
+                'ros_over_core_cpu', 'ros_over_core_min', 'ros_over_core_at_most_1_5'):
         assert key in res['targets']
+
+
+def test_quick_run_backends_core_loop_and_backtest(quick_run):
+    text = quick_run[1].strip().splitlines()
+    res = json.loads(text[-1])
+    report = '\n'.join(text[:-1])
+    # HiGHS and Clarabel side by side: the same loop, the same total to solver tolerance
+    side = res['backends']
+    assert side['steps'] == bench.QUICK['steps'] and side['N'] == 48
+    clarabel = side['rows']['clarabel']
+    assert clarabel['total_cost'] == pytest.approx(res['latency']['core_loop_cost'], rel=1e-9)
+    if importlib.util.find_spec('highspy') is not None:
+        highs = side['rows']['highs']
+        assert all(positive(highs[k]) for k in ('p50_ms', 'p95_ms', 'cpu_p50_ms', 'loop_wall_s'))
+        assert highs['fallback_steps'] == 0 and highs['max_violation'] <= 1e-6
+        assert side['total_rel_diff'] <= 1e-4
+        assert side['highs_over_clarabel_p50'] == pytest.approx(
+            highs['p50_ms'] / clarabel['p50_ms'])
+        assert res['targets']['highs_over_clarabel_p50'] == side['highs_over_clarabel_p50']
+    for label in bench.BACKEND_ROWS.values():
+        assert label in report
+    # the full core loop: the default scenario's 1152 steps, the same total every time
+    core = res['core_loop']
+    assert core['steps'] == 1152 and len(core['wall_s']) == bench.QUICK['reps']
+    assert core['same_cost'] and core['median_s'] == pytest.approx(np.median(core['wall_s']))
+    assert res['targets']['core_loop_s'] == core['median_s']
+    assert res['targets']['core_loop_at_most_0_6'] == (core['median_s'] <= 0.6)
+    # the backtest: three controllers, none below the optimum, none above grid only
+    year = res['backtest']
+    assert year['steps'] == bench.QUICK['backtest_steps'] and year['months'] >= 1
+    assert set(year['controllers']) == {'pgmpc', 'mpc', 'policy'}
+    tol = 1e-6 * year['grid_only']
+    for name, row in year['controllers'].items():
+        assert year['optimum_cost'] - tol <= row['cost'] <= year['grid_only'] + tol, name
+        assert 0.0 <= row['capture'] <= 1.0 + 1e-6 and row['max_violation'] <= 1e-5
+        assert positive(row['wall_s'])
+    assert positive(year['wall_s']) and year['wall_s'] >= year['controllers']['pgmpc']['wall_s']
+    # a shorter backtest than a year is reported, not checked against the year's bound
+    assert res['targets']['backtest_s'] is None and res['targets']['backtest_at_most_60'] is None
+
+
+def test_quick_run_targets_follow_their_figures(quick_run):
+    res = json.loads(quick_run[1].strip().splitlines()[-1])
+    t = res['targets']
+    assert t['c_over_a_p50'] == pytest.approx(res['ratios']['c'])
+    assert t['c_over_a_p50_at_least_10'] == (t['c_over_a_p50'] >= 10.0)
+    assert t['horizon_exponents_at_most_1_1'] == (
+        max(t['horizon_exponent'], t['horizon_cpu_exponent']) <= 1.1)
+    # the CVXPYgen row is not run in the quick configuration, and says why
+    g = res['latency']['paths']['g']
+    assert g['skipped'].startswith('--quick')
+    assert t['codegen_over_a_p50'] is None and t['codegen_over_a_p50_at_least_3'] is None
+    assert any(note.startswith('(g) skipped: --quick') for note in res['notes'])
+    lines = quick_run[1].splitlines()
+    assert '  CVXPYgen (g)/(a) p50 >= 3: -: not checked' in lines
+    verdict = 'met' if t['core_loop_at_most_0_6'] else 'NOT met'
+    assert f'  full 1152-step core loop <= 0.6 s: {t["core_loop_s"]:.3f} s: {verdict}' in lines
+
+
+def test_codegen_row_says_why_it_cannot_run():
+    from pgmpc_ros.cli.bench.codegen import unavailable
+    reason = unavailable()
+    if importlib.util.find_spec('cvxpygen') is None:
+        assert reason.startswith('cvxpygen not installed')
+    else:
+        assert reason is None or reason.startswith('no C compiler')
 
 
 def test_quick_run_ros_loop_variants(quick_run):
@@ -157,8 +224,8 @@ def test_quick_run_ros_loop_variants(quick_run):
     assert ros['min_overhead_ms'] == pytest.approx(fastest)
     assert f'ROS adds per step: {ros["overhead_ms"]:.3f} ms' in '\n'.join(text[:-1])
     # the verdict holds for each of the three ratios
-    verdict = res['targets']['ros_over_core_at_most_1_25']
-    assert verdict == (max(ros['ratio'], ros['cpu_ratio'], ros['min_ratio']) <= 1.25)
+    verdict = res['targets']['ros_over_core_at_most_1_5']
+    assert verdict == (max(ros['ratio'], ros['cpu_ratio'], ros['min_ratio']) <= 1.5)
     assert ros['ros_executor'] == ('events' if events_executor_available() else 'single')
     assert ros['recorder_executor'] == ros['single_executor'] == 'single'
     assert ros['topic_executor'] == ros['ros_executor']

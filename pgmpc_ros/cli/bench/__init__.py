@@ -25,13 +25,18 @@ best round or the median of paired ratios.
 Modules, one per part of the report:
 
 * :mod:`~pgmpc_ros.cli.bench.solve_latency`: per-step solve latency of the production
-  solver and its peers, paths (a) to (f), on the problems of one closed loop;
+  solver and its peers, paths (a) to (g), on the problems of one closed loop;
 * :mod:`~pgmpc_ros.cli.bench.peers`: the peers written for the benchmark, cvxpy rebuilt
-  every step (b) and do-mpc (e);
+  every step (b) and do-mpc (e); :mod:`~pgmpc_ros.cli.bench.codegen`: the C code CVXPYgen
+  generates for (c)'s problem (g);
+* :mod:`~pgmpc_ros.cli.bench.backends`: the HiGHS and Clarabel backends side by side;
 * :mod:`~pgmpc_ros.cli.bench.horizon_scaling`: the production per-step cost against
   ``N`` and its fitted exponent;
 * :mod:`~pgmpc_ros.cli.bench.warm_start`: the production solver warm against cold;
 * :mod:`~pgmpc_ros.cli.bench.full_horizon`: the full-horizon optimum, timed;
+* :mod:`~pgmpc_ros.cli.bench.core_loop`: the full 1152-step PG-MPC core loop, timed;
+* :mod:`~pgmpc_ros.cli.bench.year_backtest`: a backtest of three controllers over a year
+  (17,520 steps), timed;
 * :mod:`~pgmpc_ros.cli.bench.fleet_sites`: ``M`` sites in one process, core and ROS;
 * :mod:`~pgmpc_ros.cli.bench.ros_loop`: the ROS lockstep loop against the core loop;
 * :mod:`~pgmpc_ros.cli.bench.suite`: all parts in order, the configurations and the
@@ -46,6 +51,7 @@ quantity as path (a): the wall time of the production solver's update and solve 
 that each ``Decision.solve_s`` carries.
 """
 
+from pgmpc_ros.cli.bench.backends import BACKEND_ROWS
 from pgmpc_ros.cli.bench.command import build_parser, main
 from pgmpc_ros.cli.bench.fleet_sites import fleet, site_scenarios
 from pgmpc_ros.cli.bench.instruments import IterationCounter, RecordingSolver
@@ -55,6 +61,6 @@ from pgmpc_ros.cli.bench.ros_loop import ROS_VARIANTS
 from pgmpc_ros.cli.bench.solve_latency import PATHS
 from pgmpc_ros.cli.bench.suite import FULL, QUICK, run_bench
 
-__all__ = ['build_parser', 'main', 'fleet', 'site_scenarios', 'IterationCounter',
+__all__ = ['BACKEND_ROWS', 'build_parser', 'main', 'fleet', 'site_scenarios', 'IterationCounter',
            'RecordingSolver', 'pgmpc_loop', 'tiled_scenario', 'format_report',
            'ROS_VARIANTS', 'PATHS', 'FULL', 'QUICK', 'run_bench']

@@ -13,12 +13,12 @@
 # limitations under the License.
 
 """
-``pgmpc_bench``: solve latency of the solver paths, scaling, warm start, fleet, ROS loop.
+``pgmpc_bench``: solve latency of the solver paths, backends, scaling, loops, fleet, ROS.
 
 Example::
 
-    pgmpc_bench                  # the full benchmark on the default scenario (a few minutes)
-    pgmpc_bench --quick --json   # a smoke run (< 30 s); the last line is one JSON object
+    pgmpc_bench                  # the full benchmark on the default scenario (minutes)
+    pgmpc_bench --quick --json   # a smoke run (< 1 min); the last line is one JSON object
     pgmpc_bench --reps 9         # more repetitions of the ROS/core loop pair (default 5)
 
 What each part measures is in the docstring of its module (:mod:`pgmpc_ros.cli.bench`).
@@ -50,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--sites', default=None, help='fleet sizes (default 10,100)')
     parser.add_argument('--sample', type=int, default=None,
                         help='problems sampled for the slow paths (b), (d), (e) (default 60)')
-    parser.add_argument('--quick', action='store_true', help='a smoke run in under 30 s')
+    parser.add_argument('--quick', action='store_true',
+                        help='a smoke run in under a minute (no CVXPYgen row)')
     parser.add_argument('--no-ros', action='store_true', help='skip the ROS lockstep loop')
     parser.add_argument('--reps', type=int, default=None,
                         help='repetitions of the ROS and core loops (default 5; --quick 1)')

@@ -27,6 +27,7 @@ from typing import List
 
 import numpy as np
 
+from pgmpc_ros.cli.bench.backends import BACKEND_ROWS
 from pgmpc_ros.cli.bench.ros_loop import ROS_VARIANTS
 from pgmpc_ros.cli.bench.solve_latency import PATHS
 
@@ -38,7 +39,7 @@ def _fmt(value, spec='.2f') -> str:
 
 
 def _latency_lines(lat: dict, ratios: dict) -> List[str]:
-    """Return the table of paths (a) to (f)."""
+    """Return the table of paths (a) to (g)."""
     lines = [f'per-step solve latency, default scenario, N = {lat["N"]}, '
              f'{lat["problems"]} closed-loop problems (PG-MPC total {lat["core_loop_cost"]:.1f}, '
              f'{lat["fallback_steps"]} steps not solved first time)',
@@ -59,6 +60,54 @@ def _latency_lines(lat: dict, ratios: dict) -> List[str]:
         lines.append(f'{name:<48} {row["p50_ms"]:9.2f} {row["p95_ms"]:9.2f} '
                      f'{row["max_ms"]:9.2f} {row["n"]:5d} {ratio:7.2f} {_fmt(diff, ".1e"):>9} '
                      f'{_fmt(row.get("cpu_p50_ms")):>8}')
+    g = lat['paths']['g']
+    if 'skipped' not in g:
+        lines.append(f'(g): {g["solver"]} code generated and compiled in {g["build_s"]:.0f} s; '
+                     f'x (a) over its own replay of (a) by turns (p50 {g["a_p50_ms"]:.2f} ms); '
+                     f'{g["failed"]} of {g["n"]} solves not optimal')
+    return lines
+
+
+def _backend_lines(side: dict) -> List[str]:
+    """Return the table of the HiGHS and Clarabel backends side by side."""
+    lines = [f'backends side by side: one PG-MPC closed loop each, default scenario, '
+             f'N = {side["N"]}, {side["steps"]} steps (solve call per step; total: the '
+             'closed-loop cost)',
+             f'{"backend":<58} {"p50 [ms]":>9} {"p95 [ms]":>9} {"cpu p50":>8} '
+             f'{"loop [s]":>9} {"total":>12} {"fallbacks":>9}']
+    lines.append('-' * len(lines[-1]))
+    for name, label in BACKEND_ROWS.items():
+        row = side['rows'][name]
+        if 'skipped' in row:
+            lines.append(f'{label:<58} skipped: {row["skipped"]}')
+            continue
+        lines.append(f'{label:<58} {row["p50_ms"]:9.3f} {row["p95_ms"]:9.3f} '
+                     f'{row["cpu_p50_ms"]:8.3f} {row["loop_wall_s"]:9.2f} '
+                     f'{row["total_cost"]:12.3f} {row["fallback_steps"]:9d}')
+    if side['highs_over_clarabel_p50'] is not None:
+        lines.append(f'HiGHS / Clarabel p50 = {side["highs_over_clarabel_p50"]:.2f}; totals '
+                     f'differ by {side["total_rel_diff"]:.1e} (relative)')
+    return lines
+
+
+def _core_and_backtest_lines(core: dict, year: dict) -> List[str]:
+    """Return the lines of the full core loop and of the backtest."""
+    walls = ' '.join(f'{w:.3f}' for w in core['wall_s'])
+    lines = [f'core loop: PG-MPC over the default scenario\'s {core["steps"]} steps '
+             f'(closed_loop.simulate): median {core["median_s"]:.3f} s, fastest '
+             f'{core["min_s"]:.3f} s ({core["per_step_ms"]:.3f} ms a step; each loop: {walls} '
+             f's; total {core["total_cost"]:.1f})',
+             '',
+             f'backtest: {year["steps"]} steps ({year["months"]} months) of the default profile '
+             f'tiled, N = {year["N"]}, three controllers, the perfect-foresight optimum and '
+             f'the monthly figures (energy.backtest.backtest): {year["wall_s"]:.1f} s',
+             f'{"controller":<12} {"loop [s]":>9} {"cost":>14} {"capture":>8} '
+             f'{"max violation":>14}']
+    for name, row in year['controllers'].items():
+        lines.append(f'{name:<12} {row["wall_s"]:9.2f} {row["cost"]:14.1f} '
+                     f'{_fmt(row["capture"], ".3f"):>8} {row["max_violation"]:14.1e}')
+    lines.append(f'{"optimum":<12} {year["optimum_s"]:9.2f} {year["optimum_cost"]:14.1f}   '
+                 f'(grid only {year["grid_only"]:.1f})')
     return lines
 
 
@@ -166,17 +215,31 @@ def format_ros(ros: dict) -> List[str]:
     return lines
 
 
+def _verdict(met) -> str:
+    """Return ``met``, ``NOT met`` or ``not checked`` (None)."""
+    return 'not checked' if met is None else ('met' if met else 'NOT met')
+
+
 def _target_lines(t: dict, full: dict) -> List[str]:
-    """Return the line of the targets."""
-    return [f'targets: (c)/(a) p50 = {_fmt(t["c_over_a_p50"])} wall, '
-            f'{_fmt(t["c_over_a_cpu_p50"])} CPU (>= 3: {t["c_over_a_p50_at_least_3"]}); '
-            f'exponent = {_fmt(t["horizon_exponent"])} wall, '
+    """Return the lines of the targets, one a target."""
+    return ['targets:',
+            f'  per-step (c)/(a) p50 >= 10: {_fmt(t["c_over_a_p50"])} wall, '
+            f'{_fmt(t["c_over_a_cpu_p50"])} CPU: {_verdict(t["c_over_a_p50_at_least_10"])}',
+            f'  CVXPYgen (g)/(a) p50 >= 3: {_fmt(t["codegen_over_a_p50"])}: '
+            f'{_verdict(t["codegen_over_a_p50_at_least_3"])}',
+            f'  cost linear in N, exponents <= 1.1: {_fmt(t["horizon_exponent"])} wall, '
             f'{_fmt(t["horizon_cpu_exponent"])} CPU '
-            f'(<= 1: {t["horizon_cpu_exponent_at_most_1"]}); '
-            f'ROS/core = {_fmt(t["ros_over_core"])} wall, {_fmt(t["ros_over_core_cpu"])} CPU, '
-            f'{_fmt(t["ros_over_core_min"])} min '
-            f'(<= 1.25: {t["ros_over_core_at_most_1_25"]}); '
-            f'full horizon {full["steps"]} steps {full["production_s"]:.2f} s']
+            f'({_fmt(t["horizon_iteration_exponent"])} per iteration): '
+            f'{_verdict(t["horizon_exponents_at_most_1_1"])}',
+            f'  full 1152-step core loop <= 0.6 s: {t["core_loop_s"]:.3f} s: '
+            f'{_verdict(t["core_loop_at_most_0_6"])}',
+            f'  17520-step backtest of three controllers <= 60 s: '
+            f'{_fmt(t["backtest_s"], ".1f")} s: {_verdict(t["backtest_at_most_60"])}',
+            f'  ROS loop <= 1.5x the core loop: {_fmt(t["ros_over_core"])} wall, '
+            f'{_fmt(t["ros_over_core_cpu"])} CPU, {_fmt(t["ros_over_core_min"])} min: '
+            f'{_verdict(t["ros_over_core_at_most_1_5"])}',
+            f'  reported: HiGHS / Clarabel p50 {_fmt(t["highs_over_clarabel_p50"])}; full '
+            f'horizon {full["steps"]} steps {full["production_s"]:.2f} s']
 
 
 def format_report(res: dict) -> str:
@@ -195,9 +258,11 @@ def format_report(res: dict) -> str:
 
     """
     sections = [_latency_lines(res['latency'], res['ratios']),
+                _backend_lines(res['backends']),
                 _horizon_lines(res['horizons']),
                 _warm_start_lines(res['warm_start']),
                 _full_horizon_lines(res['full_horizon']),
+                _core_and_backtest_lines(res['core_loop'], res['backtest']),
                 _fleet_lines(res['fleet']),
                 format_ros(res['ros']),
                 _target_lines(res['targets'], res['full_horizon'])]

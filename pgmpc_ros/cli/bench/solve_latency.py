@@ -13,7 +13,7 @@
 # limitations under the License.
 
 """
-Per-step solve latency of six solver paths on the problems of one PG-MPC closed loop.
+Per-step solve latency of seven solver paths on the problems of one PG-MPC closed loop.
 
 The rows, each on the closed-loop problems of the default scenario at N = 48:
 
@@ -31,6 +31,10 @@ The rows, each on the closed-loop problems of the default scenario at N = 48:
     last solution, on the sample; skipped when do-mpc is not installed.
 (f) the solve time Clarabel itself reports inside (c): ``(c) - (f)`` is cvxpy's
     overhead per step.
+(g) C code that CVXPYgen generates for (c)'s problem
+    (:mod:`~pgmpc_ros.cli.bench.codegen`), on every problem, timed by turns with its own
+    replay of (a): its ``x (a)`` is over that replay's p50. Skipped in the quick
+    configuration and where CVXPYgen or a C compiler is missing.
 
 Timing by turns: the speed of a shared machine drifts within seconds, so (a) and (c)
 are timed problem by problem, one right after the other, and the drift hits both alike.
@@ -47,6 +51,7 @@ from typing import Callable, Dict, List
 
 import numpy as np
 
+from pgmpc_ros.cli.bench.codegen import codegen_row, CODEGEN_SOLVER
 from pgmpc_ros.cli.bench.peers import DoMpcPeer, solve_rebuilt
 from pgmpc_ros.cli.bench.problems import pgmpc_loop, sample_calls, tiled_scenario
 from pgmpc_ros.cli.bench.stats import p50_ms, percentiles, rel_diff
@@ -60,6 +65,7 @@ PATHS = {
     'd': 'CasADi + IPOPT',
     'e': 'do-mpc',
     'f': 'Clarabel solve time reported for (c)',
+    'g': f'CVXPYgen C code ({CODEGEN_SOLVER}) for (c)',
 }
 #: The horizon of the latency table.
 LATENCY_N = 48
@@ -163,10 +169,10 @@ def _sampled_paths(ocp, terminal, calls: list, scale: float,
     return rows, agree
 
 
-def latency(steps: int, sample: int, notes: List[str],
+def latency(steps: int, sample: int, notes: List[str], quick: bool = False,
             tick: Callable[[str], None] = lambda text: None) -> dict:
     """
-    Time paths (a) to (f) on the problems of one PG-MPC closed loop, N = 48.
+    Time paths (a) to (g) on the problems of one PG-MPC closed loop, N = 48.
 
     Parameters
     ----------
@@ -176,6 +182,8 @@ def latency(steps: int, sample: int, notes: List[str],
         Problems, spread over the loop, that (b), (d) and (e) solve.
     notes : list of str
         Gets a line for each path skipped.
+    quick : bool
+        The quick configuration (no CVXPYgen row).
     tick : callable
         Called with a label after each part.
 
@@ -199,7 +207,10 @@ def latency(steps: int, sample: int, notes: List[str],
     sampled, agree = _sampled_paths(ocp, terminal, sample_calls(calls, sample), scale, tick)
     paths.update(sampled)
     agree = {'c': c_diff, **agree}
-    for key in ('d', 'e'):
+    paths['g'] = codegen_row(scenario, calls, scale, quick, tick)
+    if 'skipped' not in paths['g']:
+        agree['g'] = paths['g']['objective_rel_diff']
+    for key in ('d', 'e', 'g'):
         if 'skipped' in paths[key]:
             notes.append(f'({key}) skipped: {paths[key]["skipped"]}')
     return {'paths': paths, 'objective_rel_diff_vs_a': agree, 'core_loop_wall_s': loop.wall_s,
@@ -210,7 +221,7 @@ def latency(steps: int, sample: int, notes: List[str],
 
 
 def ratios(paths: dict) -> Dict[str, float]:
-    """Return each path's p50 over the production p50."""
+    """Return each path's p50 over the production p50 (its own replay's, if it has one)."""
     base = paths['a']['p50_ms']
-    return {key: row['p50_ms'] / base for key, row in paths.items()
+    return {key: row['p50_ms'] / row.get('a_p50_ms', base) for key, row in paths.items()
             if key != 'a' and 'p50_ms' in row}
