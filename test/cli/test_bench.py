@@ -151,7 +151,9 @@ def test_quick_run_backends_core_loop_and_backtest(quick_run):
     core = res['core_loop']
     assert core['steps'] == 1152 and len(core['wall_s']) == bench.QUICK['reps']
     assert core['same_cost'] and core['median_s'] == pytest.approx(np.median(core['wall_s']))
+    assert len(core['cpu_s']) == len(core['wall_s']) and all(map(positive, core['cpu_s']))
     assert res['targets']['core_loop_s'] == core['median_s']
+    assert res['targets']['core_loop_cpu_s'] == core['cpu_median_s']
     assert res['targets']['core_loop_at_most_0_6'] == (core['median_s'] <= 0.6)
     # the backtest: three controllers, none below the optimum, none above grid only
     year = res['backtest']
@@ -163,6 +165,7 @@ def test_quick_run_backends_core_loop_and_backtest(quick_run):
         assert 0.0 <= row['capture'] <= 1.0 + 1e-6 and row['max_violation'] <= 1e-5
         assert positive(row['wall_s'])
     assert positive(year['wall_s']) and year['wall_s'] >= year['controllers']['pgmpc']['wall_s']
+    assert positive(year['cpu_s'])
     # a shorter backtest than a year is reported, not checked against the year's bound
     assert res['targets']['backtest_s'] is None and res['targets']['backtest_at_most_60'] is None
 
@@ -182,7 +185,8 @@ def test_quick_run_targets_follow_their_figures(quick_run):
     lines = quick_run[1].splitlines()
     assert '  CVXPYgen (g)/(a) p50 >= 3: -: not checked' in lines
     verdict = 'met' if t['core_loop_at_most_0_6'] else 'NOT met'
-    assert f'  full 1152-step core loop <= 0.6 s: {t["core_loop_s"]:.3f} s: {verdict}' in lines
+    assert (f'  full 1152-step core loop <= 0.6 s: {t["core_loop_s"]:.3f} s (CPU '
+            f'{t["core_loop_cpu_s"]:.3f} s): {verdict}') in lines
 
 
 def test_codegen_row_says_why_it_cannot_run():

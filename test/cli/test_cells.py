@@ -20,7 +20,7 @@ from functools import partial
 import sys
 
 import numpy as np
-from pgmpc_ros.cli import sweep
+from pgmpc_ros.cli import sweep, tune as tune_cli
 from pgmpc_ros.cli.cells import CellEngine, run_cells
 from pgmpc_ros.energy.backtest import Period
 from pgmpc_ros.energy.policies import GuideSettings
@@ -104,6 +104,24 @@ def test_tune_on_a_dask_cluster_equals_the_run_in_this_process(scenario, cluster
     assert len(finished) == len(here.cells) == 4 + 2 + 2
 
 
+def test_pgmpc_tune_on_a_dask_scheduler_writes_the_local_file(tmp_path, capsys, cluster):
+    # three days of hourly prices with a daily swing: 96 half-hour steps after the horizon
+    hours = ''.join(f'2024-01-0{1 + h // 24}T{h % 24:02d}:00:00+01:00,'
+                    f'{60.0 + 40.0 * np.sin(h * np.pi / 12.0):.3f}\n' for h in range(72))
+    prices = tmp_path / 'prices.csv'
+    prices.write_text('timestamp,price\n' + hours)
+    common = ['--prices', str(prices), '--price-scale', '0.01', '--forecast', 'perfect',
+              '--quiet']
+    assert tune_cli.main(common + ['--workers', '1', '-o', str(tmp_path / 'local.yaml')]) == 0
+    local_out = capsys.readouterr().out
+    assert tune_cli.main(common + ['--scheduler', cluster.scheduler_address,
+                                   '-o', str(tmp_path / 'dask.yaml')]) == 0
+    dask_out = capsys.readouterr().out
+    local = (tmp_path / 'local.yaml').read_text()
+    assert 'tau' in local and (tmp_path / 'dask.yaml').read_text() == local
+    assert dask_out.replace('dask.yaml', 'local.yaml') == local_out
+
+
 @pytest.mark.parametrize('address, words', [
     ('nonsense://nowhere', '--scheduler nonsense://nowhere: unknown address scheme'),
     ('tcp://', '--scheduler tcp://: no host'),
@@ -115,6 +133,19 @@ def test_a_bad_scheduler_address_is_one_line_and_status_2(tmp_path, capsys, addr
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert err.startswith(f'pgmpc_sweep: error: {words}') and '\n' not in err
+
+
+def test_pgmpc_tune_bad_engine_flags_are_one_line_and_status_2(tmp_path, capsys):
+    pytest.importorskip('distributed')
+    prices = tmp_path / 'prices.csv'
+    prices.write_text('timestamp,price\n' + ''.join(
+        f'2024-01-0{1 + h // 24}T{h % 24:02d}:00:00+01:00,1.0\n' for h in range(72)))
+    for flags, words in ((['--workers', '0'], '--workers must be >= 1, got 0'),
+                         (['--scheduler', 'tcp://'], '--scheduler tcp://: no host')):
+        rc = tune_cli.main(['--prices', str(prices), '-o', str(tmp_path / 't.yaml'), *flags])
+        err = capsys.readouterr().err.strip()
+        assert rc == 2 and err == f'pgmpc_tune: error: {words}', err
+        assert not (tmp_path / 't.yaml').exists()
 
 
 def test_without_dask_the_scheduler_flag_names_the_extra(tmp_path, capsys, monkeypatch):

@@ -18,7 +18,9 @@ The full PG-MPC core loop: the default scenario's 1152 steps through ``simulate`
 The controller ``pgmpc_compare`` runs (the production solver, the guide policy, the plan
 check and the safety filter) on the default scenario (24 days, N = 48), built before the
 clock starts; the wall time is that of :func:`~pgmpc_ros.core.closed_loop.simulate` alone,
-over ``reps`` loops in a row, and the figure checked is their median.
+over ``reps`` loops in a row, and the figure checked is their median. The process's CPU
+time of each loop is beside it: on a shared machine the wall time also counts the other
+jobs' turns on the cores, the CPU time does not.
 """
 
 import time
@@ -45,21 +47,24 @@ def core_loop(reps: int, tick: Callable[[str], None] = lambda text: None) -> dic
     Returns
     -------
     dict
-        ``steps``, ``wall_s`` (each loop), ``median_s``, ``min_s``, ``per_step_ms`` (the
+        ``steps``, ``wall_s`` and ``cpu_s`` (each loop), ``median_s``, ``cpu_median_s``,
+        ``min_s``, ``per_step_ms`` (the
         median loop over its steps), ``total_cost`` and ``same_cost`` (every loop paid
         the same total).
 
     """
     scenario = default_scenario()
-    walls, costs = [], []
+    walls, cpus, costs = [], [], []
     for _ in range(max(1, int(reps))):
         controller = build_controller('pgmpc', scenario)
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
         walls.append(time.perf_counter() - start)
+        cpus.append(time.process_time() - cpu_start)
         costs.append(loop.total_cost)
     tick('core loop')
     median = float(np.median(walls))
-    return {'steps': scenario.steps, 'wall_s': walls, 'median_s': median,
+    return {'steps': scenario.steps, 'wall_s': walls, 'median_s': median, 'cpu_s': cpus,
+            'cpu_median_s': float(np.median(cpus)),
             'min_s': float(min(walls)), 'per_step_ms': median * 1e3 / scenario.steps,
             'total_cost': costs[0], 'same_cost': bool(len(set(costs)) == 1)}

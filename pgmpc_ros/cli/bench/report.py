@@ -95,12 +95,14 @@ def _core_and_backtest_lines(core: dict, year: dict) -> List[str]:
     walls = ' '.join(f'{w:.3f}' for w in core['wall_s'])
     lines = [f'core loop: PG-MPC over the default scenario\'s {core["steps"]} steps '
              f'(closed_loop.simulate): median {core["median_s"]:.3f} s, fastest '
-             f'{core["min_s"]:.3f} s ({core["per_step_ms"]:.3f} ms a step; each loop: {walls} '
-             f's; total {core["total_cost"]:.1f})',
+             f'{core["min_s"]:.3f} s, CPU median {core["cpu_median_s"]:.3f} s '
+             f'({core["per_step_ms"]:.3f} ms a step; each loop: {walls} s; total '
+             f'{core["total_cost"]:.1f})',
              '',
              f'backtest: {year["steps"]} steps ({year["months"]} months) of the default profile '
              f'tiled, N = {year["N"]}, three controllers, the perfect-foresight optimum and '
-             f'the monthly figures (energy.backtest.backtest): {year["wall_s"]:.1f} s',
+             f'the monthly figures (energy.backtest.backtest): {year["wall_s"]:.1f} s '
+             f'(CPU {year["cpu_s"]:.1f} s)',
              f'{"controller":<12} {"loop [s]":>9} {"cost":>14} {"capture":>8} '
              f'{"max violation":>14}']
     for name, row in year['controllers'].items():
@@ -231,10 +233,11 @@ def _target_lines(t: dict, full: dict) -> List[str]:
             f'{_fmt(t["horizon_cpu_exponent"])} CPU '
             f'({_fmt(t["horizon_iteration_exponent"])} per iteration): '
             f'{_verdict(t["horizon_exponents_at_most_1_1"])}',
-            f'  full 1152-step core loop <= 0.6 s: {t["core_loop_s"]:.3f} s: '
-            f'{_verdict(t["core_loop_at_most_0_6"])}',
+            f'  full 1152-step core loop <= 0.6 s: {t["core_loop_s"]:.3f} s '
+            f'(CPU {t["core_loop_cpu_s"]:.3f} s): {_verdict(t["core_loop_at_most_0_6"])}',
             f'  17520-step backtest of three controllers <= 60 s: '
-            f'{_fmt(t["backtest_s"], ".1f")} s: {_verdict(t["backtest_at_most_60"])}',
+            f'{_fmt(t["backtest_s"], ".1f")} s (CPU {_fmt(t["backtest_cpu_s"], ".1f")} s): '
+            f'{_verdict(t["backtest_at_most_60"])}',
             f'  ROS loop <= 1.5x the core loop: {_fmt(t["ros_over_core"])} wall, '
             f'{_fmt(t["ros_over_core_cpu"])} CPU, {_fmt(t["ros_over_core_min"])} min: '
             f'{_verdict(t["ros_over_core_at_most_1_5"])}',

@@ -32,9 +32,10 @@ The targets it checks (:func:`targets`), each printed with its figure, met or no
   problem, ``(g)/(a) >= 3`` (None when the row was skipped);
 * the per-step cost linear in ``N``: the fitted wall and CPU exponents both ``<= 1.1``
   (the per-iteration exponent beside them);
-* the full 1152-step PG-MPC core loop in at most 0.6 s (median of its repetitions);
-* a backtest of three controllers over 17,520 steps in at most 60 s (None in a
-  configuration that backtests fewer steps);
+* the full 1152-step PG-MPC core loop in at most 0.6 s (median wall time of its
+  repetitions; the CPU time beside it);
+* a backtest of three controllers over 17,520 steps in at most 60 s (wall; the CPU time
+  beside it; None in a configuration that backtests fewer steps);
 * the ROS lockstep loop within 1.5x of the core loop, by all three of its ratios
   (median wall, median CPU, fastest over fastest);
 * the HiGHS over Clarabel per-step p50 and the time of the full-horizon optimum (11520
@@ -118,9 +119,10 @@ def targets(lat: dict, scaling: dict, full: dict, ros: dict, side: dict, core: d
         'horizon_cpu_exponent': exponents[1],
         'horizon_exponents_at_most_1_1': bool(max(exponents) <= EXPONENT_MAX),
         'horizon_iteration_exponent': scaling['iteration_exponent'],
-        'core_loop_s': core['median_s'],
+        'core_loop_s': core['median_s'], 'core_loop_cpu_s': core['cpu_median_s'],
         'core_loop_at_most_0_6': bool(core['median_s'] <= CORE_LOOP_MAX_S),
         'backtest_s': backtest_s,
+        'backtest_cpu_s': year['cpu_s'] if backtest_s is not None else None,
         'backtest_at_most_60': _at_most(backtest_s, BACKTEST_MAX_S),
         'ros_over_core': ros_ratios[0],
         'ros_over_core_cpu': ros_ratios[1],

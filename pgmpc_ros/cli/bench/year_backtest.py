@@ -20,7 +20,7 @@ guide policy each as one continuous closed loop over the period, then the perfec
 optimum of the whole period (one program, the production solver) and the monthly figures.
 The period is the default price profile tiled to a year (the default site, N = 48, perfect
 forecast, the fixed guide policy): what is timed is the engine, not a market. The figure
-checked is the wall time of the whole call.
+checked is the wall time of the whole call; the process's CPU time is beside it.
 """
 
 import time
@@ -49,15 +49,16 @@ def year_backtest(steps: int, tick: Callable[[str], None] = lambda text: None) -
     Returns
     -------
     dict
-        ``steps``, ``N``, ``wall_s`` (the whole backtest), ``months``, ``grid_only``,
+        ``steps``, ``N``, ``wall_s`` and ``cpu_s`` (the whole backtest: wall and the
+        process's CPU time), ``months``, ``grid_only``,
         ``optimum_cost``, ``optimum_s`` and ``controllers``: per controller its loop's
         ``wall_s``, ``cost``, ``capture`` and ``max_violation``.
 
     """
     period = Period(tiled_scenario(steps, BACKTEST_N))
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     report = backtest(period, BACKTEST_CONTROLLERS)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     controllers = {}
     for name in BACKTEST_CONTROLLERS:
         figures = report.total.controllers[name]
@@ -65,6 +66,7 @@ def year_backtest(steps: int, tick: Callable[[str], None] = lambda text: None) -
                              'capture': figures.capture,
                              'max_violation': figures.max_violation}
     tick('backtest')
-    return {'steps': steps, 'N': BACKTEST_N, 'wall_s': wall, 'months': len(report.months),
+    return {'steps': steps, 'N': BACKTEST_N, 'wall_s': wall, 'cpu_s': cpu,
+            'months': len(report.months),
             'grid_only': report.total.grid_only, 'optimum_cost': report.total.optimum,
             'optimum_s': report.optimum.wall_s, 'controllers': controllers}
