@@ -47,7 +47,7 @@ from pgmpc_ros.energy.model import EnergyParams, grid_only_input
 from pgmpc_ros.energy.policies import (guide_settings, GuideSettings, make_policy,
                                        ObservingController)
 from pgmpc_ros.energy.prices import PriceSeries
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import on_forecast, scenario_controller
 from pgmpc_ros.energy.scenario import Scenario
 from pgmpc_ros.energy.site_config import CONTROLLER_NODE, site_scenario, SiteConfig
 from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
@@ -71,12 +71,15 @@ class Period:
         Realised prices before the period, oldest first (the guide policy's record).
     guide : GuideSettings
         The guide policy.
+    source : str
+        The price file and column, for reports.
 
     """
 
     scenario: Scenario
     history: np.ndarray = field(default_factory=lambda: np.zeros(0))
     guide: GuideSettings = GuideSettings()
+    source: str = ''
 
     @property
     def prices(self) -> np.ndarray:
@@ -133,7 +136,7 @@ def market_period(series: PriceSeries, site: SiteConfig, start: Optional[datetim
     except ValueError as exc:
         raise ScenarioError(f'{site.source or "params"}: {exc}') from None
     return Period(site_scenario(site, part, steps=last - first),
-                  np.array(series.prices[:first]), guide)
+                  np.array(series.prices[:first]), guide, series.source)
 
 
 def _step_of(series: PriceSeries, instant: datetime, what: str) -> int:
@@ -176,7 +179,8 @@ def closed_loop(name: str, period: Period,
                          f'{", ".join(BACKTEST_CONTROLLERS)}')
     s, guide = period.scenario, period.guide
     policy = make_policy(s.params, guide.mode, guide.window, guide.quantile, period.history)
-    controller = ObservingController(build_controller(name, s, policy=policy), policy)
+    controller = on_forecast(ObservingController(scenario_controller(name, s, policy=policy),
+                                                 policy), s)
     return simulate(s.ocp, controller, s.x0, s.w, s.steps, progress=progress)
 
 

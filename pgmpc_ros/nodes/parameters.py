@@ -24,6 +24,7 @@ from dataclasses import dataclass, fields
 from typing import Dict, List, Optional, Sequence
 
 from pgmpc_ros.energy.model import EnergyParams
+from pgmpc_ros.energy.policies import DEFAULT_QUANTILE, DEFAULT_WINDOW
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
 
@@ -106,6 +107,18 @@ STATE_TOLERANCE_SPEC = ParamSpec(
     '(states_outside); further out it is rejected', 0.0, 1e9)
 
 
+#: The guide policy's threshold (:mod:`pgmpc_ros.energy.policies`): the rule policy's
+#: ``p_bar`` (``fixed``) or a quantile of the last ``p_bar_window`` prices.
+GUIDE_SPECS = [
+    ParamSpec('p_bar_mode', 'fixed', "'fixed' (p_bar) or 'trailing_quantile' (p_bar(k) = the "
+              'p_bar_quantile of the last p_bar_window realised prices; the rule policy)'),
+    ParamSpec('p_bar_window', DEFAULT_WINDOW, 'trailing_quantile: steps of past prices',
+              1, 10_000_000),
+    ParamSpec('p_bar_quantile', DEFAULT_QUANTILE, 'trailing_quantile: quantile in [0, 1]',
+              0.0, 1.0),
+]
+
+
 def model_specs(names: Sequence[str]) -> List[ParamSpec]:
     """Return the specs of the named :class:`EnergyParams` fields, defaults from the dataclass."""
     defaults = {f.name: f.default for f in fields(EnergyParams)}
@@ -134,37 +147,3 @@ def declare(node, specs: Sequence[ParamSpec]) -> Dict[str, object]:
 def defaults(specs: Sequence[ParamSpec]) -> Dict[str, object]:
     """Return ``{name: default}`` of ``specs``."""
     return {s.name: s.default for s in specs}
-
-
-def init_rclpy(program: str, args=None) -> bool:
-    """
-    Call ``rclpy.init(args=args)``; on arguments rcl refuses, print one line and return False.
-
-    rcl reads ``--ros-args`` in ``init``: a ``--params-file`` that is missing or not YAML
-    fails there, before any node exists, with an ``RCLError`` whose text ends in the C
-    source locations. The caller exits with status 2, as for a bad parameter value.
-
-    Parameters
-    ----------
-    program : str
-        The executable's name, the start of the line.
-    args : list of str, optional
-        The command line (``sys.argv`` when None).
-
-    Returns
-    -------
-    bool
-        True when rclpy is initialised.
-
-    """
-    import sys
-    import rclpy
-    from rclpy.impl.implementation_singleton import rclpy_implementation
-
-    try:
-        rclpy.init(args=args)
-    except rclpy_implementation.RCLError as exc:
-        reason = str(exc).split(', at /')[0].strip()
-        print(f'{program}: error: {reason}', file=sys.stderr)
-        return False
-    return True

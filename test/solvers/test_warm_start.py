@@ -30,7 +30,7 @@ def pgmpc_problems(N: int, steps: int, terminal=None):
     """
     Return the scenario and the problems a cold PG-MPC loop of ``steps`` steps solved.
 
-    Each problem is ``(x, w, x_f, warm_u, plan)`` (``bench.RecordingSolver``).
+    Each problem is ``(x, w, x_f, warm_u, plan)`` (``core.solver.RecordingSolver``).
     """
     scenario = default_scenario().replace(N=N, steps=steps)
     if terminal is not None:

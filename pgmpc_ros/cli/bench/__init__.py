@@ -54,13 +54,13 @@ that each ``Decision.solve_s`` carries.
 from pgmpc_ros.cli.bench.backends import BACKEND_ROWS
 from pgmpc_ros.cli.bench.command import build_parser, main
 from pgmpc_ros.cli.bench.fleet_sites import fleet, site_scenarios
-from pgmpc_ros.cli.bench.instruments import IterationCounter, RecordingSolver
+from pgmpc_ros.cli.bench.instruments import IterationCounter
 from pgmpc_ros.cli.bench.problems import pgmpc_loop, tiled_scenario
 from pgmpc_ros.cli.bench.report import format_report
 from pgmpc_ros.cli.bench.ros_loop import ROS_VARIANTS
 from pgmpc_ros.cli.bench.solve_latency import PATHS
 from pgmpc_ros.cli.bench.suite import FULL, QUICK, run_bench
 
-__all__ = ['BACKEND_ROWS', 'build_parser', 'main', 'fleet', 'site_scenarios', 'IterationCounter',
-           'RecordingSolver', 'pgmpc_loop', 'tiled_scenario', 'format_report',
+__all__ = ['BACKEND_ROWS', 'build_parser', 'main', 'fleet', 'site_scenarios',
+           'IterationCounter', 'pgmpc_loop', 'tiled_scenario', 'format_report',
            'ROS_VARIANTS', 'PATHS', 'FULL', 'QUICK', 'run_bench']

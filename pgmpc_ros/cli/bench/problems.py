@@ -26,9 +26,9 @@ from typing import Optional
 
 import numpy as np
 
-from pgmpc_ros.cli.bench.instruments import recording
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.core.solver import RecordingSolver
+from pgmpc_ros.energy.runs import scenario_controller
 from pgmpc_ros.energy.scenario import default_scenario, Scenario
 
 
@@ -74,19 +74,19 @@ def pgmpc_loop(scenario: Scenario, solver=None):
     scenario : Scenario
         The scenario.
     solver : HorizonSolver, optional
-        The solver recorded (default: the one ``build_controller`` gives, the production
+        The solver recorded (default: the one ``scenario_controller`` gives, the production
         solver).
 
     Returns
     -------
     tuple
         ``(loop, recorder)``: the closed-loop result and the
-        :class:`~pgmpc_ros.cli.bench.instruments.RecordingSolver` with every solve call
+        :class:`~pgmpc_ros.core.solver.RecordingSolver` with every solve call
         of the loop.
 
     """
-    controller = build_controller('pgmpc', scenario)
-    recorder = recording(controller.solver if solver is None else solver)
+    controller = scenario_controller('pgmpc', scenario)
+    recorder = RecordingSolver(controller.solver if solver is None else solver)
     controller.solver = recorder
     loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
     return loop, recorder
