@@ -29,7 +29,7 @@ from typing import Callable
 import numpy as np
 
 from pgmpc_ros.core.closed_loop import simulate
-from pgmpc_ros.energy.runs import build_controller
+from pgmpc_ros.energy.runs import scenario_controller
 from pgmpc_ros.energy.scenario import default_scenario
 
 
@@ -56,7 +56,7 @@ def core_loop(reps: int, tick: Callable[[str], None] = lambda text: None) -> dic
     scenario = default_scenario()
     walls, cpus, costs = [], [], []
     for _ in range(max(1, int(reps))):
-        controller = build_controller('pgmpc', scenario)
+        controller = scenario_controller('pgmpc', scenario)
         start, cpu_start = time.perf_counter(), time.process_time()
         loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
         walls.append(time.perf_counter() - start)
