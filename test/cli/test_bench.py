@@ -174,7 +174,8 @@ def test_quick_run_targets_follow_their_figures(quick_run):
     res = json.loads(quick_run[1].strip().splitlines()[-1])
     t = res['targets']
     assert t['c_over_a_p50'] == pytest.approx(res['ratios']['c'])
-    assert t['c_over_a_p50_at_least_10'] == (t['c_over_a_p50'] >= 10.0)
+    assert t['c_over_a_p50_at_least_10'] == (
+        min(t['c_over_a_p50'], t['c_over_a_cpu_p50']) >= 10.0)
     assert t['horizon_exponents_at_most_1_1'] == (
         max(t['horizon_exponent'], t['horizon_cpu_exponent']) <= 1.1)
     # the CVXPYgen row is not run in the quick configuration, and says why

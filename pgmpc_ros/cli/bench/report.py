@@ -225,7 +225,7 @@ def _verdict(met) -> str:
 def _target_lines(t: dict, full: dict) -> List[str]:
     """Return the lines of the targets, one a target."""
     return ['targets:',
-            f'  per-step (c)/(a) p50 >= 10: {_fmt(t["c_over_a_p50"])} wall, '
+            f'  per-step (c)/(a) p50 >= 10 (wall and CPU): {_fmt(t["c_over_a_p50"])} wall, '
             f'{_fmt(t["c_over_a_cpu_p50"])} CPU: {_verdict(t["c_over_a_p50_at_least_10"])}',
             f'  CVXPYgen (g)/(a) p50 >= 3: {_fmt(t["codegen_over_a_p50"])}: '
             f'{_verdict(t["codegen_over_a_p50_at_least_3"])}',

@@ -27,7 +27,8 @@ ratio compares runs made minutes apart on the same machine:
 The targets it checks (:func:`targets`), each printed with its figure, met or not:
 
 * the production path's p50 at least 10x faster than straightforward cvxpy DPP +
-  Clarabel, ``(c)/(a) >= 10`` (wall time; the thread CPU time ratio beside it);
+  Clarabel, ``(c)/(a) >= 10``, by both the wall and the thread CPU time ratio (on a
+  loaded machine the wall ratio grows with the other jobs' share of the cores);
 * the production path at least 3x faster than the C code CVXPYgen generates for the same
   problem, ``(g)/(a) >= 3`` (None when the row was skipped);
 * the per-step cost linear in ``N``: the fitted wall and CPU exponents both ``<= 1.1``
@@ -110,7 +111,8 @@ def targets(lat: dict, scaling: dict, full: dict, ros: dict, side: dict, core: d
     exponents = (scaling['exponent'], scaling['cpu_exponent'])
     backtest_s = year['wall_s'] if year['steps'] == YEAR_STEPS else None
     return {
-        'c_over_a_p50': r.get('c'), 'c_over_a_p50_at_least_10': bool(r['c'] >= C_OVER_A_MIN),
+        'c_over_a_p50': r.get('c'),
+        'c_over_a_p50_at_least_10': bool(min(r['c'], cpu_ratio) >= C_OVER_A_MIN),
         'c_over_a_cpu_p50': cpu_ratio,
         'codegen_over_a_p50': r.get('g'),
         'codegen_over_a_p50_at_least_3': (None if r.get('g') is None
