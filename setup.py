@@ -55,7 +55,12 @@ setup(
         'bench': [
             'do-mpc>=4.6',
         ],
+        # Grids of pgmpc_sweep and pgmpc_tune on a Dask cluster (--scheduler ADDRESS).
+        'dask': [
+            'dask[distributed]>=2024.1',
+        ],
         'test': [
+            'dask[distributed]>=2024.1',
             'do-mpc>=4.6',
             'pytest>=7',
             'hypothesis>=6',

@@ -17,6 +17,7 @@
 from datetime import datetime
 
 import numpy as np
+from pgmpc_ros.cli.cells import CellEngine
 from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.energy.backtest import market_period
 from pgmpc_ros.energy.model import EnergyParams
@@ -37,7 +38,8 @@ GRIDS = {'windows': (48, 336), 'quantiles': (0.3, 0.5), 'taus': (840.0, 3360.0),
 
 @pytest.fixture(scope='module')
 def result():
-    return tune(PERIOD, workers=2, **GRIDS)
+    with CellEngine(workers=2) as pool:
+        return tune(PERIOD, pool.run, **GRIDS)
 
 
 def test_stages_run_in_the_papers_order_and_keep_the_cheapest(result):
@@ -59,14 +61,13 @@ def test_stages_run_in_the_papers_order_and_keep_the_cheapest(result):
 
 
 def test_tuning_is_deterministic_in_and_out_of_a_pool(result):
-    again = tune(PERIOD, workers=1, **GRIDS)
+    again = tune(PERIOD, **GRIDS)          # in this process
     assert again == result
 
 
 def test_rho_grid_follows_the_price_level_and_tuned_sections():
     assert rho_grid(np.array([-0.2, 0.1, 0.3]), (1.0, 2.0)) == (0.2, 0.4)
-    result = tune(PERIOD, workers=1, windows=(96,), quantiles=(0.4,), taus=(1680.0,),
-                  rhos=(0.3,))
+    result = tune(PERIOD, windows=(96,), quantiles=(0.4,), taus=(1680.0,), rhos=(0.3,))
     sections = tuned_sections(result, 'day_ahead')
     assert sections['pgmpc_node'] == {'p_bar_mode': 'trailing_quantile', 'p_bar_window': 96,
                                       'p_bar_quantile': 0.4, 'tau': 1680.0, 'rho': 0.3}

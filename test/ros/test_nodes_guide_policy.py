@@ -46,7 +46,7 @@ def tuned_file(tmp_path_factory):
                       terminal=TerminalIngredients(1680.0, 0.3))
     period = market_period(series, site, datetime.fromisoformat('2023-02-06T00:00:00+01:00'),
                            datetime.fromisoformat('2023-02-07T00:00:00+01:00'))
-    result = tune(period, workers=1, windows=(96,), quantiles=(0.35, 0.5),
+    result = tune(period, windows=(96,), quantiles=(0.35, 0.5),
                   taus=(840.0,), rhos=(0.3,))
     out = tmp_path_factory.mktemp('tuned') / 'tuned.yaml'
     ns = argparse.Namespace(prices=str(config_file(MARKET_EXCERPT)), price_scale=0.001,
