@@ -14,9 +14,7 @@
     Every key below is a Jazzy rosdep key (test/rosdep_keys.yaml names the ros/rosdistro file
     each was found in; test/test_package_xml.py holds this file to that list).
     Dependencies without a rosdep key are installed with pip after rosdep:
-      python3 -m pip install 'clarabel>=0.9' 'rosbags>=0.10' 'tzdata>=2023.3'
-    for the optional HiGHS backend:
-      python3 -m pip install 'highspy>=1.7'
+      python3 -m pip install 'clarabel>=0.9' 'highspy>=1.7' 'rosbags>=0.10' 'tzdata>=2023.3'
     and for the tests:
       python3 -m pip install 'mcap>=1.1' 'mcap-ros2-support>=0.5' 'do-mpc>=4.6'
   -->

@@ -41,7 +41,7 @@ pip_only:
   clarabel: run
   rosbags: run
   tzdata: run           # not looked up in ros/rosdistro; zoneinfo needs it only without the system's tz database
-  highspy: optional     # the HiGHS backend (extra 'highs')
+  highspy: run          # the production backend's per-step solver
   mcap: test
   mcap-ros2-support: test
   do-mpc: test
