@@ -45,6 +45,7 @@ setup(
         'ros': [
             'ros-jazzy-rclpy[fastrtps]',
             'ros-jazzy-common-interfaces',
+            'ros-jazzy-lifecycle-msgs',
         ],
         # Peer (e) of pgmpc_bench.
         'bench': [

@@ -30,6 +30,7 @@
     wait_for_controller: true
     wait_for_subscribers: 0   # e.g. 2: start once the controller and a recorder matched
     command_tolerance: 1.0e-06
+    site_id: none             # hardware_id of the /diagnostics statuses ('none': no id)
 
 /**/pgmpc_node:
   ros__parameters:
@@ -58,6 +59,8 @@
     state_tolerance: 1.0      # kWh outside the bounds a state is still used (else rejected)
     eta2_margin: 0.0          # commands safe also for eta2 -+ this (efficiency uncertainty)
     forecast_timeout: 0.0     # wall s a state waits for its forecast; 0 = wait
+    autostart: true           # false: wait unconfigured for lifecycle change_state
+    site_id: none             # hardware_id of the /diagnostics statuses ('none': no id)
 
 /**/policy_node:
   ros__parameters:
@@ -72,3 +75,4 @@
     mode: guide               # guide | control
     policy_class: pgmpc_ros.energy.model:RulePolicy
     state_tolerance: 1.0      # control mode: kWh outside the bounds a state is still used
+    site_id: none             # hardware_id of the /diagnostics statuses ('none': no id)

@@ -23,6 +23,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from pgmpc_ros import interface
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
+from pgmpc_ros.nodes.diagnostics import is_heartbeat
 from pgmpc_ros.nodes.in_process import as_parameters
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -45,11 +46,17 @@ def deep(profile: QoSProfile) -> QoSProfile:
 
 
 class Probe(Node):
-    """Record what the controller publishes: commands, plans, centres and statuses."""
+    """
+    Record what the controller publishes: commands, plans, centres and statuses.
+
+    ``diagnostics`` holds the step statuses, ``heartbeats`` the 1 Hz heartbeats of every node
+    (:func:`~pgmpc_ros.nodes.diagnostics.is_heartbeat`).
+    """
 
     def __init__(self, name: str = 'probe', **kwargs):
         super().__init__(name, **kwargs)
         self.commands, self.plans, self.x_f, self.diagnostics = [], [], [], []
+        self.heartbeats = []
         self.create_subscription(JointState, interface.COMMAND, self.commands.append,
                                  deep(qos.COMMAND_QOS))
         self.create_subscription(Float64MultiArray, interface.PLAN, self.plans.append,
@@ -57,7 +64,11 @@ class Probe(Node):
         self.create_subscription(JointState, interface.X_F, self.x_f.append,
                                  deep(qos.X_F_QOS))
         self.create_subscription(DiagnosticArray, interface.DIAGNOSTICS,
-                                 self.diagnostics.append, deep(qos.DIAGNOSTICS_QOS))
+                                 self._on_diagnostics, deep(qos.DIAGNOSTICS_QOS))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        heartbeat = any(is_heartbeat(status) for status in msg.status)
+        (self.heartbeats if heartbeat else self.diagnostics).append(msg)
 
     def statuses(self) -> list:
         """Return ``[(level, message, values)]`` of every diagnostics message received."""

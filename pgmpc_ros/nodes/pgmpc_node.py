@@ -35,6 +35,24 @@ When it acts (parameter ``trigger``):
   next to it run this node with ``use_sim_time:=true`` (on wall time every state is
   rejected as stale, its stamp steps behind now by decades).
 
+A managed (lifecycle) node (``rclpy.lifecycle``): its parameters are declared when it is
+built; ``configure`` builds the controller, topics and timers from them (a bad value fails
+the transition, the node stays unconfigured); ``activate`` starts the commands with the
+controller re-initialised from the current state (``x_f = phi_pi(N; x)``); ``deactivate``
+stops them (a lockstep plant applies its safe input after its ``command_timeout``) while
+``/diagnostics`` goes on and says ``inactive``; ``cleanup`` destroys what configure built.
+``/pgmpc_node/get_state`` and ``change_state`` (``lifecycle_msgs``) answer as for any
+lifecycle node. With ``autostart: true`` (default) it configures and activates itself when
+built (a bad parameter then raises, as for any node of the package).
+
+``/diagnostics`` (:class:`~pgmpc_ros.nodes.diagnostics.NodeStatus`): the status
+``<node>: controller`` with ``hardware_id`` = ``site_id``, published at each step (and each
+rejected input) and as a 1 Hz wall-clock heartbeat: the last step's level and message (or
+WARN ``inactive``) with every counter. A step is OK only when solved with the centre as
+planned; a fallback, a blended command, a soft-terminal slack, a step without a forecast or
+with policy queries not answered in time is WARN; the safe input or a replaced command is
+ERROR (:func:`step_status`).
+
 ``policy_source``: ``inline`` evaluates ``policy_class`` in the node; ``topic`` asks a
 ``policy_node`` (``mode: guide``) over topics with a blocking round trip; the answers
 arrive on a helper node ``<name>_policy_client`` spun by a thread of its own (see
@@ -110,6 +128,7 @@ from pgmpc_ros.energy.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAP
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
+from pgmpc_ros.nodes.diagnostics import NodeStatus, SITE_ID_SPEC
 from pgmpc_ros.nodes.input_check import InputGate, KINDS
 from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import StepPairs
@@ -120,6 +139,7 @@ from pgmpc_ros.nodes.spinning import BackgroundSpinner
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
@@ -168,6 +188,10 @@ SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('forecast_timeout', 0.0,
               'wall seconds a valid state waits for its forecast before the node acts '
               'without a solve; 0 = wait (no command)', 0.0, 1e6),
+    ParamSpec('autostart', True,
+              'configure and activate at start; false = wait unconfigured for the '
+              'lifecycle services (change_state)'),
+    SITE_ID_SPEC,
 ]
 
 
@@ -246,18 +270,109 @@ def choice(values: dict, name: str, allowed) -> str:
     return values[name]
 
 
-class PgmpcNode(Node):
-    """The controller node (see the module docstring)."""
+def step_status(decision: Decision, report: SafetyReport, note: str = '') -> tuple:
+    """
+    Return ``(level, message)`` of a decided step.
+
+    ERROR: the safe input, or a command ``safe_command`` replaced or found unsafe. WARN: any
+    other fallback (re-centred, the candidate, the policy), a blended command, a plan that
+    ends outside ``X_f`` (soft terminal) or a ``note`` (no forecast, policy queries not
+    answered in time: the solve is not the one the paper's guarantees are about). Else OK.
+    """
+    fallback = FALLBACK_NAMES[decision.level]
+    if decision.level == SAFE or report.action in ('fallback', 'unsafe'):
+        level = DiagnosticStatus.ERROR
+    elif (decision.level != SOLVED or report.action == 'blended' or note
+          or decision.terminal_slack > 0.0):
+        level = DiagnosticStatus.WARN
+    else:
+        level = DiagnosticStatus.OK
+    message = f'{fallback} ({decision.status or "no solve"}), command {report.action}'
+    if decision.terminal_slack > 0.0:
+        message += '; plan ends outside X_f (soft terminal): no guarantee this step'
+    if note:
+        message += f'; {note}'
+    return level, message
+
+
+class PgmpcNode(LifecycleNode):
+    """The controller node, a managed (lifecycle) node (see the module docstring)."""
 
     def __init__(self, **kwargs):
         super().__init__('pgmpc_node', **kwargs)
-        values = declare(self, SPECS)
-        self.controller_name = choice(values, 'controller', CONTROLLERS)
-        self.policy_source = choice(values, 'policy_source', POLICY_SOURCES)
-        self.trigger = choice(values, 'trigger', TRIGGERS)
+        # Declared once, in every lifecycle state (a manager may set them before configure).
+        declare(self, SPECS)
+        self.active = False
+        self.configured = False
+        #: The reason of the last failed configure (a bad parameter), else None.
+        self.config_error: Optional[NodeConfigError] = None
         self.topic_policy: Optional[TopicPolicy] = None
         self._policy_client: Optional[Node] = None
         self._policy_spinner: Optional[BackgroundSpinner] = None
+        self.status: Optional[NodeStatus] = None
+        self._entities: List[tuple] = []
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        if self.get_parameter('autostart').value:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise self.config_error or NodeConfigError('pgmpc_node: configure failed')
+            self.trigger_activate()
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the controller, topics and timers from the parameters; FAILURE if bad."""
+        try:
+            self._configure({s.name: self.get_parameter(s.name).value for s in SPECS})
+        except NodeConfigError as exc:
+            self.config_error = exc
+            self.get_logger().error(f'configure failed: {exc}')
+            self._release()
+            return TransitionCallbackReturn.FAILURE
+        self.config_error = None
+        self.configured = True
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """
+        Start commanding, the controller re-initialised from the current state.
+
+        The centre and candidate held were meant for the steps before the node stopped:
+        the next solve starts afresh, ``x_f = phi_pi(N; x)``. A state held while inactive
+        (the plant waiting for its command) is acted on at once.
+        """
+        if self._last_step is not None:     # it commanded before: start afresh
+            self._reset_controller()
+            self._last_step = None
+        self.active = True
+        result = super().on_activate(state)       # enables the command, plan, x_f publishers
+        self.get_logger().info('active: commanding')
+        self._try_solve()
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop commanding (the plant applies its safe input after its command_timeout)."""
+        self.active = False
+        result = super().on_deactivate(state)
+        self.get_logger().warning('inactive: no commands until activated')
+        self.status.beat()        # at once: /diagnostics says inactive
+        return result
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy the controller's topics, timers and policy client: back to unconfigured."""
+        self._release()
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop commanding and release everything (finalized)."""
+        self.active = False
+        self._release()
+        return super().on_shutdown(state)
+
+    def _configure(self, values: dict) -> None:
+        """Build what the node runs with from parameter ``values`` (see on_configure)."""
+        self.controller_name = choice(values, 'controller', CONTROLLERS)
+        self.policy_source = choice(values, 'policy_source', POLICY_SOURCES)
+        self.trigger = choice(values, 'trigger', TRIGGERS)
+        self.topic_policy = None
         self._build_controller(values)
         self.solver_time_limit = float(values['solver_time_limit'])
         self.max_age_steps = int(math.floor(values['max_state_age'] / self.dt_s + 1e-9))
@@ -270,6 +385,8 @@ class PgmpcNode(Node):
         self._bad_forecast_stamp: Optional[tuple] = None
         self._state_wall: Optional[float] = None
         self._last_step: Optional[int] = None
+        #: ``(level, message)`` of the last status of a step (the heartbeat's summary).
+        self._last_status: Optional[tuple] = None
         self.solve_s: List[float] = []
         self.level_counts = [0] * len(FALLBACK_NAMES)
         self.safety_counts = dict.fromkeys(ACTIONS, 0)
@@ -284,14 +401,14 @@ class PgmpcNode(Node):
         self.clock_resets = 0
         #: States accepted a little outside the bounds (``state_tolerance``).
         self.states_outside = 0
-        self._create_topics()
+        self._create_topics(values['site_id'])
         if self.trigger == 'timer':
-            self.create_timer(values['control_period'], self._on_tick)
+            self._entities.append(('timer', self.create_timer(values['control_period'],
+                                                              self._on_tick)))
         if self.forecast_timeout > 0.0:
-            self.create_timer(min(FORECAST_WATCH_PERIOD_S, self.forecast_timeout),
-                              self._try_solve, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+            self._entities.append(('timer', self.create_timer(
+                min(FORECAST_WATCH_PERIOD_S, self.forecast_timeout), self._try_solve,
+                clock=Clock(clock_type=ClockType.STEADY_TIME))))
         self.get_logger().info(
             f'{self.controller_name}: N={self.ocp.N} gamma={self.ocp.gamma:g} '
             f'tau={self.terminal.tau:g} rho={self.terminal.rho:g} '
@@ -299,6 +416,24 @@ class PgmpcNode(Node):
             f'policy={self.policy_source} backend={values["solver_backend"]} '
             f'trigger={self.trigger} time_limit={self.solver_time_limit:g} s '
             f'max_state_age={self.max_age_steps} steps')
+
+    def _release(self) -> None:
+        """Destroy the topics, timers, status and policy client of the configuration."""
+        destroy = {'publisher': self.destroy_lifecycle_publisher,
+                   'subscription': self.destroy_subscription, 'timer': self.destroy_timer}
+        for kind, entity in reversed(self._entities):
+            destroy[kind](entity)
+        self._entities = []
+        if self.status is not None:
+            self.status.destroy()
+            self.status = None
+        if self._policy_spinner is not None:
+            self._policy_spinner.stop()
+            self._policy_spinner = None
+        if self._policy_client is not None:
+            self._policy_client.destroy_node()
+            self._policy_client = None
+        self.configured = False
 
     def _build_controller(self, values: dict) -> None:
         """Build the model, the terminal ingredients, the policy and the core controller."""
@@ -329,22 +464,31 @@ class PgmpcNode(Node):
         self.safety_models = pessimistic_models(self.params, float(values['eta2_margin']),
                                                 self.ocp.N)
 
-    def _create_topics(self) -> None:
-        """Create the publishers and the (raw: :func:`conv.stamped_vector`) subscriptions."""
+    def _create_topics(self, site_id: str) -> None:
+        """
+        Create the publishers, the (raw: :func:`conv.stamped_vector`) subscriptions, the status.
+
+        Command, plan and x_f are lifecycle publishers: they publish only while the node is
+        active. ``/diagnostics`` (:class:`~pgmpc_ros.nodes.diagnostics.NodeStatus`) goes on
+        while inactive, to say so.
+        """
         self._command_msg = conv.ReusedVector(interface.INPUT_NAMES)
-        self._command_pub = self.create_publisher(JointState, node_topic(interface.COMMAND),
-                                                  qos.COMMAND_QOS)
-        self._plan_pub = self.create_publisher(Float64MultiArray, node_topic(interface.PLAN),
-                                               qos.PLAN_QOS)
-        self._x_f_pub = self.create_publisher(JointState, node_topic(interface.X_F),
-                                              qos.X_F_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, interface.DIAGNOSTICS,
-                                               qos.DIAGNOSTICS_QOS)
-        self.diagnostic_name = f'{self.get_fully_qualified_name().lstrip("/")}: controller'
-        self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
-                                 qos.STATE_QOS, raw=True)
-        self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
-                                 self._on_forecast, qos.FORECAST_QOS, raw=True)
+        self._command_pub = self.create_lifecycle_publisher(
+            JointState, node_topic(interface.COMMAND), qos.COMMAND_QOS)
+        self._plan_pub = self.create_lifecycle_publisher(
+            Float64MultiArray, node_topic(interface.PLAN), qos.PLAN_QOS)
+        self._x_f_pub = self.create_lifecycle_publisher(JointState, node_topic(interface.X_F),
+                                                        qos.X_F_QOS)
+        self.status = NodeStatus(self, 'controller', site_id, self._summary)
+        self._diag_pub = self.status.publisher
+        self.diagnostic_name = self.status.name
+        state_sub = self.create_subscription(JointState, node_topic(interface.STATE),
+                                             self._on_state, qos.STATE_QOS, raw=True)
+        forecast_sub = self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
+                                                self._on_forecast, qos.FORECAST_QOS, raw=True)
+        self._entities += [('publisher', self._command_pub), ('publisher', self._plan_pub),
+                           ('publisher', self._x_f_pub), ('subscription', state_sub),
+                           ('subscription', forecast_sub)]
 
     def _start_policy_client(self, timeout_s: float) -> TopicPolicy:
         """
@@ -376,13 +520,9 @@ class PgmpcNode(Node):
         return policy
 
     def destroy_node(self) -> None:
-        """Stop and destroy the policy client (topic policy), then this node."""
-        if self._policy_spinner is not None:
-            self._policy_spinner.stop()
-            self._policy_spinner = None
-        if self._policy_client is not None:
-            self._policy_client.destroy_node()
-            self._policy_client = None
+        """Release the configuration (stop the policy client's thread), then destroy the node."""
+        self.active = False
+        self._release()
         super().destroy_node()
 
     def _step(self, stamp) -> int:
@@ -458,7 +598,7 @@ class PgmpcNode(Node):
 
     def _try_solve(self) -> None:
         """Act on a new matched pair, or on a held state whose forecast is bad or late."""
-        if self.trigger == 'timer' and self._due is None:
+        if not self.active or (self.trigger == 'timer' and self._due is None):
             return
         stamp = self._pairs.peek()
         if stamp is not None:
@@ -489,6 +629,7 @@ class PgmpcNode(Node):
                                       throttle_duration_sec=5.0)
         if self.topic_policy is not None:
             self.topic_policy.begin_step(stamp)
+        unanswered = self._unanswered_queries()
         try:
             with self._lock:
                 decision = self.controller.step(x, w)
@@ -502,7 +643,14 @@ class PgmpcNode(Node):
             decision = Decision(u=self.safe_input, level=SAFE, status='controller_error',
                                 solve_s=0.0)
         self._last_step = k
-        self._emit(stamp, x, w[0], decision)
+        late = self._unanswered_queries() - unanswered
+        self._emit(stamp, x, w[0], decision,
+                   f'{late} policy queries not answered within policy_timeout' if late else '')
+
+    def _unanswered_queries(self) -> int:
+        """Return the policy queries that timed out or failed at once so far (topic policy)."""
+        policy = self.topic_policy
+        return 0 if policy is None else policy.timeouts + policy.failed_fast
 
     def _act_without_forecast(self, stamp, x: np.ndarray, why: str) -> None:
         """
@@ -525,9 +673,8 @@ class PgmpcNode(Node):
             self.held_steps += 1
             self.get_logger().error(f'step {k}: forecast {why} and no earlier forecast covers '
                                     'the step; no command', throttle_duration_sec=5.0)
-            self._diag_pub.publish(self._status_msg(
-                self._now(), DiagnosticStatus.ERROR,
-                f'no command: forecast {why}, no step data for step {k}', {}))
+            self._publish_status(self._now(), DiagnosticStatus.ERROR,
+                                 f'no command: forecast {why}, no step data for step {k}', {})
             return
         candidate = getattr(self.controller, 'candidate', None)
         if candidate is not None and self._last_step == k - 1:
@@ -571,8 +718,8 @@ class PgmpcNode(Node):
         """Count, log and report a rejected state or forecast."""
         self.errors += 1
         self.get_logger().error(f'{what} rejected: {reason}', throttle_duration_sec=5.0)
-        self._diag_pub.publish(self._status_msg(self._now(), DiagnosticStatus.ERROR,
-                                                f'{what} rejected: {reason}', {}))
+        self._publish_status(self._now(), DiagnosticStatus.ERROR, f'{what} rejected: {reason}',
+                             {})
 
     def _emit(self, stamp, x: np.ndarray, w_k: np.ndarray, decision: Decision,
               note: str = '') -> None:
@@ -583,13 +730,15 @@ class PgmpcNode(Node):
                                  self.safety_models)
         self.safety_counts[report.action] += 1
         self.last_report = report
+        self._last_status = step_status(decision, report, note)
         if not report.safe:
             self.errors += 1
             self._reset_controller()
             self.get_logger().error(f'step {self._step(stamp)}: no safe command '
                                     f'({report.reason}); nothing published',
                                     throttle_duration_sec=5.0)
-            self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
+            if listened(self._diag_pub):
+                self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
             return
         if report.action in ('blended', 'fallback') and decision.level < POLICY:
             self._reset_controller()   # the plan behind the centre was not applied
@@ -609,15 +758,7 @@ class PgmpcNode(Node):
 
     def _diagnostics(self, stamp, decision: Decision, report: SafetyReport,
                      note: str = '') -> DiagnosticArray:
-        """Return the status of a decided step (see :meth:`_status_msg`)."""
-        fallback = FALLBACK_NAMES[decision.level]
-        if decision.level == SAFE or report.action in ('fallback', 'unsafe'):
-            level = DiagnosticStatus.ERROR
-        elif (decision.level != SOLVED or report.action == 'blended' or note
-              or decision.terminal_slack > 0.0):
-            level = DiagnosticStatus.WARN
-        else:
-            level = DiagnosticStatus.OK
+        """Return the status of a decided step, as :func:`step_status` sums it up."""
         values = {
             'step': self._step(stamp),
             'controller': self.controller_name,
@@ -625,22 +766,40 @@ class PgmpcNode(Node):
             'solve_ms': decision.solve_s * 1e3,
             'terminal_distance': decision.terminal_distance,
             'terminal_slack': decision.terminal_slack,
-            'fallback_level': fallback,
+            'fallback_level': FALLBACK_NAMES[decision.level],
             'safety_action': report.action,
             'safety_reason': report.reason,
             'safety_change': report.change,
         }
-        message = f'{fallback} ({decision.status or "no solve"}), command {report.action}'
-        if decision.terminal_slack > 0.0:
-            message += '; plan ends outside X_f (soft terminal): no guarantee this step'
-        if note:
-            message += f'; {note}'
+        level, message = step_status(decision, report, note)
         return self._status_msg(stamp, level, message, values)
+
+    def _publish_status(self, stamp, level, message: str, values: dict) -> None:
+        """Keep a status of a step without a decision for the heartbeat; publish it."""
+        self._last_status = (level, message)
+        if listened(self._diag_pub):
+            self._diag_pub.publish(self._status_msg(stamp, level, message, values))
 
     def _status_msg(self, stamp, level, message: str, values: dict) -> DiagnosticArray:
         """Return the status with ``values``, then every counter (:class:`StatusCounters`)."""
-        return conv.diagnostics_msg(stamp, self.diagnostic_name, level, message,
-                                    {**values, **self.status_counters().as_dict()})
+        return self.status.message(stamp, level, message,
+                                   {**values, **self.status_counters().as_dict()})
+
+    def _summary(self) -> tuple:
+        """
+        Return the heartbeat ``(level, message, values)``: the last step's, or inactive.
+
+        Inactive is a WARN: the plant is not controlled (it applies its safe input).
+        """
+        last = '' if self._last_step is None else self._last_step
+        values = {'lifecycle_state': 'active' if self.active else 'inactive',
+                  'last_step': last, **self.status_counters().as_dict()}
+        if not self.active:
+            return DiagnosticStatus.WARN, 'inactive: no commands (lifecycle)', values
+        if self._last_status is None:
+            return DiagnosticStatus.OK, 'active, no step yet', values
+        level, message = self._last_status
+        return level, f'last step {last}: {message}', values
 
     def status_counters(self) -> 'StatusCounters':
         """Return the node's counters now."""

@@ -46,6 +46,7 @@ import sys
 import time
 from typing import Callable, Dict, List, Optional
 
+from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.core.pgmpc import FEASIBILITY_TOL
@@ -58,6 +59,7 @@ from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.command_check import CommandCheck, REASONS
+from pgmpc_ros.nodes.diagnostics import NodeStatus, SITE_ID_SPEC
 from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
                                         NodeConfigError, ParamSpec, PLANT_MODEL)
@@ -95,6 +97,7 @@ SPECS = model_specs(PLANT_MODEL) + [
               0, 1000),
     ParamSpec('command_tolerance', FEASIBILITY_TOL,
               'largest constraint violation of an accepted command', 0.0, 1e3),
+    SITE_ID_SPEC,
 ]
 
 
@@ -198,6 +201,10 @@ class PlantSimNode(Node):
                                  qos.COMMAND_READ_QOS, raw=True)
         self._watchdog = self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog,
                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        #: Missed plus rejected commands up to the last step, and whether that step had one.
+        self._faults = 0
+        self._last_step_faulty = False
+        self.status = NodeStatus(self, 'plant', values['site_id'], self._summary)
         self.get_logger().info(
             f'plant: {self.steps} steps of {self.dt_s:g} s, x0={x0.tolist()}, '
             f'{"lockstep" if self.lockstep else "free-running"}, '
@@ -312,6 +319,8 @@ class PlantSimNode(Node):
         self._cost_array[len(self._costs)] = cost
         self._costs.append(cost)
         self._states.append(np.asarray(self.ocp.f(x, u, w_k), dtype=float))
+        faults = self.missed + sum(self.rejected.values())
+        self._last_step_faulty, self._faults = faults > self._faults, faults
         self.k += 1
         self._cost_pub.publish(conv.cost_msg(self.total_cost))
         if self.on_step is not None:
@@ -325,6 +334,27 @@ class PlantSimNode(Node):
             self.finished.set_result(self.k)
             return
         self._publish_step()
+
+    def _summary(self) -> tuple:
+        """
+        Return the heartbeat ``(level, message, values)``.
+
+        WARN when the last step applied grid-only for a missed or rejected command.
+        """
+        if self.done:
+            message = f'done after {self.k} steps'
+        elif not self.started:
+            message = 'waiting for subscribers'
+        else:
+            message = f'step {self.k} of {self.steps}'
+        level = DiagnosticStatus.OK
+        if self._last_step_faulty:
+            level = DiagnosticStatus.WARN
+            message += '; the last step applied grid-only (command missed or rejected)'
+        values = {'step': self.k, 'steps': self.steps, 'lockstep': self.lockstep,
+                  'total_cost': self.total_cost, 'missed': self.missed, 'stale': self.stale,
+                  **{f'rejected_{kind}': n for kind, n in self.rejected.items()}}
+        return level, message, values
 
 
 def main(args=None) -> int:

@@ -43,6 +43,7 @@ from the model parameters), by default the rule policy.
 import sys
 from typing import Optional
 
+from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.core.policy import load_policy
@@ -53,6 +54,7 @@ from pgmpc_ros.energy.model import energy_ocp, grid_only_input
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
+from pgmpc_ros.nodes.diagnostics import NodeStatus, SITE_ID_SPEC
 from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import StepPairs
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
@@ -69,6 +71,7 @@ SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('policy_class', DEFAULT_POLICY_CLASS,
               "guiding policy 'module:Class', built with params=EnergyParams(...)"),
     STATE_TOLERANCE_SPEC,
+    SITE_ID_SPEC,
 ]
 
 
@@ -106,7 +109,20 @@ class PolicyNode(Node):
                                      qos.STATE_QOS, raw=True)
             self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
                                      self._on_forecast, qos.FORECAST_QOS, raw=True)
+        #: ``ignored`` at the last heartbeat (WARN when it grew since).
+        self._ignored_at_beat = 0
+        self.status = NodeStatus(self, 'policy', values['site_id'], self._summary)
         self.get_logger().info(f'policy {values["policy_class"]} in mode {self.mode}')
+
+    def _summary(self) -> tuple:
+        """Return the heartbeat ``(level, message, values)``: WARN if it ignored any since."""
+        new, self._ignored_at_beat = self.ignored - self._ignored_at_beat, self.ignored
+        level, message = DiagnosticStatus.OK, f'mode {self.mode}'
+        if new:
+            level, message = DiagnosticStatus.WARN, f'mode {self.mode}; {new} inputs ignored'
+        return level, message, {'mode': self.mode, 'answered': self.answered,
+                                'commands': self.commands, 'ignored': self.ignored,
+                                'clock_resets': self.clock_resets}
 
     def _on_query(self, msg: JointState) -> None:
         x, w = conv.query_of(msg, self.ocp.n_x)

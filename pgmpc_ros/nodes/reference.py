@@ -36,7 +36,7 @@ TOPIC_ENDS: Dict[str, Tuple[str, str]] = {
     interface.COMMAND: ('pgmpc_node, policy_node (control)', 'plant_sim_node'),
     interface.PLAN: ('pgmpc_node', '-'),
     interface.X_F: ('pgmpc_node', '-'),
-    interface.DIAGNOSTICS: ('pgmpc_node', '-'),
+    interface.DIAGNOSTICS: ('pgmpc_node, plant_sim_node, policy_node', '-'),
     interface.POLICY_QUERY: ('pgmpc_node (policy_source: topic)', 'policy_node (guide)'),
     interface.POLICY_ANSWER: ('policy_node (guide)', 'pgmpc_node (policy_source: topic)'),
     interface.PLANT_COST: ('plant_sim_node', '-'),

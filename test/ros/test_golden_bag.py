@@ -28,6 +28,7 @@ import shutil
 
 import numpy as np
 from pgmpc_ros import bags, interface
+from pgmpc_ros.nodes.diagnostics import HEARTBEAT_KEY
 import pytest
 
 GOLDEN = Path(__file__).resolve().parents[1] / 'golden' / 'demo_pgmpc_96'
@@ -39,6 +40,10 @@ GOLDEN_TOPICS = (
     interface.CLOCK, interface.STATE, interface.PRICE_FORECAST, interface.COMMAND,
     interface.X_F, interface.DIAGNOSTICS, interface.PLANT_COST,
 )
+
+#: Topics compared message by message; /diagnostics is compared by its step statuses only
+#: (:func:`_step_statuses`): the nodes' heartbeats come once a second of wall time.
+COMPARED_TOPICS = tuple(t for t in GOLDEN_TOPICS if t != interface.DIAGNOSTICS)
 
 #: Tolerances per topic: the solver's optimum is reproducible to ~1e-8 (kWh, kW, EUR).
 RTOL = 1e-6
@@ -60,8 +65,10 @@ def demo_bag(tmp_path_factory):
     return result, bag, scenario
 
 
-def _fallback_levels(bag):
-    return [d['values'].get('fallback_level') for d in bags.read_diagnostics(bag)]
+def _step_statuses(bag):
+    """Return ``[(step, name, level, fallback level)]`` of the step statuses, no heartbeat."""
+    return [(d['step'], d['name'], d['level'], d['values'].get('fallback_level'))
+            for d in bags.read_diagnostics(bag) if HEARTBEAT_KEY not in d['values']]
 
 
 def test_run_bag_holds_every_step(demo_bag):
@@ -71,8 +78,9 @@ def test_run_bag_holds_every_step(demo_bag):
     assert bags.is_complete(bag)
     data = bags.read_topics(bag)
     for topic in (interface.COMMAND, interface.X_F, interface.PLAN, interface.PLANT_COST,
-                  interface.PRICE_FORECAST, interface.DIAGNOSTICS):
+                  interface.PRICE_FORECAST):
         assert data[topic].steps.tolist() == list(range(STEPS)), topic
+    assert [status[0] for status in _step_statuses(bag)] == list(range(STEPS))
     assert data[interface.STATE].steps.tolist() == list(range(STEPS + 1))
     run = bags.read_run(bag)
     np.testing.assert_allclose(run.x, result['states'], rtol=0, atol=1e-9)
@@ -92,10 +100,10 @@ def test_matches_golden_bag(demo_bag, regen_golden, tmp_path):
         size = sum(f.stat().st_size for f in GOLDEN.iterdir())
         pytest.skip(f'regenerated {GOLDEN} ({size} bytes); review and commit it')
     assert bags.is_complete(GOLDEN), f'no golden bag at {GOLDEN}: run {REGEN}'
-    report = bags.compare_bags(GOLDEN, bag, rtol=RTOL, atol=ATOL, topics=GOLDEN_TOPICS)
+    report = bags.compare_bags(GOLDEN, bag, rtol=RTOL, atol=ATOL, topics=COMPARED_TOPICS)
     assert report.ok, (f'the run differs from the golden bag (golden first):\n{report}\n'
                        f'if the change is intended: {REGEN}')
-    assert _fallback_levels(bag) == _fallback_levels(GOLDEN)
+    assert _step_statuses(bag) == _step_statuses(GOLDEN)
     assert bags.read_run(bag).total_cost == pytest.approx(
         bags.read_run(GOLDEN).total_cost, rel=1e-6)
 
