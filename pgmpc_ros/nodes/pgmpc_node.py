@@ -304,8 +304,8 @@ class PgmpcNode(LifecycleNode):
         declare(self, SPECS)
         self.active = False
         self.configured = False
-        #: The reason of the last failed configure (a bad parameter), else None.
-        self.config_error: Optional[NodeConfigError] = None
+        #: Why the last configure failed (NodeConfigError: a bad parameter), else None.
+        self.config_error: Optional[Exception] = None
         self.topic_policy: Optional[TopicPolicy] = None
         self._policy_client: Optional[Node] = None
         self._policy_spinner: Optional[BackgroundSpinner] = None
@@ -315,18 +315,25 @@ class PgmpcNode(LifecycleNode):
         self.add_post_set_parameters_callback(self._apply_parameters)
         if self.get_parameter('autostart').value:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
-                raise self.config_error or NodeConfigError('pgmpc_node: configure failed')
+                raise self.config_error     # as a node that is not managed would
             self.trigger_activate()
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Build the controller, topics and timers from the parameters; FAILURE if bad."""
+        """
+        Build the controller, topics and timers from the parameters.
+
+        FAILURE on a bad parameter (it stays unconfigured), ERROR on any other exception
+        (kept in :attr:`config_error`: rclpy's state machine would swallow it).
+        """
         try:
             self._configure({s.name: self.get_parameter(s.name).value for s in SPECS})
-        except NodeConfigError as exc:
+        except Exception as exc:  # noqa: B902 - kept and reported, see the docstring
             self.config_error = exc
             self.get_logger().error(f'configure failed: {exc}')
             self._release()
-            return TransitionCallbackReturn.FAILURE
+            if isinstance(exc, NodeConfigError):
+                return TransitionCallbackReturn.FAILURE
+            return TransitionCallbackReturn.ERROR
         self.config_error = None
         self.configured = True
         return super().on_configure(state)
@@ -366,6 +373,12 @@ class PgmpcNode(LifecycleNode):
         self.active = False
         self._release()
         return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Release everything after a failed transition: back to unconfigured."""
+        self.active = False
+        self._release()
+        return super().on_error(state)
 
     def _configure(self, values: dict) -> None:
         """Build what the node runs with from parameter ``values`` (see on_configure)."""
@@ -821,8 +834,8 @@ class PgmpcNode(LifecycleNode):
     def _validate_parameters(self, parameters) -> SetParametersResult:
         """Accept a change of tau/rho only for PG-MPC, and if the pair is valid ingredients."""
         new = {p.name: p.value for p in parameters}
-        if 'tau' not in new and 'rho' not in new:
-            return SetParametersResult(successful=True)
+        if ('tau' not in new and 'rho' not in new) or not self.configured:
+            return SetParametersResult(successful=True)     # unconfigured: configure checks
         if not isinstance(self.controller, PolicyGuidedMPC):
             return SetParametersResult(successful=False, reason=(
                 f'controller {self.controller_name} has no terminal cost or region: tau '
@@ -838,7 +851,7 @@ class PgmpcNode(LifecycleNode):
     def _apply_parameters(self, parameters) -> None:
         """Apply accepted tau/rho from the next solve on."""
         new = {p.name: p.value for p in parameters}
-        if 'tau' not in new and 'rho' not in new:
+        if ('tau' not in new and 'rho' not in new) or not self.configured:
             return
         terminal = replace(self.terminal, tau=new.get('tau', self.terminal.tau),
                            rho=new.get('rho', self.terminal.rho))

@@ -33,6 +33,7 @@ from pgmpc_ros.nodes.pgmpc_node import DEFAULT_POLICY_CLASS, PgmpcNode
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
 import pytest
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from ros_helpers import DT, Probe
 
 
@@ -138,8 +139,10 @@ def test_without_autostart_it_waits_unconfigured_for_the_services(ros_isolated):
         client = loop.node(LifecycleClient)
         assert client.state(loop) == 'unconfigured' and not pgmpc.configured
         assert pgmpc.count_publishers(interface.COMMAND) == 0
+        # a manager may set the runtime parameters before configure, which reads them
+        assert pgmpc.set_parameters([Parameter('tau', value=1000.0)])[0].successful
         assert client.change(loop, Transition.TRANSITION_CONFIGURE)
-        assert client.state(loop) == 'inactive'
+        assert client.state(loop) == 'inactive' and pgmpc.terminal.tau == 1000.0
         assert pgmpc.count_publishers(interface.COMMAND) == 1
         assert client.change(loop, Transition.TRANSITION_ACTIVATE)
         plant = loop.node(PlantSimNode, parameters={'steps': 4, 'command_timeout': 30.0})
