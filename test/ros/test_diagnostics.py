@@ -55,6 +55,11 @@ class Arrivals(Node):
         return [(t, s) for t, s in self.statuses if s.name == name and is_heartbeat(s)]
 
 
+def controller_beats(probe) -> list:
+    """Return the controller's heartbeat statuses the probe received."""
+    return [m.status[0] for m in probe.heartbeats if m.status[0].name == NAMES[0]]
+
+
 @pytest.mark.parametrize('site_id', [None, 'site_007'])
 def test_every_node_sends_a_1_hz_heartbeat_with_its_hardware_id(ros_isolated, site_id):
     """No control step happens (the plant waits for subscribers): heartbeats all the same."""
@@ -119,7 +124,8 @@ def test_a_step_whose_policy_did_not_answer_is_not_ok(ros_isolated):
                 assert loop.spinner(policy).pause()
         assert loop.run([plant], timeout_s=60.0, on_step=on_step).done
         loop.spin_until(lambda: len(probe.diagnostics) >= 5, timeout_s=5.0)
-        loop.spin_until(lambda: len(probe.heartbeats) >= 3, timeout_s=3.0)
+        before = len(controller_beats(probe))       # the next one comes after step 4
+        loop.spin_until(lambda: len(controller_beats(probe)) > before, timeout_s=3.0)
     statuses = [(level, m, v) for level, m, v in probe.statuses()]
     assert [int(v['step']) for _, _, v in statuses] == list(range(5))
     levels = [level for level, _, _ in statuses]
@@ -128,5 +134,5 @@ def test_a_step_whose_policy_did_not_answer_is_not_ok(ros_isolated):
     assert fallback[3] == 'solved' and levels[3] == DiagnosticStatus.WARN
     assert 'policy_timeout' in statuses[3][1] and statuses[3][2]['policy_timeouts'] == '1'
     assert fallback[4] == 'safe' and levels[4] == DiagnosticStatus.ERROR
-    beats = [m.status[0] for m in probe.heartbeats if m.status[0].name == NAMES[0]]
-    assert beats[-1].level == DiagnosticStatus.ERROR and 'last step 4' in beats[-1].message
+    beats = controller_beats(probe)
+    assert len(beats) > before and beats[-1].level == DiagnosticStatus.ERROR and 'last step 4' in beats[-1].message
