@@ -135,4 +135,5 @@ def test_a_step_whose_policy_did_not_answer_is_not_ok(ros_isolated):
     assert 'policy_timeout' in statuses[3][1] and statuses[3][2]['policy_timeouts'] == '1'
     assert fallback[4] == 'safe' and levels[4] == DiagnosticStatus.ERROR
     beats = controller_beats(probe)
-    assert len(beats) > before and beats[-1].level == DiagnosticStatus.ERROR and 'last step 4' in beats[-1].message
+    assert len(beats) > before and beats[-1].level == DiagnosticStatus.ERROR
+    assert 'last step 4' in beats[-1].message
