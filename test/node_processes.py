@@ -18,6 +18,7 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
+import threading
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'pgmpc.yaml'
@@ -45,3 +46,24 @@ def finish(proc, sig=signal.SIGINT, timeout=20.0):
         proc.kill()
         out, _ = proc.communicate(timeout=10)
     return proc.returncode, out
+
+
+def wait_for_log(proc, name, timeout=60.0):
+    """
+    Read ``proc``'s output until a log line of node ``name``; return the lines read.
+
+    A node logs its first line once it is built, so a signal sent after it finds the node
+    spinning (or about to), however loaded the machine is. The process is killed if no
+    such line comes within ``timeout`` seconds (its output then ends).
+    """
+    killer = threading.Timer(timeout, proc.kill)
+    killer.start()
+    lines = []
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            if f'[{name}' in line:
+                break
+    finally:
+        killer.cancel()
+    return lines

@@ -17,7 +17,7 @@
 import signal
 import time
 
-from node_processes import finish, node_process
+from node_processes import finish, node_process, wait_for_log
 import pytest
 
 
@@ -29,10 +29,12 @@ def test_a_node_process_stops_on_a_signal_without_a_traceback(ros_domain, tmp_pa
                                                               sig):
     extra = [('bag_dir', str(tmp_path / 'bag'))] if module == 'bag_recorder_node' else []
     proc = node_process(module, ros_domain, *extra)
-    time.sleep(3.0)       # built and spinning (the plant waits for a controller)
-    assert proc.poll() is None, proc.communicate()[0]
+    started = ''.join(wait_for_log(proc, module.replace('_node', '')))
+    time.sleep(0.5)       # into its spin (the plant waits for a controller)
+    assert proc.poll() is None, started + proc.communicate()[0]
     start = time.monotonic()
     status, out = finish(proc, sig, timeout=10.0)
+    out = started + out
     assert time.monotonic() - start < 10.0, out
     # the plant stopped before its last step says so (130); the others end with 0
     assert status == (130 if module == 'plant_sim_node' else 0), out
