@@ -39,19 +39,6 @@ Dynamics = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
 StageCost = Callable[[np.ndarray, np.ndarray, np.ndarray], float]
 
 
-def stack(*components):
-    """
-    Stack scalar expressions into a state vector, numeric or symbolic.
-
-    Model functions written with plain arithmetic and this helper work on numpy arrays
-    (returning a float array) and on CasADi symbols (returning a column ``vertcat``).
-    """
-    if all(isinstance(c, (int, float, np.number)) for c in components):
-        return np.array(components, dtype=float)
-    import casadi
-    return casadi.vertcat(*components)
-
-
 def _frozen_array(values, name: str, size: Optional[int] = None) -> np.ndarray:
     arr = np.array(values, dtype=float)
     if arr.ndim == 0:

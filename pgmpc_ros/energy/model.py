@@ -41,7 +41,20 @@ import math
 
 import numpy as np
 
-from pgmpc_ros.core.problem import EconomicOCP, LinearStructure, stack
+from pgmpc_ros.core.problem import EconomicOCP, LinearStructure
+
+
+def stack(*components):
+    """
+    Stack scalar expressions into a state vector, numeric or symbolic.
+
+    Model functions written with plain arithmetic and this helper work on numpy arrays
+    (returning a float array) and on CasADi symbols (returning a column ``vertcat``).
+    """
+    if all(isinstance(c, (int, float, np.number)) for c in components):
+        return np.array(components, dtype=float)
+    import casadi
+    return casadi.vertcat(*components)
 
 
 @dataclass(frozen=True)

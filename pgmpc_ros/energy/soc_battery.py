@@ -32,8 +32,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pgmpc_ros.core.problem import EconomicOCP, stack
-from pgmpc_ros.energy.model import energy_ocp, EnergyParams
+from pgmpc_ros.core.problem import EconomicOCP
+from pgmpc_ros.energy.model import energy_ocp, EnergyParams, stack
 
 
 @dataclass(frozen=True)

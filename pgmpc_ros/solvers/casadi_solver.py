@@ -18,7 +18,7 @@ Nonlinear horizon solver: CasADi ``Opti`` with IPOPT, for general smooth ``f`` a
 The problem is built once with ``opti.parameter`` for the initial state, the data window
 ``w(k..k+N-1)``, ``x_f``, ``tau`` and ``rho``; each step only sets parameter values and
 the initial guess. It uses the general :attr:`EconomicOCP.f` and :attr:`EconomicOCP.l`
-(plain arithmetic and :func:`~pgmpc_ros.core.problem.stack` accept CasADi symbols), so it
+(plain arithmetic and :func:`~pgmpc_ros.energy.model.stack` accept CasADi symbols), so it
 also solves problems without :attr:`EconomicOCP.linear`.
 
 Smooth reformulation of the terminal ingredients (the Euclidean norm is not
