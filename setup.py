@@ -91,6 +91,7 @@ setup(
             'plant_sim_node = pgmpc_ros.nodes.plant_sim_node:main',
             'policy_node = pgmpc_ros.nodes.policy_node:main',
             'bag_recorder_node = pgmpc_ros.nodes.bag_recorder_node:main',
+            'bag_player_node = pgmpc_ros.nodes.bag_player_node:main',
             'pgmpc_compare = pgmpc_ros.cli.compare:main',
             'pgmpc_demo = pgmpc_ros.cli.demo:main',
             'pgmpc_bench = pgmpc_ros.cli.bench:main',

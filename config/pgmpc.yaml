@@ -72,3 +72,12 @@
     mode: guide               # guide | control
     policy_class: pgmpc_ros.energy.model:RulePolicy
     state_tolerance: 1.0      # control mode: kWh outside the bounds a state is still used
+
+/**/bag_player_node:
+  ros__parameters:
+    bag: ''                   # the recording to play (required)
+    mode: lockstep            # lockstep | rate
+    rate: 1.0                 # rate mode: recorded seconds per wall second (1800.0: a step/s)
+    command_timeout: 10.0     # lockstep: wall seconds to wait for a step's command
+    wait_for_controller: true
+    wait_for_subscribers: 0

@@ -30,10 +30,12 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 #: Topic -> (publishers, subscribers), as the nodes create them.
 TOPIC_ENDS: Dict[str, Tuple[str, str]] = {
-    interface.CLOCK: ('plant_sim_node', 'all nodes (use_sim_time)'),
-    interface.STATE: ('plant_sim_node', 'pgmpc_node, policy_node (control)'),
-    interface.PRICE_FORECAST: ('plant_sim_node', 'pgmpc_node, policy_node (control)'),
-    interface.COMMAND: ('pgmpc_node, policy_node (control)', 'plant_sim_node'),
+    interface.CLOCK: ('plant_sim_node, bag_player_node', 'all nodes (use_sim_time)'),
+    interface.STATE: ('plant_sim_node, bag_player_node', 'pgmpc_node, policy_node (control)'),
+    interface.PRICE_FORECAST: ('plant_sim_node, bag_player_node',
+                               'pgmpc_node, policy_node (control)'),
+    interface.COMMAND: ('pgmpc_node, policy_node (control)',
+                        'plant_sim_node, bag_player_node (lockstep)'),
     interface.PLAN: ('pgmpc_node', '-'),
     interface.X_F: ('pgmpc_node', '-'),
     interface.DIAGNOSTICS: ('pgmpc_node', '-'),
@@ -43,7 +45,7 @@ TOPIC_ENDS: Dict[str, Tuple[str, str]] = {
 }
 
 #: The node modules whose ``SPECS`` are documented, in the README's order.
-NODE_MODULES = ('pgmpc_node', 'plant_sim_node', 'policy_node')
+NODE_MODULES = ('pgmpc_node', 'plant_sim_node', 'policy_node', 'bag_player_node')
 
 
 def qos_text(profile) -> str:

@@ -30,7 +30,7 @@ from pgmpc_ros.nodes import params_file, reference
 from pgmpc_ros.nodes.main import warn_unknown_parameters
 import pytest
 
-NODES = ('pgmpc_node', 'plant_sim_node', 'policy_node', 'bag_recorder_node')
+NODES = ('pgmpc_node', 'plant_sim_node', 'policy_node', 'bag_recorder_node', 'bag_player_node')
 
 
 def _main(program):

@@ -23,7 +23,8 @@ Each test has its own Context with DDS discovery OFF (fixture ``ros_context``).
 
 from pathlib import Path
 
-from pgmpc_ros.nodes import pgmpc_node, plant_sim_node, policy_node
+from pgmpc_ros.nodes import bag_player_node, pgmpc_node, plant_sim_node, policy_node
+from pgmpc_ros.nodes.bag_player_node import BagPlayerNode
 from pgmpc_ros.nodes.parameters import defaults, NodeConfigError
 from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
@@ -41,7 +42,11 @@ import yaml
 CONFIG = Path(__file__).resolve().parents[2] / 'config' / 'pgmpc.yaml'
 NODES = {'plant_sim_node': (PlantSimNode, plant_sim_node.SPECS),
          'pgmpc_node': (PgmpcNode, pgmpc_node.SPECS),
-         'policy_node': (PolicyNode, policy_node.SPECS)}
+         'policy_node': (PolicyNode, policy_node.SPECS),
+         'bag_player_node': (BagPlayerNode, bag_player_node.SPECS)}
+#: Parameters a node cannot start without (the YAML leaves them to the command line).
+REQUIRED = {'bag_player_node': {
+    'bag': str(Path(__file__).resolve().parents[1] / 'golden' / 'demo_pgmpc_96')}}
 
 
 def yaml_parameters():
@@ -130,9 +135,11 @@ def test_yaml_holds_exactly_the_code_defaults():
 @pytest.mark.parametrize('name', sorted(NODES))
 def test_nodes_declare_the_yaml_values(ros_context, name):
     cls, _ = NODES[name]
-    node = cls(context=ros_context)
+    required = REQUIRED.get(name, {})
+    node = cls(context=ros_context,
+               parameter_overrides=[Parameter(k, value=v) for k, v in required.items()])
     try:
-        expected = yaml_parameters()[name]
+        expected = {**yaml_parameters()[name], **required}
         declared = {p: node.get_parameter(p).value for p in expected}
         assert {k: list(v) if isinstance(v, (list, tuple)) or hasattr(v, 'tolist') else v
                 for k, v in declared.items()} == expected
