@@ -63,7 +63,8 @@ from pgmpc_ros.nodes.parameters import declare, NodeConfigError, ParamSpec
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -193,12 +194,15 @@ def played_qos(topic: str, offers: Sequence) -> QoSProfile:
     if len({(o.reliability.name, o.durability.name) for o in offers}) > 1:
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEFAULT_DEPTH)
     offer = offers[0]
+    liveliness = offer.liveliness.name
     depth = max((int(o.depth) for o in offers if o.history.name == 'KEEP_LAST'),
                 default=0) or DEFAULT_DEPTH
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy[offer.reliability.name],
                       durability=DurabilityPolicy[offer.durability.name],
                       deadline=_duration(offer.deadline), lifespan=_duration(offer.lifespan),
+                      liveliness=LivelinessPolicy[liveliness if liveliness != 'UNKNOWN'
+                                                  else 'SYSTEM_DEFAULT'],
                       liveliness_lease_duration=_duration(offer.liveliness_lease_duration))
 
 

@@ -22,7 +22,8 @@ every one of them does the same way:
   refuses (a ``--params-file`` that is missing or no YAML, :func:`init_rclpy`) and a bad
   parameter value or combination (:func:`config_errors`, raised by the constructor);
 * Ctrl-C (SIGINT) or SIGTERM ends the process quietly (:func:`until_shutdown`), also while
-  the node is still being built (exit status 130 then);
+  the node is still being built (exit status 130 then), also when it broke off an import
+  there (:func:`interrupted`);
 * the node is spun by :func:`~pgmpc_ros.nodes.spinning.make_executor`'s executor and
   destroyed, and rclpy shut down, however the spin ends.
 
@@ -133,6 +134,23 @@ def config_errors() -> tuple:
     return (NodeConfigError, BagError, ParameterException, NameValidationException)
 
 
+def interrupted(exc: BaseException) -> bool:
+    """
+    Return whether ``exc`` was caused by a Ctrl-C (a ``KeyboardInterrupt`` in its chain).
+
+    A Ctrl-C while a node is built can land in the import of a compiled module (the solver
+    loads scipy on its first use), whose failed initialisation is re-raised as an
+    ``ImportError`` from the ``KeyboardInterrupt``.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _first_line(exc: BaseException) -> str:
     """Return the first line of an error's text, without rcl's C source locations."""
     text = str(exc).split(', at /')[0].strip()
@@ -176,6 +194,10 @@ def run_node(node_class, program: str, args: Optional[Sequence[str]] = None) -> 
         except config_errors() as exc:
             print(f'{program}: error: {_first_line(exc)}', file=sys.stderr)
             return USAGE_STATUS
+        except Exception as exc:  # noqa: B902 - whatever the Ctrl-C broke off
+            if not interrupted(exc):
+                raise
+            return STOPPED_STATUS
         if node is None:        # Ctrl-C or SIGTERM while the node was being built
             return STOPPED_STATUS
         # stopped before the spin ends: as a stop during it (0, or 130 for a node that ends)

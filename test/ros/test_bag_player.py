@@ -26,6 +26,7 @@ from pathlib import Path
 import sys
 import time
 
+from node_processes import finish, node_process
 import numpy as np
 from pgmpc_ros import bags, interface
 from pgmpc_ros.cli.replay import DEFAULT_ATOL, DEFAULT_RTOL, read_recording
@@ -190,3 +191,19 @@ def test_a_bag_without_a_state_message_is_refused(ros_context, tmp_path):
         BagPlayerNode(context=ros_context, parameter_overrides=_params(bag=str(empty)))
     with pytest.raises(NodeConfigError, match='give the recording'):
         BagPlayerNode(context=ros_context)
+
+
+@pytest.mark.slow
+def test_the_player_process_drives_a_controller_process(ros_domain):
+    controller = node_process('pgmpc_node', ros_domain, ('use_sim_time', 'true'))
+    player = node_process('bag_player_node', ros_domain, ('bag', str(GOLDEN)))
+    try:
+        out, _ = player.communicate(timeout=300)
+    finally:
+        if player.poll() is None:
+            player.kill()
+        status, controller_out = finish(controller)
+    assert player.returncode == 0, out
+    # across processes the latched state and forecast reach the controller (transient local)
+    assert 'done: 97 stamps played, 96 commands received, missed=0 stale=0' in out, out
+    assert status == 0 and 'Traceback' not in out + controller_out, controller_out

@@ -130,7 +130,8 @@ def test_build_layout_and_index(install_prefix):
     assert marker.is_file()
     installed_yaml = prefix / 'share' / PACKAGE / 'config' / 'pgmpc.yaml'
     assert installed_yaml.read_text() == (REPO / 'config' / 'pgmpc.yaml').read_text()
-    for exe in ('pgmpc_node', 'plant_sim_node', 'policy_node', 'bag_recorder_node'):
+    for exe in ('pgmpc_node', 'plant_sim_node', 'policy_node', 'bag_recorder_node',
+                'bag_player_node'):
         assert os.access(prefix / 'lib' / PACKAGE / exe, os.X_OK), exe
 
 

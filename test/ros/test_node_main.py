@@ -17,23 +17,75 @@
 import signal
 import time
 
-from node_processes import finish, node_process
+from node_processes import finish, node_process, REPO
 import pytest
+
+GOLDEN = REPO / 'test' / 'golden' / 'demo_pgmpc_96'
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize('module', ['pgmpc_node', 'policy_node', 'plant_sim_node',
-                                    'bag_recorder_node'])
+                                    'bag_recorder_node', 'bag_player_node'])
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_a_node_process_stops_on_a_signal_without_a_traceback(ros_domain, tmp_path, module,
                                                               sig):
-    extra = [('bag_dir', str(tmp_path / 'bag'))] if module == 'bag_recorder_node' else []
+    extra = {'bag_recorder_node': [('bag_dir', str(tmp_path / 'bag'))],
+             'bag_player_node': [('bag', str(GOLDEN))]}.get(module, [])
     proc = node_process(module, ros_domain, *extra)
     time.sleep(3.0)       # built and spinning (the plant waits for a controller)
     assert proc.poll() is None, proc.communicate()[0]
     start = time.monotonic()
     status, out = finish(proc, sig, timeout=10.0)
     assert time.monotonic() - start < 10.0, out
-    # the plant stopped before its last step says so (130); the others end with 0
-    assert status == (130 if module == 'plant_sim_node' else 0), out
+    # a plant or player stopped before its last step says so (130); the others end with 0
+    assert status == (130 if module in ('plant_sim_node', 'bag_player_node') else 0), out
     assert 'Traceback' not in out
+
+
+#: Steps of the episode before the Ctrl-C: long enough for the controller to hold a long
+#: history (commands kept for late subscribers, counters), a few seconds of lockstep.
+LONG_EPISODE = 300
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('run', range(5))
+def test_ctrl_c_after_a_long_episode_ends_the_controller_quietly(ros_domain, run):
+    controller = node_process('pgmpc_node', ros_domain, ('use_sim_time', 'true'))
+    plant = node_process('plant_sim_node', ros_domain, ('steps', LONG_EPISODE),
+                         ('use_sim_time', 'true'))
+    try:
+        plant_out, _ = plant.communicate(timeout=300)
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+    assert plant.returncode == 0, plant_out
+    assert f'steps={LONG_EPISODE} missed=0 rejected=0' in plant_out, plant_out
+    time.sleep(0.15 * run)          # a Ctrl-C at a different moment of the idle spin
+    status, out = finish(controller, signal.SIGINT, timeout=20.0)
+    assert status in (0, 130), out
+    assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out
+
+
+class _BrokenOffImport:
+    """A node whose construction a Ctrl-C broke off in a compiled module's import."""
+
+    def __init__(self):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as stop:
+            raise ImportError('initialization failed') from stop
+
+
+class _MissingModule:
+    """A node whose construction fails on an import that is missing (no Ctrl-C)."""
+
+    def __init__(self):
+        raise ImportError('No module named no_such_module')
+
+
+def test_a_ctrl_c_that_broke_off_an_import_while_building_is_a_stop(ros_isolated):
+    from pgmpc_ros.nodes.main import run_node, STOPPED_STATUS
+
+    assert run_node(_BrokenOffImport, 'node', ['node']) == STOPPED_STATUS
+    with pytest.raises(ImportError, match='no_such_module'):
+        run_node(_MissingModule, 'node', ['node'])
