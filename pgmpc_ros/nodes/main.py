@@ -25,7 +25,8 @@ every one of them does the same way:
   the node is still being built (exit status 130 then), also when it broke off an import
   there (:func:`interrupted`);
 * the node is spun by :func:`~pgmpc_ros.nodes.spinning.make_executor`'s executor and
-  destroyed, and rclpy shut down, however the spin ends.
+  destroyed, and rclpy shut down, however the spin ends, also through a second Ctrl-C
+  (:func:`close_quietly`).
 
 A node that ends on its own (the plant) has a ``finished`` future: it is spun until that
 is done and then ``flush()`` waits until its last messages are acknowledged; its status
@@ -208,11 +209,28 @@ def run_node(node_class, program: str, args: Optional[Sequence[str]] = None) -> 
             status = _spin(node, executor)
         return status
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        close_quietly(node, executor)
+
+
+def close_quietly(node, executor) -> None:
+    """
+    Shut ``executor`` down, destroy ``node`` and shut rclpy down, through any Ctrl-C.
+
+    A second Ctrl-C, or the first one when Python runs its handler only after the spin
+    has ended, raises ``KeyboardInterrupt`` in the middle of the clean-up: each step still
+    runs, and the process ends without a traceback.
+    """
+    import rclpy
+    steps = [rclpy.try_shutdown]
+    if node is not None:
+        steps.insert(0, node.destroy_node)
+    if executor is not None:
+        steps.insert(0, executor.shutdown)
+    for step in steps:
+        try:
+            step()
+        except KeyboardInterrupt:
+            continue
 
 
 def _spin(node, executor) -> int:

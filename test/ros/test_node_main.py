@@ -61,8 +61,12 @@ def test_ctrl_c_after_a_long_episode_ends_the_controller_quietly(ros_domain, run
     assert plant.returncode == 0, plant_out
     assert f'steps={LONG_EPISODE} missed=0 rejected=0' in plant_out, plant_out
     time.sleep(0.15 * run)          # a Ctrl-C at a different moment of the idle spin
+    if run % 2:                     # and twice, the second one during the clean-up
+        controller.send_signal(signal.SIGINT)
+        time.sleep(0.02 * run)
     status, out = finish(controller, signal.SIGINT, timeout=20.0)
-    assert status in (0, 130), out
+    # a second Ctrl-C after the clean-up, while Python finalises, ends it by the signal
+    assert status in ((0, 130, -signal.SIGINT) if run % 2 else (0, 130)), out
     assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out
 
 
