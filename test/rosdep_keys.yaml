@@ -14,6 +14,7 @@ keys:
   builtin_interfaces: {file: jazzy/distribution.yaml, repository: rcl_interfaces}
   rcl_interfaces: {file: jazzy/distribution.yaml, repository: rcl_interfaces}
   rosgraph_msgs: {file: jazzy/distribution.yaml, repository: rcl_interfaces}
+  lifecycle_msgs: {file: jazzy/distribution.yaml, repository: rcl_interfaces}
   std_msgs: {file: jazzy/distribution.yaml, repository: common_interfaces}
   sensor_msgs: {file: jazzy/distribution.yaml, repository: common_interfaces}
   diagnostic_msgs: {file: jazzy/distribution.yaml, repository: common_interfaces}

@@ -22,9 +22,11 @@ every one of them does the same way:
   refuses (a ``--params-file`` that is missing or no YAML, :func:`init_rclpy`) and a bad
   parameter value or combination (:func:`config_errors`, raised by the constructor);
 * Ctrl-C (SIGINT) or SIGTERM ends the process quietly (:func:`until_shutdown`), also while
-  the node is still being built (exit status 130 then);
+  the node is still being built (exit status 130 then), also when it broke off an import
+  there (:func:`interrupted`);
 * the node is spun by :func:`~pgmpc_ros.nodes.spinning.make_executor`'s executor and
-  destroyed, and rclpy shut down, however the spin ends.
+  destroyed, and rclpy shut down, however the spin ends, also through a second Ctrl-C
+  (:func:`close_quietly`).
 
 A node that ends on its own (the plant) has a ``finished`` future: it is spun until that
 is done and then ``flush()`` waits until its last messages are acknowledged; its status
@@ -133,6 +135,23 @@ def config_errors() -> tuple:
     return (NodeConfigError, BagError, ParameterException, NameValidationException)
 
 
+def interrupted(exc: BaseException) -> bool:
+    """
+    Return whether ``exc`` was caused by a Ctrl-C (a ``KeyboardInterrupt`` in its chain).
+
+    A Ctrl-C while a node is built can land in the import of a compiled module (the solver
+    loads scipy on its first use), whose failed initialisation is re-raised as an
+    ``ImportError`` from the ``KeyboardInterrupt``.
+    """
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _first_line(exc: BaseException) -> str:
     """Return the first line of an error's text, without rcl's C source locations."""
     text = str(exc).split(', at /')[0].strip()
@@ -176,6 +195,10 @@ def run_node(node_class, program: str, args: Optional[Sequence[str]] = None) -> 
         except config_errors() as exc:
             print(f'{program}: error: {_first_line(exc)}', file=sys.stderr)
             return USAGE_STATUS
+        except Exception as exc:  # noqa: B902 - whatever the Ctrl-C broke off
+            if not interrupted(exc):
+                raise
+            return STOPPED_STATUS
         if node is None:        # Ctrl-C or SIGTERM while the node was being built
             return STOPPED_STATUS
         # stopped before the spin ends: as a stop during it (0, or 130 for a node that ends)
@@ -186,11 +209,28 @@ def run_node(node_class, program: str, args: Optional[Sequence[str]] = None) -> 
             status = _spin(node, executor)
         return status
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        close_quietly(node, executor)
+
+
+def close_quietly(node, executor) -> None:
+    """
+    Shut ``executor`` down, destroy ``node`` and shut rclpy down, through any Ctrl-C.
+
+    A second Ctrl-C, or the first one when Python runs its handler only after the spin
+    has ended, raises ``KeyboardInterrupt`` in the middle of the clean-up: each step still
+    runs, and the process ends without a traceback.
+    """
+    import rclpy
+    steps = [rclpy.try_shutdown]
+    if node is not None:
+        steps.insert(0, node.destroy_node)
+    if executor is not None:
+        steps.insert(0, executor.shutdown)
+    for step in steps:
+        try:
+            step()
+        except KeyboardInterrupt:
+            continue
 
 
 def _spin(node, executor) -> int:

@@ -177,6 +177,8 @@ class HighsSolver:
         self.resolves = 0
         self.reinversions = 0
         self.cold_retries = 0
+        #: Simplex iterations of every run so far (the benchmarks' iteration counts).
+        self.simplex_iterations = 0
         self._build()
 
     @property
@@ -448,6 +450,7 @@ class HighsSolver:
                     return 'time_limit'
                 h.setOptionValue('time_limit', left)
             h.run()
+            self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
             status = _model_status_word(h, h.getModelStatus(), self._bounded)
             if status == 'optimal':
                 # the column values once per run, as an array: the cuts and the plan read them

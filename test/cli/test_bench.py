@@ -87,7 +87,8 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
         assert len(r['rounds_p50_ms']) == bench.QUICK['scale_rounds']
         assert r['p50_ms'] == min(r['rounds_p50_ms'])
     # the production solver's Clarabel iterations are counted (and cost a positive time)
-    assert all(positive(r['iters_p50']) and positive(r['iter_us_p50']) for r in rows)
+    # a warm simplex start may need no iteration: the median count can be 0
+    assert all(r['iters_p50'] >= 0 and positive(r['iter_us_p50']) for r in rows)
     assert math.isfinite(res['horizons']['iteration_exponent'])
     assert math.isfinite(res['horizons']['exponent'])
     assert math.isfinite(res['horizons']['cpu_exponent'])
@@ -135,16 +136,15 @@ def test_quick_run_backends_core_loop_and_backtest(quick_run):
     # HiGHS and Clarabel side by side: the same loop, the same total to solver tolerance
     side = res['backends']
     assert side['steps'] == bench.QUICK['steps'] and side['N'] == 48
-    clarabel = side['rows']['clarabel']
-    assert clarabel['total_cost'] == pytest.approx(res['latency']['core_loop_cost'], rel=1e-9)
-    if importlib.util.find_spec('highspy') is not None:
-        highs = side['rows']['highs']
-        assert all(positive(highs[k]) for k in ('p50_ms', 'p95_ms', 'cpu_p50_ms', 'loop_wall_s'))
-        assert highs['fallback_steps'] == 0 and highs['max_violation'] <= 1e-6
-        assert side['total_rel_diff'] <= 1e-4
-        assert side['highs_over_clarabel_p50'] == pytest.approx(
-            highs['p50_ms'] / clarabel['p50_ms'])
-        assert res['targets']['highs_over_clarabel_p50'] == side['highs_over_clarabel_p50']
+    clarabel, highs = side['rows']['clarabel'], side['rows']['highs']
+    # the production backend is HiGHS (Clarabel behind it): its row is the core loop's
+    assert highs['total_cost'] == pytest.approx(res['latency']['core_loop_cost'], rel=1e-9)
+    assert all(positive(highs[k]) for k in ('p50_ms', 'p95_ms', 'cpu_p50_ms', 'loop_wall_s'))
+    assert highs['fallback_steps'] == 0 and highs['max_violation'] <= 1e-6
+    assert side['total_rel_diff'] <= 1e-4
+    assert side['highs_over_clarabel_p50'] == pytest.approx(
+        highs['p50_ms'] / clarabel['p50_ms'])
+    assert res['targets']['highs_over_clarabel_p50'] == side['highs_over_clarabel_p50']
     for label in bench.BACKEND_ROWS.values():
         assert label in report
     # the full core loop: the default scenario's 1152 steps, the same total every time

@@ -49,9 +49,12 @@ def scaling_run(N: int, steps: int) -> dict:
     loop, recorder = pgmpc_loop(scenario, solver)
     row = {'N': int(N), **percentiles(loop.solve_s),
            'cpu_p50_ms': p50_ms(recorder.cpu_s), 'iters_p50': None, 'iter_us_p50': None}
-    if counter is not None and counter.iterations and min(counter.iterations) > 0:
-        per_iter = np.asarray(counter.solve_s) / np.asarray(counter.iterations)
-        row.update(iters_p50=float(np.median(counter.iterations)),
+    # a warm simplex start can end with no iteration at all: time per iteration over the
+    # solves that iterated
+    iters = np.asarray(counter.iterations if counter is not None else [], dtype=float)
+    if np.any(iters > 0):
+        per_iter = np.asarray(counter.solve_s)[iters > 0] / iters[iters > 0]
+        row.update(iters_p50=float(np.median(iters)),
                    iter_us_p50=float(np.median(per_iter) * 1e6))
     return row
 
