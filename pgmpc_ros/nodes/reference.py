@@ -102,11 +102,32 @@ def node_specs() -> List[Tuple[str, Sequence[ParamSpec]]]:
             for name in NODE_MODULES]
 
 
+def shared_specs(nodes: Sequence[Tuple[str, Sequence[ParamSpec]]]) -> Dict[str, list]:
+    """Return ``{name: [node, ...]}`` of the parameters several nodes declare alike."""
+    seen: Dict[str, Tuple[str, List[str]]] = {}
+    for node, specs in nodes:
+        for spec in specs:
+            seen.setdefault(repr(spec), (spec.name, []))[1].append(node)
+    return {name: nodes for name, nodes in seen.values() if len(nodes) > 1}
+
+
 def tables() -> str:
-    """Return the README's interface block: the topic table, then one table per node."""
-    parts = ['### Topics', '', topic_table()]
-    for name, specs in node_specs():
-        parts += ['', f'### `{name}` parameters', '', parameter_table(specs)]
+    """
+    Return the README's interface block: the topic table, then the parameter tables.
+
+    A parameter several nodes declare alike (the model numbers, ``site_id``, the guide
+    policy's) is in one table, with the nodes that take it; each node's own table follows.
+    """
+    nodes = node_specs()
+    shared = shared_specs(nodes)
+    parts = ['### Topics', '', topic_table(), '', '### Parameters of several nodes', '']
+    common = {spec.name: spec for _, specs in nodes for spec in specs if spec.name in shared}
+    rows = parameter_table(list(common.values())).splitlines()
+    parts += [rows[0] + ' nodes |', rows[1] + '---|']
+    parts += [f'{row} {", ".join(shared[name])} |' for name, row in zip(common, rows[2:])]
+    for name, specs in nodes:
+        own = [spec for spec in specs if spec.name not in shared]
+        parts += ['', f'### `{name}` parameters', '', parameter_table(own)]
     return '\n'.join(parts)
 
 
