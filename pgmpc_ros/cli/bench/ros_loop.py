@@ -33,8 +33,8 @@ moves least with the machine's drift. ``overhead_ms`` is what the ROS loop adds 
 unlike the ratio it does not move when the core step gets faster or slower.
 """
 
-import os
-from typing import Callable, List
+import tempfile
+from typing import Callable, Dict, List
 
 import numpy as np
 
@@ -51,6 +51,11 @@ ROS_VARIANTS = {
     'topic': 'the same, policy_source: topic',
 }
 
+#: The executor each variant asks :class:`~pgmpc_ros.nodes.in_process.InProcessLoop` for
+#: (``auto`` gives the recorder, whose callbacks take a ``MessageInfo``, a
+#: SingleThreadedExecutor).
+VARIANT_EXECUTOR = {'ros': 'auto', 'recorder': 'auto', 'single': 'single', 'topic': 'auto'}
+
 
 def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
                  single: bool = True, topic: bool = True,
@@ -59,8 +64,8 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     Time the ROS lockstep loop of ``pgmpc_demo`` against the core loop, in one process.
 
     The ROS loop is :func:`pgmpc_ros.cli.demo.run_demo`'s: plant, policy (mode guide) and
-    pgmpc nodes in one Context with DDS discovery OFF, spun by
-    :func:`pgmpc_ros.nodes.spinning.make_executor` (the EventsExecutor), timed from the
+    pgmpc nodes in one Context with DDS discovery OFF, spun by the executor of
+    :data:`VARIANT_EXECUTOR` (the EventsExecutor where rclpy has it), timed from the
     first to the last step (node set-up excluded). The core loop is
     ``closed_loop.simulate`` of the same PG-MPC controller. Each repetition runs the core
     loop, then the ROS loop, and also (``recorder``) the ROS loop with the bag recorder
@@ -105,66 +110,75 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
 
     """
     try:
-        from pgmpc_ros.cli import demo
+        from pgmpc_ros.cli.demo import run_demo  # noqa: F401 - rclpy is importable
         from pgmpc_ros.nodes import spinning
-        run_demo: Callable = demo.run_demo
     except (ImportError, AttributeError) as exc:
         notes.append(f'ROS lockstep skipped: {exc}'.splitlines()[0])
         return {'skipped': str(exc).splitlines()[0]}
-    import tempfile
-    scenario = tiled_scenario(steps, 48)
     variants = (['ros'] + (['recorder'] if recorder else []) + (['single'] if single else [])
                 + (['topic'] if topic else []))
-    events = 'events' if spinning.events_executor_available() else 'single'
-    executors = {'ros': events, 'recorder': 'single', 'single': 'single', 'topic': events}
-
-    def core_loop(sc):
-        return simulate(sc.ocp, scenario_controller('pgmpc', sc), sc.x0, sc.w, sc.steps)
-
-    def ros_loop(sc, variant, tmp, rep):
-        kind = os.environ.get(spinning.EXECUTOR_ENV)
-        os.environ[spinning.EXECUTOR_ENV] = 'single' if variant == 'single' else 'auto'
-        try:
-            bag = os.path.join(tmp, f'{variant}{rep}') if variant == 'recorder' else None
-            return run_demo(sc, bag_dir=bag, controller='pgmpc', backend='production',
-                            discovery='OFF',
-                            policy_source='topic' if variant == 'topic' else 'inline')
-        finally:
-            if kind is None:
-                os.environ.pop(spinning.EXECUTOR_ENV, None)
-            else:
-                os.environ[spinning.EXECUTOR_ENV] = kind
-
-    out = {'steps': steps, 'reps': reps, 'core_wall_s': [], 'core_cpu_s': [],
-           'core_solve_ms': [], 'missed': 0, 'rejected': 0, 'bit_equal': True}
-    out.update({f'{v}_wall_s': [] for v in variants})
-    out.update({f'{v}_cpu_s': [] for v in variants})
-    out.update({f'{v}_solve_ms': [] for v in variants})
     try:
-        with tempfile.TemporaryDirectory(prefix='pgmpc_bench_') as tmp:
-            warm = tiled_scenario(min(steps, 24), 48)
-            core_loop(warm)
-            for variant in variants:
-                ros_loop(warm, variant, tmp, 'warm')
-            for rep in range(reps):
-                core = core_loop(scenario)
-                out['core_wall_s'].append(core.wall_s)
-                out['core_cpu_s'].append(core.cpu_s)
-                out['core_solve_ms'].append(_p50_ms(core.solve_s))
-                for variant in variants:
-                    ros = ros_loop(scenario, variant, tmp, rep)
-                    out[f'{variant}_wall_s'].append(float(ros['wall_s']))
-                    out[f'{variant}_cpu_s'].append(float(ros['cpu_s']))
-                    out[f'{variant}_solve_ms'].append(float(ros['solve_ms_p50']))
-                    out['missed'] += int(ros.get('missed') or 0)
-                    out['rejected'] += int(ros.get('rejected') or 0)
-                    out['bit_equal'] = bool(
-                        out['bit_equal'] and np.array_equal(ros['states'], core.states)
-                        and np.array_equal(ros['inputs'], core.inputs))
-                tick(f'ROS rep {rep + 1}/{reps}')
+        out = _timed_runs(steps, reps, variants, tick)
     except Exception as exc:  # noqa: B902 - a failed ROS run is a note, not a crash
         notes.append(f'ROS lockstep failed: {exc}'.splitlines()[0])
         return {'skipped': f'failed: {exc}'.splitlines()[0]}
+    events = 'events' if spinning.events_executor_available() else 'single'
+    executors = {'ros': events, 'recorder': 'single', 'single': 'single', 'topic': events}
+    _add_ratios(out, executors, variants, steps)
+    if not out['bit_equal']:
+        notes.append('ROS closed loop differs from the core loop')
+    return out
+
+
+def _core_loop(scenario):
+    """Run the core closed loop of PG-MPC on ``scenario``; return its ``SimulationResult``."""
+    return simulate(scenario.ocp, scenario_controller('pgmpc', scenario), scenario.x0,
+                    scenario.w, scenario.steps)
+
+
+def _ros_loop(scenario, variant: str, tmp: str, rep) -> dict:
+    """Run ``pgmpc_demo``'s loop of one variant of :data:`ROS_VARIANTS`; return its outcome."""
+    from pgmpc_ros.cli.demo import run_demo
+    bag = f'{tmp}/{variant}{rep}' if variant == 'recorder' else None
+    return run_demo(scenario, bag_dir=bag, controller='pgmpc', backend='production',
+                    discovery='OFF', policy_source='topic' if variant == 'topic' else 'inline',
+                    executor_kind=VARIANT_EXECUTOR[variant])
+
+
+def _timed_runs(steps: int, reps: int, variants: List[str],
+                tick: Callable[[str], None]) -> Dict[str, object]:
+    """Run the warm-up and ``reps`` repetitions of the core loop and every variant."""
+    scenario = tiled_scenario(steps, 48)
+    out = {'steps': steps, 'reps': reps, 'core_wall_s': [], 'core_cpu_s': [],
+           'core_solve_ms': [], 'missed': 0, 'rejected': 0, 'bit_equal': True}
+    for key in ('wall_s', 'cpu_s', 'solve_ms'):
+        out.update({f'{v}_{key}': [] for v in variants})
+    with tempfile.TemporaryDirectory(prefix='pgmpc_bench_') as tmp:
+        warm = tiled_scenario(min(steps, 24), 48)
+        _core_loop(warm)
+        for variant in variants:
+            _ros_loop(warm, variant, tmp, 'warm')
+        for rep in range(reps):
+            core = _core_loop(scenario)
+            out['core_wall_s'].append(core.wall_s)
+            out['core_cpu_s'].append(core.cpu_s)
+            out['core_solve_ms'].append(_p50_ms(core.solve_s))
+            for variant in variants:
+                ros = _ros_loop(scenario, variant, tmp, rep)
+                out[f'{variant}_wall_s'].append(float(ros['wall_s']))
+                out[f'{variant}_cpu_s'].append(float(ros['cpu_s']))
+                out[f'{variant}_solve_ms'].append(float(ros['solve_ms_p50']))
+                out['missed'] += int(ros.get('missed') or 0)
+                out['rejected'] += int(ros.get('rejected') or 0)
+                out['bit_equal'] = bool(
+                    out['bit_equal'] and np.array_equal(ros['states'], core.states)
+                    and np.array_equal(ros['inputs'], core.inputs))
+            tick(f'ROS rep {rep + 1}/{reps}')
+    return out
+
+
+def _add_ratios(out: dict, executors: Dict[str, str], variants: List[str], steps: int) -> None:
+    """Add each variant's ratios and executor and the ROS loop's per-step overhead to ``out``."""
     for variant in variants:
         out[f'{variant}_ratio'] = _median_ratio(out[f'{variant}_wall_s'], out['core_wall_s'])
         out[f'{variant}_cpu_ratio'] = _median_ratio(out[f'{variant}_cpu_s'], out['core_cpu_s'])
@@ -175,6 +189,3 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
     out['min_overhead_ms'] = float(ros_wall.min() - core_wall.min()) * 1e3 / steps
     out['ratio'], out['cpu_ratio'] = out['ros_ratio'], out['ros_cpu_ratio']
     out['min_ratio'] = out['ros_min_ratio']
-    if not out['bit_equal']:
-        notes.append('ROS closed loop differs from the core loop')
-    return out
