@@ -55,6 +55,7 @@
     control_period: 1800.0
     trigger: pair             # pair | timer
     max_state_age: 3600.0     # ROS-time seconds a state stamp may lag (or lead) now
+    stamp_tolerance: 0.001    # seconds a stamp may lie off the step grid
     state_tolerance: 1.0      # kWh outside the bounds a state is still used (else rejected)
     eta2_margin: 0.0          # commands safe also for eta2 -+ this (efficiency uncertainty)
     forecast_timeout: 0.0     # wall s a state waits for its forecast; 0 = wait

@@ -28,7 +28,8 @@ Layouts (``sensor_msgs/JointState`` is used as a stamped, named float64 vector):
 * centre ``x_f(k)``: like the state;
 * plan at step ``k``: ``std_msgs/Float64MultiArray`` with two dims ``rows`` and ``cols``,
   rows ``j = 0..N`` of ``[x1, x2, u1, ..., u5]`` (no input on the last row: NaN);
-* policy query: ``position = [x1, x2, p]``, stamp = step of the query;
+* policy query: ``name = ['x1', 'x2', 'p']``, ``position = [x1, x2, p]``, stamp = step of
+  the query;
 * policy answer: ``name = ['u1', ..., 'u5']``, stamp copied from the query.
 """
 
@@ -67,6 +68,8 @@ GLOBAL_TOPICS = (CLOCK, DIAGNOSTICS)
 
 STATE_NAMES = ['x1', 'x2']
 INPUT_NAMES = ['u1', 'u2', 'u3', 'u4', 'u5']
+#: A policy query: the state, then the step data (the price).
+QUERY_NAMES = STATE_NAMES + ['p']
 
 
 def node_topic(topic: str) -> str:

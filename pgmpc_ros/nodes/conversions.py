@@ -26,6 +26,11 @@ The nodes read the state, forecast and command topics raw (``raw=True``) and dec
 with :func:`stamped_vector` (``rclpy.serialization``): bytes that are not a ``JointState``
 are then a rejected message, not an exception inside the executor.
 
+Every named vector (state, command, policy query and answer, ``x_f``) is read by name
+(:func:`by_name`): a permutation of the names is put in the interface's order, unknown,
+missing or duplicate names are rejected with the reason. Only the forecast has no names
+(its ``name`` must be empty).
+
 A policy query carries an id in ``header.frame_id`` that its answer copies, so an answer
 can be matched to the query that asked (several queries may share a step's stamp).
 """
@@ -44,6 +49,16 @@ from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
 
 
 Stamp = Tuple[int, int]
+
+
+class NameMismatch(ValueError):
+    """
+    The names of a received vector are not the interface's (see :func:`by_name`).
+
+    Raised by :func:`stamped_vector`, it carries the message's ``stamp``.
+    """
+
+    stamp: Optional[Tuple[int, int]] = None
 
 
 def doubles(values) -> array:
@@ -148,13 +163,65 @@ def vector_of(msg: JointState) -> np.ndarray:
 def query_msg(x: np.ndarray, w: np.ndarray, stamp: Stamp, query_id: str) -> JointState:
     """Return a policy query ``position = [x..., w...]`` with its id in ``header.frame_id``."""
     values = np.concatenate([np.asarray(x, float).reshape(-1), np.asarray(w, float).reshape(-1)])
-    return vector_msg(values, stamp, frame_id=query_id)
+    return vector_msg(values, stamp, interface.QUERY_NAMES, frame_id=query_id)
 
 
 def query_of(msg: JointState, n_x: int) -> Tuple[np.ndarray, np.ndarray]:
-    """Return ``(x, w)`` of a policy query."""
-    values = vector_of(msg)
+    """
+    Return ``(x, w)`` of a policy query, read by name (:data:`interface.QUERY_NAMES`).
+
+    Raises
+    ------
+    ValueError
+        When the names are not a permutation of the interface's.
+
+    """
+    values = by_name(msg.name, vector_of(msg), interface.QUERY_NAMES, 'policy query')
     return values[:n_x], values[n_x:]
+
+
+def by_name(names: Sequence[str], values: np.ndarray, expected: Sequence[str],
+            what: str) -> np.ndarray:
+    """
+    Return ``values`` in the order of ``expected``, read by their ``names``.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The ``name`` field as received; empty when ``expected`` is (the forecast).
+    values : numpy.ndarray
+        The ``position`` field as received.
+    expected : sequence of str
+        The interface's names, in its order.
+    what : str
+        The vector, for the reason (``state``, ``command``, ...).
+
+    Raises
+    ------
+    NameMismatch
+        With the reason: names where none are expected, a count of names other than of
+        values, duplicate, unknown or missing names.
+
+    """
+    names = list(names)
+    if not expected:
+        if names:
+            raise NameMismatch(f'{what} has names {names!r}, expected none')
+        return values
+    if len(names) != values.size:
+        raise NameMismatch(f'{what} has {len(names)} names for {values.size} values '
+                           f'(names {names!r}, expected {list(expected)!r})')
+    duplicate = sorted({n for n in names if names.count(n) > 1})
+    unknown = [n for n in names if n not in expected]
+    missing = [n for n in expected if n not in names]
+    if duplicate or unknown or missing:
+        parts = [f'{label} {items!r}' for label, items in (
+            ('duplicate', duplicate), ('unknown', unknown), ('missing', missing)) if items]
+        raise NameMismatch(f'{what} names {names!r}: {", ".join(parts)} '
+                           f'(expected {list(expected)!r})')
+    if names == list(expected):
+        return values
+    return values[[names.index(n) for n in expected]]
 
 
 def answer_msg(u: np.ndarray, query: JointState) -> JointState:
@@ -251,14 +318,26 @@ def _text(value: Optional[object]) -> str:
     return '' if value is None else str(value)
 
 
-def stamped_vector(msg) -> Tuple[Stamp, np.ndarray]:
+def stamped_vector(msg, names: Optional[Sequence[str]] = None,
+                   what: str = 'message') -> Tuple[Stamp, np.ndarray]:
     """
     Return ``(stamp, position)`` of a ``JointState``, given as a message or serialized.
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.JointState or bytes
+        The message.
+    names : sequence of str, optional
+        The interface's names of the vector: ``position`` is read by name
+        (:func:`by_name`; ``[]``: the message must have no names). None: read as it is.
+    what : str
+        The vector, for the reason.
 
     Raises
     ------
     ValueError
-        When the bytes are not a serialized ``JointState``.
+        When the bytes are not a serialized ``JointState``; :class:`NameMismatch` when the
+        names do not match.
 
     """
     if isinstance(msg, (bytes, bytearray, memoryview)):
@@ -267,4 +346,10 @@ def stamped_vector(msg) -> Tuple[Stamp, np.ndarray]:
         except Exception as exc:  # noqa: B902 - the binding raises plain Exceptions
             reason = str(exc).split(', at /')[0].strip() or type(exc).__name__
             raise ValueError(f'not a serialized JointState: {reason}') from None
-    return stamp_of(msg), vector_of(msg)
+    if names is None:
+        return stamp_of(msg), vector_of(msg)
+    try:
+        return stamp_of(msg), by_name(msg.name, vector_of(msg), names, what)
+    except NameMismatch as exc:
+        exc.stamp = stamp_of(msg)       # the step the message was meant for
+        raise

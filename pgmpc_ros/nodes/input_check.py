@@ -19,21 +19,28 @@ The controller's gate for received states and forecasts (the checks are the core
 :func:`~pgmpc_ros.core.safety.check_forecast` with the node's bookkeeping (the step of the
 last accepted state, the node's current step, the age limit in steps) and counts every
 rejection by kind (:data:`KINDS`), so that the node can report the counts in
-``/diagnostics``.
+``/diagnostics``. It also rejects a vector whose names are not the interface's
+(:meth:`InputGate.misnamed`) and a stamp further than ``stamp_tol_s`` from the step grid
+(:meth:`InputGate.on_grid`): such a stamp names no step, and matched to the nearest one it
+would pair a state with a forecast of another time.
 """
 
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 import numpy as np
 
+from pgmpc_ros import interface
 from pgmpc_ros.core.problem import EconomicOCP
 from pgmpc_ros.core.safety import (check_forecast, check_stamp_ahead, check_state, STATE_TOL,
                                    Verdict)
 
 #: Kinds of rejected input, as counted and reported (``rejected_<kind>``).
 KINDS = ('state_size', 'state_finite', 'state_bounds', 'state_stale', 'state_future',
-         'state_backwards', 'forecast_format', 'forecast_finite', 'forecast_negative',
-         'forecast_short', 'forecast_future')
+         'state_backwards', 'state_names', 'state_grid', 'forecast_format',
+         'forecast_finite', 'forecast_negative', 'forecast_short', 'forecast_future',
+         'forecast_names', 'forecast_grid')
+#: The default ``stamp_tolerance``: seconds a stamp may lie off the step grid.
+STAMP_TOLERANCE_S = 1e-3
 
 # The first words of the core's reasons that name each kind (see core.safety).
 _STATE_WORDS = (('entries, expected', 'state_size'), ('not a list', 'state_size'),
@@ -43,6 +50,14 @@ _STATE_WORDS = (('entries, expected', 'state_size'), ('not a list', 'state_size'
 _FORECAST_WORDS = (('not a list', 'forecast_format'), ('not a multiple', 'forecast_format'),
                    ('not finite', 'forecast_finite'), ('negative', 'forecast_negative'),
                    ('ahead of now', 'forecast_future'), ('needed', 'forecast_short'))
+
+
+def grid_offset_s(stamp: Tuple[int, int], dt_s: float) -> float:
+    """Return how far (seconds) the stamp ``(sec, nanosec)`` lies from the nearest step time."""
+    total_ns = int(stamp[0]) * 1_000_000_000 + int(stamp[1])
+    step = interface.step_of_stamp(int(stamp[0]), int(stamp[1]), dt_s)
+    sec, nanosec = interface.stamp_of_step(step, dt_s)
+    return abs(total_ns - (sec * 1_000_000_000 + nanosec)) * 1e-9
 
 
 def kind_of(reason: str, words) -> str:
@@ -68,24 +83,36 @@ class InputGate:
         How far outside the bounds a state may lie and still be accepted (a reading a hair
         below empty or above full). It is used as it is: the controller plans from it and
         the command check lets no command take it further out.
+    dt_s : float
+        The step length (seconds): the step grid of the stamps.
+    stamp_tol_s : float
+        How far (seconds) a stamp may lie off the step grid.
 
     Attributes
     ----------
     counts : dict
         Rejections by kind (:data:`KINDS`).
     last_state_step : int or None
-        The step of the last accepted state.
+        The step of the newest accepted state.
+    acted_step : int or None
+        The step the node last acted on: a state of an earlier step is rejected as going
+        backwards (one of a later step held meanwhile, e.g. stamped ahead, does not make the
+        current step's state go backwards).
     last_reason : str
         The reason of the last rejection ('' before the first).
 
     """
 
-    def __init__(self, ocp: EconomicOCP, max_age_steps: int, state_tol: float = STATE_TOL):
+    def __init__(self, ocp: EconomicOCP, max_age_steps: int, state_tol: float = STATE_TOL,
+                 dt_s: float = 1800.0, stamp_tol_s: float = STAMP_TOLERANCE_S):
         self.ocp = ocp
         self.max_age_steps = int(max_age_steps)
         self.state_tol = float(state_tol)
+        self.dt_s = float(dt_s)
+        self.stamp_tol_s = float(stamp_tol_s)
         self.counts: Dict[str, int] = dict.fromkeys(KINDS, 0)
         self.last_state_step: Optional[int] = None
+        self.acted_step: Optional[int] = None
         self.last_reason = ''
         self.accepted = 0
 
@@ -110,9 +137,9 @@ class InputGate:
 
         """
         now = stamp_step if now_step is None else now_step
-        verdict = check_state(x, stamp_step, self.last_state_step, now, self.max_age_steps,
+        verdict = check_state(x, stamp_step, self.acted_step, now, self.max_age_steps,
                               self.ocp, self.state_tol)
-        if verdict.ok:
+        if verdict.ok and (self.last_state_step is None or stamp_step > self.last_state_step):
             self.last_state_step = int(stamp_step)
         return self._count(verdict, _STATE_WORDS)
 
@@ -149,8 +176,23 @@ class InputGate:
         if (now_step is None or self.last_state_step is None
                 or now_step >= self.last_state_step - self.max_age_steps):
             return False
-        self.last_state_step = None
+        self.last_state_step = self.acted_step = None
         return True
+
+    def on_grid(self, what: str, stamp: Tuple[int, int]) -> Verdict:
+        """Check that a stamp lies within ``stamp_tol_s`` of the step grid (counted if not)."""
+        offset = grid_offset_s(stamp, self.dt_s)
+        if offset <= self.stamp_tol_s:
+            return Verdict(True)
+        step = interface.step_of_stamp(int(stamp[0]), int(stamp[1]), self.dt_s)
+        return self._count(Verdict(False, (
+            f'{what} stamp {stamp[0]}.{int(stamp[1]):09d} s is off the step grid by '
+            f'{offset:.9g} s (nearest step {step}, stamp_tolerance {self.stamp_tol_s:g} s)')),
+            (), f'{what}_grid')
+
+    def misnamed(self, what: str, reason: str) -> Verdict:
+        """Count a state or forecast whose names are not the interface's (``reason``)."""
+        return self._count(Verdict(False, reason), (), f'{what}_names')
 
     def unreadable(self, what: str, reason: str) -> Verdict:
         """Count a message whose bytes are no ``JointState`` (``what``: state or forecast)."""
@@ -158,10 +200,10 @@ class InputGate:
         return self._count(Verdict(False, f'{what} is not a list of numbers ({reason})'),
                            words)
 
-    def _count(self, verdict: Verdict, words) -> Verdict:
+    def _count(self, verdict: Verdict, words, kind: str = '') -> Verdict:
         if verdict.ok:
             self.accepted += 1
         else:
-            self.counts[kind_of(verdict.reason, words)] += 1
+            self.counts[kind or kind_of(verdict.reason, words)] += 1
             self.last_reason = verdict.reason
         return verdict

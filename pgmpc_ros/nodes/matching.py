@@ -13,73 +13,94 @@
 # limitations under the License.
 
 """
-Match the state and the price forecast of one step by their stamps.
+Match the state and the price forecast of one step by their stamps; account for lost steps.
 
 The controller acts on a step only when it holds the state and the forecast stamped with
-that step's time. :class:`StepPairs` keeps the newest of each and hands out every matched
-pair once, newest first; older pairs that were never used are dropped (a late controller
-acts on the current step, not on history). A state whose forecast never comes can be taken
-alone (:meth:`StepPairs.take_state`); the newest forecast held (of an earlier step) then
-still gives the step data of the current step.
+that step's time. :class:`StepPairs` keeps several states and forecasts, each under its
+stamp (a valid message of one step never displaces one of another step: a state stamped
+ahead arriving between the state and the forecast of the current step leaves both
+there), and hands out every matched pair once, newest first; older pairs that were never
+used are dropped (a late controller acts on the current step, not on history). A state
+whose forecast never comes can be taken alone (:meth:`StepPairs.take_state`); the newest
+forecast held of an earlier step then still gives the step data of the current step.
+
+:class:`StepLedger` keeps, for the steps not yet commanded, why each has no command, so
+that every step that ends without a command is counted and reported with its cause.
 """
 
-from typing import Optional, Tuple
+from typing import Dict, List, Optional, Tuple
 
 import numpy as np
 
 Stamp = Tuple[int, int]
 
+#: How many states and forecasts :class:`StepPairs` keeps, each (the newest stamps).
+KEEP = 8
+
 
 class StepPairs:
-    """The newest state and forecast, and which step was last handed out."""
+    """The states and forecasts held by stamp, and which step was last handed out."""
 
-    def __init__(self):
-        self._state: Optional[Tuple[Stamp, np.ndarray]] = None
-        self._forecast: Optional[Tuple[Stamp, np.ndarray]] = None
+    def __init__(self, keep: int = KEEP):
+        self._keep = int(keep)
+        self._states: Dict[Stamp, np.ndarray] = {}
+        self._forecasts: Dict[Stamp, np.ndarray] = {}
         self.last_taken: Optional[Stamp] = None
 
+    def _put(self, held: Dict[Stamp, np.ndarray], stamp: Stamp, values: np.ndarray) -> None:
+        held[stamp] = values
+        while len(held) > self._keep:
+            del held[min(held)]
+
     def add_state(self, stamp: Stamp, x: np.ndarray) -> None:
-        """Keep the state ``x`` of ``stamp`` (an older stamp than the one held is ignored)."""
-        if self._state is None or stamp >= self._state[0]:
-            self._state = (stamp, x)
+        """Keep the state ``x`` of ``stamp`` (one of a step already handed out is ignored)."""
+        if self.last_taken is None or stamp > self.last_taken:
+            self._put(self._states, stamp, x)
 
     def add_forecast(self, stamp: Stamp, prices: np.ndarray) -> None:
-        """Keep the forecast of ``stamp`` (an older stamp than the one held is ignored)."""
-        if self._forecast is None or stamp >= self._forecast[0]:
-            self._forecast = (stamp, prices)
+        """Keep the forecast of ``stamp`` (the newest of the same stamp replaces it)."""
+        self._put(self._forecasts, stamp, prices)
 
     def peek(self) -> Optional[Stamp]:
-        """Return the stamp of a matched pair not yet taken, or None."""
-        if self._state is None or self._forecast is None:
-            return None
-        stamp = self._state[0]
-        if self._forecast[0] != stamp:
-            return None
-        if self.last_taken is not None and stamp <= self.last_taken:
-            return None
-        return stamp
+        """Return the newest stamp of a matched pair not yet taken, or None."""
+        matched = [stamp for stamp in self._states if stamp in self._forecasts
+                   and (self.last_taken is None or stamp > self.last_taken)]
+        return max(matched) if matched else None
+
+    def _mark_taken(self, stamp: Stamp) -> None:
+        """Mark ``stamp`` taken; drop the states up to it, the forecasts before the newest."""
+        self.last_taken = stamp
+        self._states = {s: x for s, x in self._states.items() if s > stamp}
+        held = self.forecast_before(stamp)
+        self._forecasts = {s: p for s, p in self._forecasts.items()
+                           if s > stamp or (held is not None and s == held[0])}
 
     def take(self) -> Optional[Tuple[Stamp, np.ndarray, np.ndarray]]:
         """Return ``(stamp, x, prices)`` of a new matched pair and mark it taken, or None."""
         stamp = self.peek()
         if stamp is None:
             return None
-        self.last_taken = stamp
-        return stamp, self._state[1], self._forecast[1]
+        pair = stamp, self._states[stamp], self._forecasts[stamp]
+        self._mark_taken(stamp)
+        return pair
 
-    def pending_state(self) -> Optional[Tuple[Stamp, np.ndarray]]:
-        """Return ``(stamp, x)`` of the newest state not yet taken (matched or not), or None."""
-        if self._state is None:
-            return None
-        if self.last_taken is not None and self._state[0] <= self.last_taken:
-            return None
-        return self._state
+    def pending_state(self, stamp: Optional[Stamp] = None) -> Optional[Tuple[Stamp, np.ndarray]]:
+        """
+        Return ``(stamp, x)`` of a state not yet taken (matched or not), or None.
 
-    def take_state(self) -> Optional[Tuple[Stamp, np.ndarray]]:
+        That of ``stamp`` when given, else the newest.
+        """
+        if stamp is None:
+            stamp = max(self._states, default=None)
+        if stamp is None or stamp not in self._states:
+            return None
+        return stamp, self._states[stamp]
+
+    def take_state(self, stamp: Optional[Stamp] = None) -> Optional[Tuple[Stamp, np.ndarray]]:
         """Return ``(stamp, x)`` of :meth:`pending_state` and mark its step taken, or None."""
-        pending = self.pending_state()
+        pending = self.pending_state(stamp)
         if pending is not None:
-            self.last_taken = pending[0]
+            self._mark_taken(pending[0])
         return pending
 
     def timeline_restarted(self, stamp: Stamp, now: Optional[Stamp]) -> bool:
@@ -96,10 +117,84 @@ class StepPairs:
             return False
         if not (stamp < self.last_taken and stamp <= now < self.last_taken):
             return False
-        self._state = self._forecast = self.last_taken = None
+        self._states, self._forecasts, self.last_taken = {}, {}, None
         return True
+
+    def forecast_before(self, stamp: Stamp) -> Optional[Tuple[Stamp, np.ndarray]]:
+        """Return the newest forecast held stamped at or before ``stamp``, or None."""
+        older = [s for s in self._forecasts if s <= stamp]
+        return (max(older), self._forecasts[max(older)]) if older else None
 
     @property
     def forecast(self) -> Optional[Tuple[Stamp, np.ndarray]]:
         """Return the newest forecast held ``(stamp, prices)``, or None."""
-        return self._forecast
+        if not self._forecasts:
+            return None
+        newest = max(self._forecasts)
+        return newest, self._forecasts[newest]
+
+
+#: Why a step ended without a command, from the least to the most telling.
+LOST_CAUSES = ('no_state', 'state_rejected', 'forecast', 'unsafe')
+
+
+class StepLedger:
+    """
+    The steps a node commanded, and why the others ended without a command.
+
+    The node notes what it learns of a step (:meth:`note`: a rejected state, a state held
+    without a usable forecast, a command found unsafe); when it commands a later step,
+    :meth:`commanded` returns every step in between with its cause, counted in
+    :attr:`counts`. A step of which nothing was noted had no valid state (``no_state``).
+
+    Attributes
+    ----------
+    counts : dict
+        Steps lost by cause (:data:`LOST_CAUSES`).
+    last_commanded : int or None
+        The last step commanded.
+
+    """
+
+    def __init__(self):
+        self.counts: Dict[str, int] = dict.fromkeys(LOST_CAUSES, 0)
+        self.last_commanded: Optional[int] = None
+        self._why: Dict[int, Tuple[str, str]] = {}
+
+    @property
+    def lost(self) -> int:
+        """Return the number of steps that ended without a command."""
+        return sum(self.counts.values())
+
+    def note(self, step: int, cause: str, reason: str) -> None:
+        """Note why ``step`` has no command yet (a more telling cause replaces a lesser)."""
+        if self.last_commanded is not None and step <= self.last_commanded:
+            return
+        held = self._why.get(step)
+        if held is None or LOST_CAUSES.index(cause) >= LOST_CAUSES.index(held[0]):
+            self._why[step] = (cause, reason)
+
+    def commanded(self, step: int) -> List[Tuple[int, str, str]]:
+        """
+        Mark ``step`` commanded; return ``(step, cause, reason)`` of each step lost before it.
+
+        The steps lost are those after the last step commanded (before the first command:
+        from the first step noted) and before ``step``.
+        """
+        if self.last_commanded is not None:
+            first = self.last_commanded + 1
+        else:
+            first = min([s for s in self._why if s < step], default=step)
+        lost = []
+        for k in range(first, step):
+            cause, reason = self._why.get(k, ('no_state', 'no valid state came'))
+            self.counts[cause] += 1
+            lost.append((k, cause, reason))
+        self._why = {k: why for k, why in self._why.items() if k > step}
+        self.last_commanded = step
+        return lost
+
+    def restart(self) -> None:
+        """Forget the steps of the old timeline (the clock went back); keep the counts."""
+        self._why = {}
+        self.last_commanded = None

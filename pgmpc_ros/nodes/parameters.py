@@ -21,8 +21,11 @@ The model numbers default to :class:`~pgmpc_ros.energy.model.EnergyParams`.
 """
 
 from dataclasses import dataclass, fields
-from typing import Dict, List, Optional, Sequence
+import importlib
+from typing import Callable, Dict, List, Optional, Sequence
 
+import numpy as np
+from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.energy.model import EnergyParams
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
@@ -134,3 +137,53 @@ def declare(node, specs: Sequence[ParamSpec]) -> Dict[str, object]:
 def defaults(specs: Sequence[ParamSpec]) -> Dict[str, object]:
     """Return ``{name: default}`` of ``specs``."""
     return {s.name: s.default for s in specs}
+
+
+def load_policy_class(spec: str, ocp, **kwargs) -> Callable:
+    """
+    Return an instance of the policy class ``spec`` (``module:Class``), checked on one call.
+
+    ``policy_class`` names code the node runs on every step, so it must be a class whose
+    instances are policies: callable as ``pi(x, w)`` and giving ``n_u`` finite numbers. One
+    call at the middle of the state bounds, with step data 0, shows it before the node
+    starts; a function or any other importable object (``os:system``) is refused unrun.
+
+    Parameters
+    ----------
+    spec : str
+        ``package.module:Class``.
+    ocp : EconomicOCP
+        Gives ``n_x``, ``n_w``, ``n_u`` and the state bounds of the call.
+    **kwargs
+        Passed to the class (``params=EnergyParams(...)``).
+
+    Raises
+    ------
+    NodeConfigError
+        With the reason, when ``spec`` cannot be imported, is not a class, or its instance
+        is not such a policy.
+
+    """
+    module_name, _, attr = spec.partition(':')
+    try:
+        target = getattr(importlib.import_module(module_name), attr) if attr else None
+    except (ImportError, AttributeError, ValueError):
+        target = None           # load_policy gives the reason
+    if target is not None and not isinstance(target, type):
+        raise NodeConfigError(f'policy_class {spec!r} is a {type(target).__name__}, not a '
+                              'class: expected module:Class whose instances are policies '
+                              'pi(x, w) -> u')
+    try:
+        policy = load_policy(spec, **kwargs)
+    except Exception as exc:  # noqa: B902 - any failure of foreign code is bad config
+        raise NodeConfigError(f'policy_class {spec!r}: {exc}'.splitlines()[0]) from None
+    x = (np.asarray(ocp.x_lb, dtype=float) + np.asarray(ocp.x_ub, dtype=float)) / 2.0
+    try:
+        u = np.asarray(policy(x, np.zeros(ocp.n_w)), dtype=float).reshape(-1)
+    except Exception as exc:  # noqa: B902 - any failure of foreign code is bad config
+        raise NodeConfigError(f'policy_class {spec!r}: pi(x, w) raised '
+                              f'{type(exc).__name__}: {exc}'.splitlines()[0]) from None
+    if u.size != ocp.n_u or not np.all(np.isfinite(u)):
+        raise NodeConfigError(f'policy_class {spec!r}: pi(x, w) gave {u.size} numbers, '
+                              f'expected {ocp.n_u} finite ones')
+    return policy

@@ -100,7 +100,6 @@ import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.core.pgmpc import (CANDIDATE, Decision, FALLBACK_NAMES, POLICY,
                                   PolicyGuidedMPC, SAFE, SOLVED)
-from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import RHO_MAX, SLACK_PENALTY_MAX, TerminalIngredients
 from pgmpc_ros.core.safety import ACTIONS, safe_command, SafetyReport, STATE_TOL
 from pgmpc_ros.energy.mismatch import pessimistic_models
@@ -110,12 +109,12 @@ from pgmpc_ros.energy.scenario import PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO, PAP
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
-from pgmpc_ros.nodes.input_check import InputGate, KINDS
+from pgmpc_ros.nodes.input_check import InputGate, KINDS, STAMP_TOLERANCE_S
 from pgmpc_ros.nodes.main import run_node
-from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
-                                        NodeConfigError, ParamSpec, POLICY_MODEL,
-                                        STATE_TOLERANCE_SPEC)
+from pgmpc_ros.nodes.matching import LOST_CAUSES, StepLedger, StepPairs
+from pgmpc_ros.nodes.parameters import (declare, energy_params, load_policy_class,
+                                        model_specs, NodeConfigError, ParamSpec,
+                                        POLICY_MODEL, STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.spinning import BackgroundSpinner
 from pgmpc_ros.nodes.topic_policy import TopicPolicy
 from rcl_interfaces.msg import SetParametersResult
@@ -160,6 +159,9 @@ SPECS = model_specs(POLICY_MODEL) + [
     ParamSpec('max_state_age', 3600.0,
               'seconds of ROS time a state stamp may be older (or newer) than now; '
               'use >= control_period', 0.0, 1e9),
+    ParamSpec('stamp_tolerance', STAMP_TOLERANCE_S,
+              'seconds a state or forecast stamp may lie off the step grid '
+              'k * control_period; further off it is rejected', 0.0, 1e6),
     STATE_TOLERANCE_SPEC,
     ParamSpec('eta2_margin', 0.0,
               'uncertainty of the large battery efficiency eta2: each command must keep the '
@@ -180,7 +182,8 @@ class StatusCounters:
     ``count_*`` fields are the decisions by fallback level
     (:data:`~pgmpc_ros.core.pgmpc.FALLBACK_NAMES`), ``safety_*`` the outcomes of
     ``safe_command`` (:data:`~pgmpc_ros.core.safety.ACTIONS`), ``rejected_*`` the rejected
-    inputs by kind (:data:`~pgmpc_ros.nodes.input_check.KINDS`).
+    inputs by kind (:data:`~pgmpc_ros.nodes.input_check.KINDS`), ``lost_*`` the steps that
+    ended without a command by cause (:data:`~pgmpc_ros.nodes.matching.LOST_CAUSES`).
     """
 
     tau: float
@@ -198,6 +201,11 @@ class StatusCounters:
     policy_timeouts: int
     clock_resets: int
     states_outside: int
+    lost_steps: int
+    lost_no_state: int
+    lost_state_rejected: int
+    lost_forecast: int
+    lost_unsafe: int
     count_solved: int
     count_recentred: int
     count_candidate: int
@@ -214,11 +222,15 @@ class StatusCounters:
     rejected_state_stale: int
     rejected_state_future: int
     rejected_state_backwards: int
+    rejected_state_names: int
+    rejected_state_grid: int
     rejected_forecast_format: int
     rejected_forecast_finite: int
     rejected_forecast_negative: int
     rejected_forecast_short: int
     rejected_forecast_future: int
+    rejected_forecast_names: int
+    rejected_forecast_grid: int
 
     def as_dict(self) -> Dict[str, object]:
         """Return ``{key: value}`` in field order."""
@@ -263,9 +275,12 @@ class PgmpcNode(Node):
         self.max_age_steps = int(math.floor(values['max_state_age'] / self.dt_s + 1e-9))
         self.forecast_timeout = float(values['forecast_timeout'])
         self.state_tol = max(STATE_TOL, float(values['state_tolerance']))
-        self.gate = InputGate(self.ocp, self.max_age_steps, self.state_tol)
+        self.gate = InputGate(self.ocp, self.max_age_steps, self.state_tol, self.dt_s,
+                              float(values['stamp_tolerance']))
         self._lock = threading.Lock()
         self._pairs = StepPairs()
+        #: Why each step not commanded has no command (every lost step counted by cause).
+        self.ledger = StepLedger()
         self._due: Optional[tuple] = None
         self._bad_forecast_stamp: Optional[tuple] = None
         self._state_wall: Optional[float] = None
@@ -313,10 +328,7 @@ class PgmpcNode(Node):
         if self.policy_source == 'topic':
             policy = self._start_policy_client(values['policy_timeout'])
         else:
-            try:
-                policy = load_policy(values['policy_class'], params=self.params)
-            except (ValueError, TypeError) as exc:
-                raise NodeConfigError(str(exc)) from None
+            policy = load_policy_class(values['policy_class'], self.ocp, params=self.params)
         try:
             self.controller = energy_controller(self.controller_name, self.ocp, self.params,
                                                 self.terminal, policy,
@@ -342,9 +354,9 @@ class PgmpcNode(Node):
                                                qos.DIAGNOSTICS_QOS)
         self.diagnostic_name = f'{self.get_fully_qualified_name().lstrip("/")}: controller'
         self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
-                                 qos.STATE_QOS, raw=True)
+                                 qos.INPUT_READ_QOS, raw=True)
         self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
-                                 self._on_forecast, qos.FORECAST_QOS, raw=True)
+                                 self._on_forecast, qos.INPUT_READ_QOS, raw=True)
 
     def _start_policy_client(self, timeout_s: float) -> TopicPolicy:
         """
@@ -399,12 +411,29 @@ class PgmpcNode(Node):
         return interface.step_of_stamp(sec, nanosec, self.dt_s)
 
     def _read(self, what: str, msg):
-        """Return ``(stamp, values)`` of a raw state or forecast; reject unreadable bytes."""
+        """
+        Return ``(stamp, values)`` of a raw state or forecast, read by name; else reject it.
+
+        Unreadable bytes, names other than the interface's and a stamp off the step grid
+        by more than ``stamp_tolerance`` are rejected with the reason. The stamp returned
+        is the step's own (on the grid): the pair is matched, and the command stamped, by
+        step.
+        """
+        names = interface.STATE_NAMES if what == 'state' else []
         try:
-            return conv.stamped_vector(msg)
+            stamp, values = conv.stamped_vector(msg, names, what)
+        except conv.NameMismatch as exc:
+            self._reject(what, self.gate.misnamed(what, str(exc)).reason,
+                         self._step(exc.stamp))
+            return None
         except ValueError as exc:
             self._reject(what, self.gate.unreadable(what, str(exc)).reason)
             return None
+        verdict = self.gate.on_grid(what, stamp)
+        if not verdict.ok:
+            self._reject(what, verdict.reason, self._step(stamp))
+            return None
+        return conv.stamp_of_step(self._step(stamp), self.dt_s), values
 
     def _on_state(self, msg) -> None:
         read = self._read('state', msg)
@@ -416,8 +445,9 @@ class PgmpcNode(Node):
             self._on_clock_back(now_step)
         verdict = self.gate.state(x, self._step(stamp), now_step)
         if not verdict.ok:
-            self._reject('state', verdict.reason)
+            self._reject('state', verdict.reason, self._step(stamp))
             return
+        self.ledger.note(self._step(stamp), 'forecast', 'a valid state, no valid forecast')
         if verdict.excess > STATE_TOL:
             # within state_tolerance (else rejected above): used as it is; no command may
             # take it further out (safe_command), a solved plan brings it back
@@ -447,7 +477,7 @@ class PgmpcNode(Node):
         verdict = self.gate.forecast(prices, step, now_step)
         if not verdict.ok:
             self._bad_forecast_stamp = stamp
-            self._reject('forecast', verdict.reason)
+            self._reject('forecast', verdict.reason, step)
         else:
             self._pairs.add_forecast(stamp, prices)
         self._try_solve()
@@ -467,14 +497,19 @@ class PgmpcNode(Node):
             stamp, x, prices = self._pairs.take()
             self._solve(stamp, x, prices)
             return
-        pending = self._pairs.pending_state()
-        if pending is None or (self.trigger == 'timer' and pending[0] > self._due):
+        pending, late = None, False
+        if self._bad_forecast_stamp is not None:
+            pending = self._pairs.pending_state(self._bad_forecast_stamp)
+        if pending is None:
+            pending = self._pairs.pending_state()
+            late = (self.forecast_timeout > 0.0 and self._state_wall is not None
+                    and time.monotonic() - self._state_wall >= self.forecast_timeout)
+            if pending is None or not late:
+                return
+        if self.trigger == 'timer' and pending[0] > self._due:
             return
-        late = (self.forecast_timeout > 0.0 and self._state_wall is not None
-                and time.monotonic() - self._state_wall >= self.forecast_timeout)
-        if pending[0] == self._bad_forecast_stamp or late:
-            stamp, x = self._pairs.take_state()
-            self._act_without_forecast(stamp, x, 'late' if late else 'rejected')
+        stamp, x = self._pairs.take_state(pending[0])
+        self._act_without_forecast(stamp, x, 'late' if late else 'rejected')
 
     def _solve(self, stamp, x: np.ndarray, prices: np.ndarray) -> None:
         """Run the controller for the step of ``stamp`` and publish what it decided."""
@@ -487,8 +522,10 @@ class PgmpcNode(Node):
             self.get_logger().warning(f'step {k} after step {self._last_step}: controller '
                                       're-initialised from the current state',
                                       throttle_duration_sec=5.0)
+        timeouts = 0
         if self.topic_policy is not None:
             self.topic_policy.begin_step(stamp)
+            timeouts = self.topic_policy.timeouts
         try:
             with self._lock:
                 decision = self.controller.step(x, w)
@@ -501,8 +538,17 @@ class PgmpcNode(Node):
                                     throttle_duration_sec=5.0)
             decision = Decision(u=self.safe_input, level=SAFE, status='controller_error',
                                 solve_s=0.0)
-        self._last_step = k
-        self._emit(stamp, x, w[0], decision)
+        self._last_step = self.gate.acted_step = k
+        note = ''
+        if self.topic_policy is not None and self.topic_policy.timeouts > timeouts:
+            note = (f'policy timeout ({self.topic_policy.timeout_s:g} s): '
+                    f'{FALLBACK_NAMES[decision.level]} fallback')
+            self.get_logger().warning(f'step {k}: the policy node did not answer within '
+                                      f'{self.topic_policy.timeout_s:g} s; '
+                                      f'{FALLBACK_NAMES[decision.level]} command '
+                                      f'({self.topic_policy.timeouts} timeouts so far)',
+                                      throttle_duration_sec=5.0)
+        self._emit(stamp, x, w[0], decision, note)
 
     def _act_without_forecast(self, stamp, x: np.ndarray, why: str) -> None:
         """
@@ -513,7 +559,7 @@ class PgmpcNode(Node):
         ``zeta`` when the controller made one at the previous step, else the safe input.
         """
         k = self._step(stamp)
-        held = self._pairs.forecast
+        held = self._pairs.forecast_before(stamp)
         w_k = None
         if held is not None:
             rows = held[1].reshape(-1, self.ocp.n_w)
@@ -523,6 +569,7 @@ class PgmpcNode(Node):
         if w_k is None:
             self.errors += 1
             self.held_steps += 1
+            self.ledger.note(k, 'forecast', f'forecast {why}, no earlier forecast covers it')
             self.get_logger().error(f'step {k}: forecast {why} and no earlier forecast covers '
                                     'the step; no command', throttle_duration_sec=5.0)
             self._diag_pub.publish(self._status_msg(
@@ -537,7 +584,7 @@ class PgmpcNode(Node):
             decision = Decision(u=self.safe_input, level=SAFE, status='', solve_s=0.0)
         self.without_forecast += 1
         self._reset_controller()
-        self._last_step = k
+        self._last_step = self.gate.acted_step = k
         self.get_logger().error(f'step {k}: forecast {why}; using the '
                                 f'{FALLBACK_NAMES[decision.level]} command without a solve',
                                 throttle_duration_sec=5.0)
@@ -552,6 +599,7 @@ class PgmpcNode(Node):
         as going backwards until the clock passed the old steps again.
         """
         self._pairs = StepPairs()
+        self.ledger.restart()
         self._bad_forecast_stamp = None
         self._state_wall = None
         self._last_step = None
@@ -567,9 +615,12 @@ class PgmpcNode(Node):
             self.controller.reset()
         self.controller_resets += 1
 
-    def _reject(self, what: str, reason: str) -> None:
-        """Count, log and report a rejected state or forecast."""
+    def _reject(self, what: str, reason: str, step: Optional[int] = None) -> None:
+        """Count, log and report a rejected state or forecast (of ``step`` if known)."""
         self.errors += 1
+        if step is not None:
+            self.ledger.note(step, 'state_rejected' if what == 'state' else 'forecast',
+                             f'{what} rejected: {reason}')
         self.get_logger().error(f'{what} rejected: {reason}', throttle_duration_sec=5.0)
         self._diag_pub.publish(self._status_msg(self._now(), DiagnosticStatus.ERROR,
                                                 f'{what} rejected: {reason}', {}))
@@ -585,6 +636,7 @@ class PgmpcNode(Node):
         self.last_report = report
         if not report.safe:
             self.errors += 1
+            self.ledger.note(self._step(stamp), 'unsafe', f'no safe command: {report.reason}')
             self._reset_controller()
             self.get_logger().error(f'step {self._step(stamp)}: no safe command '
                                     f'({report.reason}); nothing published',
@@ -593,6 +645,7 @@ class PgmpcNode(Node):
             return
         if report.action in ('blended', 'fallback') and decision.level < POLICY:
             self._reset_controller()   # the plan behind the centre was not applied
+        note = self._account_lost_steps(self._step(stamp), note)
         self.steps_done += 1
         self.level_counts[decision.level] += 1
         if decision.status:
@@ -606,6 +659,19 @@ class PgmpcNode(Node):
             self._x_f_pub.publish(conv.state_msg(decision.x_f, stamp))
         if listened(self._diag_pub):
             self._diag_pub.publish(self._diagnostics(stamp, decision, report, note))
+
+    def _account_lost_steps(self, k: int, note: str) -> str:
+        """Mark step ``k`` commanded; log each step lost before it; return the step's note."""
+        lost = self.ledger.commanded(k)
+        for step, cause, reason in lost:
+            self.get_logger().warning(f'step {step} ended without a command ({cause}: '
+                                      f'{reason}); {self.ledger.lost} lost so far',
+                                      throttle_duration_sec=5.0)
+        if not lost:
+            return note
+        causes = sorted({cause for _, cause, _ in lost})
+        text = f'{len(lost)} step(s) before without a command ({", ".join(causes)})'
+        return f'{note}; {text}' if note else text
 
     def _diagnostics(self, stamp, decision: Decision, report: SafetyReport,
                      note: str = '') -> DiagnosticArray:
@@ -655,13 +721,20 @@ class PgmpcNode(Node):
             held_steps=self.held_steps, controller_errors=self.controller_errors,
             policy_timeouts=self.topic_policy.timeouts if self.topic_policy is not None else 0,
             clock_resets=self.clock_resets, states_outside=self.states_outside,
+            lost_steps=self.ledger.lost,
+            **{f'lost_{cause}': self.ledger.counts[cause] for cause in LOST_CAUSES},
             **{f'count_{name}': n for name, n in zip(FALLBACK_NAMES, self.level_counts)},
             **{f'safety_{name}': self.safety_counts[name] for name in ACTIONS},
             **{f'rejected_{kind}': gate.counts[kind] for kind in KINDS})
 
     def _validate_parameters(self, parameters) -> SetParametersResult:
-        """Accept a change of tau/rho only for PG-MPC, and if the pair is valid ingredients."""
+        """Accept a change of tau/rho only for PG-MPC and valid ingredients; no use_sim_time."""
         new = {p.name: p.value for p in parameters}
+        if 'use_sim_time' in new:
+            # the stamps are checked against this node's clock: switching clocks at runtime
+            # makes every state stale (or from the future) until the node is restarted
+            return SetParametersResult(successful=False, reason=(
+                'use_sim_time is read-only at runtime: set it when the node starts'))
         if 'tau' not in new and 'rho' not in new:
             return SetParametersResult(successful=True)
         if not isinstance(self.controller, PolicyGuidedMPC):

@@ -245,7 +245,7 @@ class PlantSimNode(Node):
 
     def _on_command(self, msg) -> None:
         try:
-            stamp, u = conv.stamped_vector(msg)
+            stamp, u = conv.stamped_vector(msg, interface.INPUT_NAMES, 'command')
         except ValueError as exc:
             self.stale += 1
             self.get_logger().warning(f'ignoring a command: {exc}', throttle_duration_sec=5.0)

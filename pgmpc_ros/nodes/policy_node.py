@@ -45,7 +45,6 @@ from typing import Optional
 
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.core.policy import load_policy
 from pgmpc_ros.core.problem import finite_floats
 from pgmpc_ros.core.safety import (check_forecast, check_state_values, safe_command,
                                    STATE_TOL)
@@ -55,9 +54,9 @@ from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
-                                        NodeConfigError, ParamSpec, POLICY_MODEL,
-                                        STATE_TOLERANCE_SPEC)
+from pgmpc_ros.nodes.parameters import (declare, energy_params, load_policy_class,
+                                        model_specs, NodeConfigError, ParamSpec,
+                                        POLICY_MODEL, STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -81,10 +80,10 @@ class PolicyNode(Node):
         self.mode = choice(values, 'mode', MODES)
         try:
             self.params = energy_params(values)
-            self.policy = load_policy(values['policy_class'], params=self.params)
         except (TypeError, ValueError) as exc:
             raise NodeConfigError(str(exc)) from None
         self.ocp = energy_ocp(self.params)
+        self.policy = load_policy_class(values['policy_class'], self.ocp, params=self.params)
         self.answered = 0
         self.commands = 0
         #: Queries, states and forecasts that got no answer or command (see _evaluate).
@@ -103,13 +102,19 @@ class PolicyNode(Node):
             self._command_pub = self.create_publisher(
                 JointState, node_topic(interface.COMMAND), qos.COMMAND_QOS)
             self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
-                                     qos.STATE_QOS, raw=True)
+                                     qos.INPUT_READ_QOS, raw=True)
             self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
-                                     self._on_forecast, qos.FORECAST_QOS, raw=True)
+                                     self._on_forecast, qos.INPUT_READ_QOS, raw=True)
         self.get_logger().info(f'policy {values["policy_class"]} in mode {self.mode}')
 
     def _on_query(self, msg: JointState) -> None:
-        x, w = conv.query_of(msg, self.ocp.n_x)
+        try:
+            x, w = conv.query_of(msg, self.ocp.n_x)
+        except ValueError as exc:
+            self.ignored += 1
+            self.get_logger().warning(f'query {msg.header.frame_id!r} ignored: {exc} '
+                                      f'({self.ignored} so far)', throttle_duration_sec=5.0)
+            return
         u = self._evaluate(x, w, f'query {msg.header.frame_id!r}')
         if u is None:
             return
@@ -146,7 +151,7 @@ class PolicyNode(Node):
         return None
 
     def _on_state(self, msg) -> None:
-        self._take('state', msg, self._add_state)
+        self._take('state', msg, self._add_state, interface.STATE_NAMES)
 
     def _add_state(self, stamp, x) -> None:
         now = self.get_clock().now().seconds_nanoseconds()
@@ -157,12 +162,12 @@ class PolicyNode(Node):
         self._pairs.add_state(stamp, x)
 
     def _on_forecast(self, msg) -> None:
-        self._take('forecast', msg, self._pairs.add_forecast)
+        self._take('forecast', msg, self._pairs.add_forecast, [])
 
-    def _take(self, what: str, msg, add) -> None:
+    def _take(self, what: str, msg, add, names) -> None:
         """Hand a raw state or forecast to ``add(stamp, values)`` and act; warn if unreadable."""
         try:
-            add(*conv.stamped_vector(msg))
+            add(*conv.stamped_vector(msg, names, what))
         except ValueError as exc:
             self.get_logger().warning(f'{what} ignored: {exc}', throttle_duration_sec=5.0)
             return

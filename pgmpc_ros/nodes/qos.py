@@ -26,7 +26,10 @@ QoS profiles of the package's topics, one named constant per kind of traffic.
   (discovery matches each pair of endpoints on its own; the plant's
   ``wait_for_subscribers`` only sees its own topics), and then still gets every command
   from step 0 on. The plant subscribes with depth 1 (:data:`COMMAND_READ_QOS`): it wants
-  the newest only.
+  the newest only. The controllers subscribe to states and forecasts with a deeper
+  history (:data:`INPUT_READ_QOS`): a garbage message published right after a valid one of
+  the same step (another publisher, a fault) must not push the valid one out of the
+  reader's queue before its callback runs; the node keeps each valid one by stamp.
 * Plan, centre and diagnostics are a stream: reliable, volatile, depth 10.
 * Policy queries and answers are reliable and transient local with a deep history
   (:data:`POLICY_DEPTH`): discovery matches each direction on its own, so a query or an
@@ -58,6 +61,13 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 STATE_QOS = LATCHED_QOS
 FORECAST_QOS = LATCHED_QOS
+#: How many states (forecasts) a controller's subscription queues before its callback runs.
+INPUT_READ_DEPTH = 10
+#: The controllers' subscriptions to states and forecasts: latched, depth
+#: :data:`INPUT_READ_DEPTH` (a late joiner still gets the newest only: the writer keeps 1).
+INPUT_READ_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=INPUT_READ_DEPTH,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: How many commands a controller keeps for subscriptions that match late.
 COMMAND_DEPTH = 1000
 #: Commands as the controllers publish them: reliable, transient local, the last

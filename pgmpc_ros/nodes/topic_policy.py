@@ -41,6 +41,7 @@ import threading
 from typing import Callable, Optional, Tuple
 
 import numpy as np
+from pgmpc_ros import interface
 from pgmpc_ros.nodes import conversions as conv
 from sensor_msgs.msg import JointState
 
@@ -72,6 +73,9 @@ class TopicPolicy:
         Queries that were not answered within the timeout.
     failed_fast : int
         Queries refused at once because the policy already timed out in this step.
+    bad_answers : int
+        Answers whose names are not :data:`~pgmpc_ros.interface.INPUT_NAMES` (the call
+        that waited for one raises :class:`PolicyUnavailable` with the reason).
 
     """
 
@@ -83,10 +87,11 @@ class TopicPolicy:
         self.queries = 0
         self.timeouts = 0
         self.failed_fast = 0
+        self.bad_answers = 0
         self._down_this_step = False
         self._lock = threading.Lock()
         self._waiting: Optional[str] = None
-        self._answer: Optional[np.ndarray] = None
+        self._answer = None         # the array, or the reason a bad answer was refused
         self._event = threading.Event()
 
     def begin_step(self, stamp: Tuple[int, int]) -> None:
@@ -115,6 +120,8 @@ class TopicPolicy:
                 f'no answer from the policy node within {self.timeout_s:g} s (query {query_id})')
         with self._lock:
             answer, self._waiting = self._answer, None
+        if isinstance(answer, str):
+            raise PolicyUnavailable(f'the policy node answered {answer}')
         return answer
 
     def on_answer(self, msg: JointState) -> None:
@@ -122,5 +129,10 @@ class TopicPolicy:
         with self._lock:
             if self._waiting is None or msg.header.frame_id != self._waiting:
                 return
-            self._answer = conv.vector_of(msg)
+            try:
+                self._answer = conv.by_name(msg.name, conv.vector_of(msg),
+                                            interface.INPUT_NAMES, 'policy answer')
+            except ValueError as exc:
+                self.bad_answers += 1
+                self._answer = str(exc)     # the call raises it: no answer this query
             self._event.set()

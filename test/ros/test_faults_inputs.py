@@ -60,8 +60,8 @@ STATE_FAULTS = {
     1: ('state_size', state_unreadable),       # raw bytes that are no JointState
     3: ('state_finite', state_nan),
     6: ('state_finite', state_inf),
-    9: ('state_size', state_values([1200.0, 6720.0, 1.0])),
-    12: ('state_size', state_values([1200.0])),
+    9: ('state_names', state_values([1200.0, 6720.0, 1.0])),     # 2 names, 3 values
+    12: ('state_names', state_values([1200.0])),
     15: ('state_bounds', state_values([2400.0 + 100.0, 6720.0])),
     18: ('state_bounds', state_values([1200.0, -50.0])),
     21: ('state_stale', state_stamp(-5)),
