@@ -55,7 +55,8 @@ class FaultyPlant(PlantSimNode):
     The plant, with the state/forecast messages of some steps replaced.
 
     ``faults`` maps a step to ``fault(state_msg, forecast_msg, k) -> (state, forecast)``;
-    a None message is not published. The plant's own state and accounting are untouched.
+    a None message is not published, a list is published in its order. The plant's own
+    state and accounting are untouched.
     """
 
     def __init__(self, faults, **kwargs):
@@ -74,11 +75,18 @@ class FaultyPlant(PlantSimNode):
         state, forecast = fault(state, forecast, self.k)
         self.injected.append(self.k)
         self._clock_pub.publish(conv.clock_msg(stamp))
-        if state is not None:
-            self._state_pub.publish(state)
-        if forecast is not None:
-            self._forecast_pub.publish(forecast)
+        for msg in _messages(state):
+            self._state_pub.publish(msg)
+        for msg in _messages(forecast):
+            self._forecast_pub.publish(msg)
         self._step_started = time.monotonic()
+
+
+def _messages(item) -> list:
+    """Return the messages a fault gave for one topic: None, one message or a list."""
+    if item is None:
+        return []
+    return list(item) if isinstance(item, list) else [item]
 
 
 # Fault functions ------------------------------------------------------------------------

@@ -41,13 +41,29 @@ arrive on a helper node ``<name>_policy_client`` spun by a thread of its own (se
 :mod:`pgmpc_ros.nodes.topic_policy`). Both give the identical closed loop.
 
 ``tau`` and ``rho`` may be changed at runtime (validated, then applied with
-``PolicyGuidedMPC.set_terminal``); everything else is read-only. A positive
+``PolicyGuidedMPC.set_terminal``); everything else is read-only, ``use_sim_time`` too (the
+stamps are checked against this node's clock). ``policy_class`` must name a class whose
+instances are policies, checked on one call at start
+(:func:`~pgmpc_ros.nodes.parameters.load_policy_class`). A positive
 ``terminal_slack_penalty`` makes the terminal constraint soft (see
 :class:`~pgmpc_ros.core.problem.TerminalIngredients`; the paper's guarantees assume the hard
 constraint, the default 0).
 
 Reliability:
 
+* Every state is read by name (:func:`~pgmpc_ros.nodes.conversions.by_name`): a
+  permutation of ``x1, x2`` is mapped, unknown, missing or duplicate names are rejected
+  with the reason; a forecast must have no names. A stamp further than
+  ``stamp_tolerance`` from the step grid ``k * control_period`` is rejected; one within it
+  is taken as its step's own stamp (the pair is matched, and the command stamped, by step).
+* States and forecasts are kept by stamp, several of each
+  (:class:`~pgmpc_ros.nodes.matching.StepPairs`), and the subscriptions queue several
+  (:data:`~pgmpc_ros.nodes.qos.INPUT_READ_QOS`): a rejected message never displaces a
+  valid one of the same step, nor a valid one of another step the current step's pair.
+* Every step that ends without a command from this node is counted with its cause
+  (:class:`~pgmpc_ros.nodes.matching.StepLedger`: no state, state rejected, no usable
+  forecast, no safe command; ``lost_*`` in ``/diagnostics``), logged, and named in the
+  status of the next step commanded.
 * Every received state and forecast passes :class:`~pgmpc_ros.nodes.input_check.InputGate`
   (the core's ``check_state`` / ``check_forecast``: finite, right size, within the bounds,
   stamp not older than ``max_state_age`` nor as far ahead, not going backwards, at least
@@ -85,7 +101,8 @@ Reliability:
   candidate it held were meant for another step.
 * With ``policy_source: topic``, a policy node that stops answering costs at most one
   ``policy_timeout`` per step (see :mod:`pgmpc_ros.nodes.topic_policy`); the core's chain
-  then falls back to the candidate, or to the safe input.
+  then falls back to the candidate, or to the safe input. Such a step logs a throttled
+  WARN and its status is at least WARN, naming the timeout and the fallback.
 """
 
 from dataclasses import dataclass, fields, replace

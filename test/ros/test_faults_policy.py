@@ -25,6 +25,7 @@ keep their last messages), a node that only publishes queries does not stall the
 node, and an asker takes only the answers to its own queries.
 """
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from fault_harness import audit, report, run_loop
 from pgmpc_ros.core.pgmpc import SAFE
 from pgmpc_ros.nodes.in_process import InProcessLoop
@@ -68,6 +69,11 @@ def test_policy_node_that_stops_answering_does_not_stall_the_loop(ros_isolated, 
     assert levels[DOWN + 1:BACK] == ['safe'] * (BACK - DOWN - 1), levels
     assert all(timeouts[k + 1] - timeouts[k] == 1 for k in range(DOWN + 1, BACK))
     assert node.level_counts[SAFE] == levels.count('safe')
+    # Each step that waited for the policy in vain says so in its status, with its fallback.
+    waited = [(level, m) for level, m, v in loop.probe.statuses()
+              if 'fallback_level' in v and int(v['step']) in range(DOWN + 1, BACK)]
+    assert waited and all(level != DiagnosticStatus.OK and 'policy timeout' in m
+                          and 'safe fallback' in m for level, m in waited), waited
     # The policy node answers again: PG-MPC re-centres and solves again, every step.
     back = next(k for k in range(BACK, STEPS) if levels[k] != 'safe')
     assert back <= BACK + 1 and set(levels[back:]) <= {'solved', 'recentred'}, levels
@@ -187,13 +193,39 @@ def test_an_asker_takes_only_the_answers_to_its_own_queries():
         time.sleep(0.01)
     assert sent_a[0].header.frame_id != sent_b[0].header.frame_id
     # Both askers see both answers (one answer topic); b's answer comes first.
-    for answer in (conv.answer_msg(np.array([2.0]), sent_b[0]),
-                   conv.answer_msg(np.array([1.0]), sent_a[0])):
+    for answer in (conv.answer_msg(np.full(5, 2.0), sent_b[0]),
+                   conv.answer_msg(np.full(5, 1.0), sent_a[0])):
         a.on_answer(answer)
         b.on_answer(answer)
     for thread in threads:
         thread.join(10.0)
-    assert results['a'].tolist() == [1.0] and results['b'].tolist() == [2.0]
+    assert results['a'].tolist() == [1.0] * 5 and results['b'].tolist() == [2.0] * 5
+
+
+def test_an_answer_with_bad_names_fails_the_query_at_once_with_the_reason():
+    import threading
+    import numpy as np
+    from pgmpc_ros.nodes import conversions as conv
+    from pgmpc_ros.nodes.topic_policy import PolicyUnavailable, TopicPolicy
+
+    sent, errors = [], []
+    policy = TopicPolicy(sent.append, 30.0)
+
+    def ask():
+        try:
+            policy(np.array([1.0, 2.0]), np.array([3.0]))
+        except PolicyUnavailable as exc:
+            errors.append(str(exc))
+    thread = threading.Thread(target=ask)
+    thread.start()
+    while not sent:
+        thread.join(0.01)
+    answer = conv.answer_msg(np.arange(5.0), sent[0])
+    answer.name = ['u2', 'u1', 'u3', 'u4', 'u4']
+    policy.on_answer(answer)
+    thread.join(10.0)
+    assert not thread.is_alive() and policy.bad_answers == 1 and policy.timeouts == 0
+    assert len(errors) == 1 and "duplicate ['u4'], missing ['u5']" in errors[0]
 
 
 def test_bad_queries_get_no_answer_and_the_policy_node_answers_the_next(ros_isolated):
