@@ -437,3 +437,69 @@ def test_recorder_bad_parameter_is_one_line_exit_2(tmp_path):
         assert proc.returncode == 2, out
         assert out.strip().startswith('bag_recorder_node: ') and 'Traceback' not in out
     assert not (tmp_path / 'b').exists()
+
+
+@pytest.mark.parametrize('storage', bags.STORAGES)
+def test_150_messages_on_one_topic_read_back_every_one(tmp_path, storage):
+    """More messages than any batch on one topic: every one comes back, as counted."""
+    msgtype = interface.TOPIC_TYPES[interface.STATE]
+    bag = tmp_path / 'bag'
+    with bags.BagWriter(bag, storage=storage, dt_s=DT, label='pgmpc') as writer:
+        writer.add_topic(interface.STATE, msgtype)
+        for k in range(150):
+            data = TS.serialize_cdr(_joint(k, state_of(k), ['x1', 'x2']), msgtype)
+            writer.write_raw(interface.STATE, int(k * DT * 1e9), data)
+        counts = dict(writer.counts)
+    assert counts[interface.STATE] == 150
+    steps, x = bags.read_topics(bag)[interface.STATE]
+    assert steps.tolist() == list(range(150))
+    np.testing.assert_array_equal(x, [state_of(k) for k in range(150)])
+    assert sum(m.topic == interface.STATE for m in bags.read_messages(bag)) == counts[
+        interface.STATE]
+
+
+@pytest.mark.parametrize('storage', bags.STORAGES)
+def test_a_recorder_without_periodic_flush_checkpoints_each_step(ros_domain, tmp_path,
+                                                                   storage):
+    """flush_period 0: killed right after step k + 1 came, the bag still holds 0..k."""
+    from pgmpc_ros.nodes import qos
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    last = 10
+    bag = tmp_path / 'bag'
+    proc = _start_recorder(ros_domain, bag, '-p', f'storage:={storage}',
+                           '-p', 'flush_period:=0.0')
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        node = Node('source', context=context)
+        pubs = {'clock': node.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS),
+                'state': node.create_publisher(JointState, interface.STATE, qos.STATE_QOS),
+                'cost': node.create_publisher(Float64, interface.PLANT_COST, qos.COST_QOS)}
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        assert _spin_until(executor, lambda: all(
+            p.get_subscription_count() for p in pubs.values()), timeout=30.0), \
+            'the recorder process did not subscribe'
+        _spin_until(executor, lambda: False, timeout=1.0)  # let the recorder match us too
+        _publish_steps(node, executor, pubs, range(last + 1), Clock, JointState, Float64)
+        assert pubs['state'].wait_for_all_acked(rclpy.duration.Duration(seconds=10))
+        assert pubs['cost'].wait_for_all_acked(rclpy.duration.Duration(seconds=10))
+        _spin_until(executor, lambda: False, timeout=0.5)  # its callbacks take them
+        proc.send_signal(signal.SIGKILL)
+        assert proc.wait(timeout=20) == -signal.SIGKILL
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate(timeout=10)
+        rclpy.try_shutdown(context=context)
+    data = bags.read_topics(bag)
+    for topic in (interface.STATE, interface.PLANT_COST):
+        steps = data[topic].steps.tolist()
+        assert steps[:last] == list(range(last)) and len(steps) in (last, last + 1), steps
