@@ -304,3 +304,85 @@ def test_a_bad_policy_class_is_one_line_and_exit_2(ros_isolated, capfd):
     assert status == 2
     assert not any('Traceback' in line for line in err), err
     assert err[-1].startswith('pgmpc_node: error: ') and 'not a class' in err[-1], err
+
+
+# The command check ------------------------------------------------------------------------
+
+def test_a_blended_command_resets_pgmpc_and_the_next_centre_is_the_policy_rollout(
+        ros_isolated, tmp_path):
+    """
+    PG-MPC, eta2_margin > 0, a plant less efficient than the model: some commands blended.
+
+    A blended command was not the plan behind the centre, so the controller is reset and
+    the next step's centre is ``phi_pi(N; x)`` of the state the plant really reached.
+    """
+    from pgmpc_ros.cli.demo import write_prices
+    from pgmpc_ros.core.pgmpc import x_f0
+    from pgmpc_ros.energy.price_profile import default_prices
+
+    csv = tmp_path / 'prices.csv'
+    write_prices(csv, default_prices()[144:])
+    loop = run_loop(tmp_path / 'bag', 96, pgmpc={'controller': 'pgmpc', 'eta2_margin': 0.03},
+                    plant={'eta2': 0.93, 'command_timeout': 5.0, 'x0': [100.0, 300.0],
+                           'price_csv': str(csv)})
+    node, run = loop.pgmpc, loop.run
+    statuses = [v for _, _, v in loop.probe.statuses() if 'safety_action' in v]
+    blended = [int(v['step']) for v in statuses if v['safety_action'] in ('blended', 'fallback')]
+    assert blended and blended[-1] < 95, blended
+    assert node.controller_resets == len(blended) and sum(run.rejected.values()) == 0
+    resets = {int(v['step']): int(v['controller_resets']) for v in statuses}
+    centres = {conv.step_of(m, DT): conv.stamped_vector(m, interface.STATE_NAMES)[1]
+               for m in loop.probe.x_f}
+    n = node.ocp.N
+    for k in blended:
+        assert resets[k] == resets.get(k - 1, 0) + 1
+        expected = x_f0(node.ocp, node.controller.policy, run.states[k + 1],
+                        loop.plant.prices[k + 1:k + 2 + n])
+        np.testing.assert_allclose(centres[k + 1], expected, rtol=0, atol=1e-9)
+    # elsewhere the centre follows the plan (x_f+ = f(x0(N), pi(x0(N)))), not a rollout
+    others = [k for k in range(1, 96) if k - 1 not in blended]
+    assert any(np.abs(centres[k] - x_f0(node.ocp, node.controller.policy, run.states[k],
+                                        loop.plant.prices[k:k + 1 + n])).max() > 1e-3
+               for k in others)
+
+
+class FaultyController:
+    """The node's own controller, but NaN at some steps and far out of bounds at others."""
+
+    def __init__(self, controller, nan_steps, wild_steps):
+        self._controller = controller
+        self.nan_steps, self.wild_steps = set(nan_steps), set(wild_steps)
+        self.calls = 0
+
+    def __getattr__(self, name):
+        return getattr(self._controller, name)
+
+    def step(self, x, w):
+        from dataclasses import replace
+        decision = self._controller.step(x, w)
+        k, self.calls = self.calls, self.calls + 1
+        if k in self.nan_steps:
+            return replace(decision, u=np.full(decision.u.shape, np.nan))
+        if k in self.wild_steps:
+            return replace(decision, u=decision.u + 1e6)
+        return decision
+
+
+def test_nan_or_out_of_bounds_commands_are_never_published(ros_isolated, tmp_path):
+    nan_steps, wild_steps = (3, 9, 15), (6, 12, 18)
+
+    def faulty(loop, nodes):
+        node = nodes['pgmpc']
+        node.controller = FaultyController(node.controller, nan_steps, wild_steps)
+
+    loop = run_loop(tmp_path / 'bag', STEPS, between=faulty)
+    node, run = loop.pgmpc, loop.run
+    assert run.missed == 0 and sum(run.rejected.values()) == 0
+    assert len(loop.probe.commands) == STEPS
+    for msg in loop.probe.commands:
+        u = conv.stamped_vector(msg, interface.INPUT_NAMES)[1]
+        assert np.all(np.isfinite(u)) and np.all(np.abs(u) < 1e5), u
+    assert node.safety_counts['fallback'] + node.safety_counts['blended'] >= 6
+    for k in nan_steps + wild_steps:
+        np.testing.assert_array_equal(run.inputs[k], loop.plant.grid_only)
+    assert audit(loop, STEPS)['violating'] == 0
