@@ -27,8 +27,9 @@ import numpy as np
 
 from pgmpc_ros.core.problem import balance_excess, bounds_excess, EconomicOCP, state_violation
 
-#: Kinds of rejection, in the order they are checked.
-REASONS = ('size', 'finite', 'bounds', 'balance', 'state')
+#: Kinds of rejection, in the order they are checked (``names``: the command's names are
+#: not ``u1..u5`` in some order, found when the message is read).
+REASONS = ('names', 'size', 'finite', 'bounds', 'balance', 'state')
 
 
 class CommandCheck:

@@ -244,8 +244,11 @@ class PlantSimNode(Node):
         self._step_started = time.monotonic()
 
     def _on_command(self, msg) -> None:
+        misnamed = ''
         try:
             stamp, u = conv.stamped_vector(msg, interface.INPUT_NAMES, 'command')
+        except conv.NameMismatch as exc:
+            stamp, u, misnamed = exc.stamp, None, str(exc)     # rejected if of this step
         except ValueError as exc:
             self.stale += 1
             self.get_logger().warning(f'ignoring a command: {exc}', throttle_duration_sec=5.0)
@@ -258,7 +261,10 @@ class PlantSimNode(Node):
                 throttle_duration_sec=5.0)
             return
         self._got_command = True
-        kind, reason = self.check(self._states[-1], u, self.prices[self.k:self.k + 1])
+        if misnamed:
+            kind, reason = 'names', misnamed
+        else:
+            kind, reason = self.check(self._states[-1], u, self.prices[self.k:self.k + 1])
         if kind:
             self.rejected[kind] += 1
             keep = not self.lockstep and self._pending is not None

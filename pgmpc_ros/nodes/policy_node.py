@@ -169,7 +169,9 @@ class PolicyNode(Node):
         try:
             add(*conv.stamped_vector(msg, names, what))
         except ValueError as exc:
-            self.get_logger().warning(f'{what} ignored: {exc}', throttle_duration_sec=5.0)
+            self.ignored += 1
+            self.get_logger().warning(f'{what} ignored: {exc} ({self.ignored} so far)',
+                                      throttle_duration_sec=5.0)
             return
         self._act()
 

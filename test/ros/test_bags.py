@@ -460,7 +460,7 @@ def test_150_messages_on_one_topic_read_back_every_one(tmp_path, storage):
 
 @pytest.mark.parametrize('storage', bags.STORAGES)
 def test_a_recorder_without_periodic_flush_checkpoints_each_step(ros_domain, tmp_path,
-                                                                   storage):
+                                                                 storage):
     """flush_period 0: killed right after step k + 1 came, the bag still holds 0..k."""
     from pgmpc_ros.nodes import qos
     import rclpy

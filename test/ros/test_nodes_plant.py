@@ -58,7 +58,8 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_isolated):
     x0 = [10.0, 16800.0]
     valid = np.array([30.0, 0.0, 0.0, 5.0, 5.0])
     commands = [
-        ('size', [40.0, 0.0, 0.0, 0.0]),
+        ('names', [40.0, 0.0, 0.0, 0.0, 0.0]),       # u1 twice, no u5
+        ('names', [40.0, 0.0, 0.0, 0.0]),            # four values: no u5
         ('finite', [40.0, float('nan'), 0.0, 0.0, 0.0]),
         ('bounds', [40.0, -5.0, 0.0, 0.0, 0.0]),     # demand met, u2 < 0
         ('balance', [30.0, 0.0, 0.0, 0.0, 0.0]),
@@ -66,7 +67,7 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_isolated):
         ('state', [0.0, 0.0, 0.0, 40.0, 0.0]),   # draws more than the small battery holds
     ]
     with InProcessLoop(discovery='OFF') as loop:
-        plant, pub = plant_and_commander(loop, steps=6, x0=x0, command_timeout=30.0)
+        plant, pub = plant_and_commander(loop, steps=7, x0=x0, command_timeout=30.0)
         assert loop.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
         for k, (_, u) in enumerate(commands):
             if k == 1:
@@ -79,11 +80,17 @@ def test_plant_rejects_bad_commands_and_applies_grid_only(ros_isolated):
                                                                conv.stamp_of_step(1, DT)))[:30])
                 loop.spin_until(lambda: plant.stale > 1, 10.0)
                 assert plant.k == 1
-            pub.publish(conv.command_msg(np.array(u), conv.stamp_of_step(k, DT)))
+            msg = conv.command_msg(np.array(u), conv.stamp_of_step(k, DT))
+            if k == 0:
+                msg.name = ['u1', 'u1', 'u2', 'u3', 'u4']
+            elif k == 1:
+                msg.name = msg.name[:4]
+            pub.publish(msg)
             assert loop.spin_until(lambda: plant.k == k + 1, 10.0), f'step {k} stuck'
     run = plant.result()
     assert plant.done and run.missed == 0 and run.stale == 2
-    assert run.rejected == {'size': 1, 'finite': 1, 'bounds': 1, 'balance': 1, 'state': 1}
+    assert run.rejected == {'names': 2, 'size': 0, 'finite': 1, 'bounds': 1, 'balance': 1,
+                            'state': 1}
     applied = [valid if kind == '' else GRID for kind, _ in commands]
     np.testing.assert_array_equal(run.inputs, np.array(applied))
     total, x_end = expected_cost(applied, x0)
@@ -102,14 +109,14 @@ def test_free_running_plant_keeps_the_last_valid_command_of_a_step(ros_isolated)
         pub.publish(conv.command_msg(valid, stamp))
         # (the command topic keeps one message: let the plant take the first one)
         assert loop.spin_until(lambda: plant._pending is not None, 5.0, 0.01)
-        pub.publish(conv.command_msg(np.array([40.0, 0.0, 0.0, 0.0]), stamp))   # size
+        pub.publish(conv.command_msg(np.array([40.0, 0.0, 0.0, 0.0]), stamp))   # names
         assert loop.spin_until(lambda: plant.k == 1, 10.0)
         # Step 1: only a rejected command: grid-only.
         pub.publish(conv.command_msg(np.array([30.0, 0.0, 0.0, 0.0, 0.0]),      # balance
                                      conv.stamp_of_step(1, DT)))
         assert loop.spin_until(lambda: plant.done, 10.0)
     run = plant.result()
-    assert run.rejected['size'] == 1 and run.rejected['balance'] == 1 and run.missed == 0
+    assert run.rejected['names'] == 1 and run.rejected['balance'] == 1 and run.missed == 0
     np.testing.assert_array_equal(run.inputs, np.array([valid, GRID]))
 
 
