@@ -160,6 +160,9 @@ class StepLedger:
         self.counts: Dict[str, int] = dict.fromkeys(LOST_CAUSES, 0)
         self.last_commanded: Optional[int] = None
         self._why: Dict[int, Tuple[str, str]] = {}
+        #: The last notes of steps at or before the last one commanded: of a new timeline
+        #: whose messages came before the clock went back (see :meth:`restart`).
+        self._behind: Dict[int, Tuple[str, str]] = {}
 
     @property
     def lost(self) -> int:
@@ -168,11 +171,14 @@ class StepLedger:
 
     def note(self, step: int, cause: str, reason: str) -> None:
         """Note why ``step`` has no command yet (a more telling cause replaces a lesser)."""
+        notes = self._why
         if self.last_commanded is not None and step <= self.last_commanded:
-            return
-        held = self._why.get(step)
+            notes = self._behind
+            while len(notes) >= KEEP:
+                del notes[min(notes)]
+        held = notes.get(step)
         if held is None or LOST_CAUSES.index(cause) >= LOST_CAUSES.index(held[0]):
-            self._why[step] = (cause, reason)
+            notes[step] = (cause, reason)
 
     def commanded(self, step: int) -> List[Tuple[int, str, str]]:
         """
@@ -194,7 +200,15 @@ class StepLedger:
         self.last_commanded = step
         return lost
 
-    def restart(self) -> None:
-        """Forget the steps of the old timeline (the clock went back); keep the counts."""
-        self._why = {}
+    def restart(self, now_step: Optional[int] = None) -> None:
+        """
+        Start a new timeline (the clock went back to ``now_step``); keep the counts.
+
+        The notes of the old timeline are dropped. Those of steps up to ``now_step`` noted
+        while the clock was still on the old timeline (a restarted plant's first state,
+        rejected as stale before its ``/clock`` came) are kept: those steps are lost too.
+        """
+        self._why = {k: why for k, why in self._behind.items()
+                     if now_step is not None and k <= now_step}
+        self._behind = {}
         self.last_commanded = None

@@ -442,6 +442,7 @@ class PgmpcNode(Node):
         except conv.NameMismatch as exc:
             self._reject(what, self.gate.misnamed(what, str(exc)).reason,
                          self._step(exc.stamp))
+            self._mark_bad_forecast(what, exc.stamp)
             return None
         except ValueError as exc:
             self._reject(what, self.gate.unreadable(what, str(exc)).reason)
@@ -449,8 +450,14 @@ class PgmpcNode(Node):
         verdict = self.gate.on_grid(what, stamp)
         if not verdict.ok:
             self._reject(what, verdict.reason, self._step(stamp))
+            self._mark_bad_forecast(what, stamp)
             return None
         return conv.stamp_of_step(self._step(stamp), self.dt_s), values
+
+    def _mark_bad_forecast(self, what: str, stamp) -> None:
+        """Note that the forecast of the step of ``stamp`` was rejected (see _try_solve)."""
+        if what == 'forecast':
+            self._bad_forecast_stamp = conv.stamp_of_step(self._step(stamp), self.dt_s)
 
     def _on_state(self, msg) -> None:
         read = self._read('state', msg)
@@ -616,7 +623,7 @@ class PgmpcNode(Node):
         as going backwards until the clock passed the old steps again.
         """
         self._pairs = StepPairs()
-        self.ledger.restart()
+        self.ledger.restart(now_step)
         self._bad_forecast_stamp = None
         self._state_wall = None
         self._last_step = None

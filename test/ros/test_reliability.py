@@ -111,6 +111,12 @@ def test_the_ledger_gives_every_lost_step_its_cause():
     assert [(k, c) for k, c, _ in ledger.commanded(5)] == [(4, 'unsafe')]
     assert ledger.commanded(6) == [] and ledger.lost == 4
     assert ledger.counts == {'no_state': 1, 'state_rejected': 1, 'forecast': 1, 'unsafe': 1}
+    # a new timeline: its first state, rejected as stale before the clock went back, counts
+    ledger.note(0, 'state_rejected', 'state is stale')
+    ledger.note(5, 'state_rejected', 'of the old timeline, after the new one starts')
+    ledger.restart(now_step=1)
+    assert [(k, c) for k, c, _ in ledger.commanded(1)] == [(0, 'state_rejected')]
+    assert ledger.lost == 5
 
 
 # Closed loops ----------------------------------------------------------------------------
