@@ -26,10 +26,11 @@ The nodes read the state, forecast and command topics raw (``raw=True``) and dec
 with :func:`stamped_vector` (``rclpy.serialization``): bytes that are not a ``JointState``
 are then a rejected message, not an exception inside the executor.
 
-Every named vector (state, command, policy query and answer, ``x_f``) is read by name
-(:func:`by_name`): a permutation of the names is put in the interface's order, unknown,
-missing or duplicate names are rejected with the reason. Only the forecast has no names
-(its ``name`` must be empty).
+The nodes read every named vector they receive (state, command, policy query and answer)
+by name (:func:`by_name`; ``x_f`` carries the state's names for its readers): a
+permutation of the names is put in the interface's order, unknown, missing or duplicate
+names are rejected with the reason. Only the forecast has no names (its ``name`` must be
+empty).
 
 A policy query carries an id in ``header.frame_id`` that its answer copies, so an answer
 can be matched to the query that asked (several queries may share a step's stamp).
