@@ -487,6 +487,7 @@ class PgmpcNode(Node):
     def _on_forecast(self, msg) -> None:
         read = self._read('forecast', msg)
         if read is None:
+            self._try_solve()       # the held state of a rejected forecast's step acts now
             return
         stamp, prices = read
         step, last = self._step(stamp), self.gate.last_state_step

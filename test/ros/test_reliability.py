@@ -209,19 +209,22 @@ REJECTED = {
     9: ('state_names', 'state_rejected', _names(['x1', 'x1'], [0, 1])),
     13: ('state_names', 'state_rejected', _names(['x1'], [0])),
     17: ('state_grid', 'state_rejected', _state_off_grid),
-    21: ('forecast_names', 'forecast', _forecast_named),
 }
+#: A misnamed forecast: the step is acted on without a solve (not lost).
+FORECAST_MISNAMED = 21
 
 
 def test_every_step_without_a_command_is_counted_with_its_cause(ros_isolated, tmp_path):
     faults = {k: fault for k, (_, _, fault) in REJECTED.items()}
+    faults[FORECAST_MISNAMED] = _forecast_named
     loop = run_loop(tmp_path / 'bag', STEPS, faults, plant={'command_timeout': 1.5})
     node = loop.pgmpc
     kinds, causes = {}, {}
     for kind, cause, _ in REJECTED.values():
         kinds[kind] = kinds.get(kind, 0) + 1
         causes[cause] = causes.get(cause, 0) + 1
-    assert {k: n for k, n in node.gate.counts.items() if n} == kinds
+    assert {k: n for k, n in node.gate.counts.items() if n} == {**kinds, 'forecast_names': 1}
+    assert node.without_forecast == 1
     commanded = {c.header.stamp.sec // 1800 for c in loop.probe.commands}
     assert sorted(set(range(STEPS)) - commanded) == sorted(REJECTED)
     assert loop.run.missed == len(REJECTED) == node.ledger.lost
@@ -239,7 +242,7 @@ def test_every_step_without_a_command_is_counted_with_its_cause(ros_isolated, tm
     assert all(level != DiagnosticStatus.OK for _, level in notes)
     last = statuses[-1][2]
     assert last['lost_steps'] == str(len(REJECTED))
-    assert last['lost_state_rejected'] == '4' and last['lost_forecast'] == '1'
+    assert last['lost_state_rejected'] == '4' and last['lost_forecast'] == '0'
     assert audit(loop, STEPS)['violating'] == 0
 
 
