@@ -91,11 +91,11 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'pgmpc_node = pgmpc_ros.nodes.pgmpc_node:main',
-            'plant_sim_node = pgmpc_ros.nodes.plant_sim_node:main',
-            'policy_node = pgmpc_ros.nodes.policy_node:main',
-            'bag_recorder_node = pgmpc_ros.nodes.bag_recorder_node:main',
-            'bag_player_node = pgmpc_ros.nodes.bag_player_node:main',
+            'pgmpc_node = pgmpc_ros.nodes.launch:pgmpc_node',
+            'plant_sim_node = pgmpc_ros.nodes.launch:plant_sim_node',
+            'policy_node = pgmpc_ros.nodes.launch:policy_node',
+            'bag_recorder_node = pgmpc_ros.nodes.launch:bag_recorder_node',
+            'bag_player_node = pgmpc_ros.nodes.launch:bag_player_node',
             'pgmpc_compare = pgmpc_ros.cli.compare:main',
             'pgmpc_demo = pgmpc_ros.cli.demo:main',
             'pgmpc_bench = pgmpc_ros.cli.bench:main',

@@ -60,9 +60,9 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.diagnostics import NodeStatus, SITE_ID_SPEC
 from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, GUIDE_SPECS, model_specs,
-                                        NodeConfigError, ParamSpec, POLICY_MODEL,
-                                        STATE_TOLERANCE_SPEC)
+from pgmpc_ros.nodes.parameters import (declare, energy_params, GUIDE_SPECS,
+                                        load_policy_class, model_specs, NodeConfigError,
+                                        ParamSpec, POLICY_MODEL, STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -88,7 +88,6 @@ class PolicyNode(Node):
         try:
             self.params = energy_params(values)
             guide = guide_settings(values)
-            self.policy = guide_policy(values['policy_class'], self.params, guide)
         except (TypeError, ValueError) as exc:
             raise NodeConfigError(str(exc)) from None
         if self.mode == 'guide' and guide.mode != 'fixed':
@@ -96,6 +95,13 @@ class PolicyNode(Node):
             raise NodeConfigError(f'p_bar_mode {guide.mode} runs in mode control or inline '
                                   'in pgmpc_node (policy_source inline), not in mode guide')
         self.ocp = energy_ocp(self.params)
+        if guide.mode == 'fixed':
+            self.policy = load_policy_class(values['policy_class'], self.ocp, params=self.params)
+        else:
+            try:
+                self.policy = guide_policy(values['policy_class'], self.params, guide)
+            except (TypeError, ValueError) as exc:
+                raise NodeConfigError(str(exc)) from None
         self.answered = 0
         self.commands = 0
         #: Queries, states and forecasts that got no answer or command (see _evaluate).
@@ -114,9 +120,9 @@ class PolicyNode(Node):
             self._command_pub = self.create_publisher(
                 JointState, node_topic(interface.COMMAND), qos.COMMAND_QOS)
             self.create_subscription(JointState, node_topic(interface.STATE), self._on_state,
-                                     qos.STATE_QOS, raw=True)
+                                     qos.INPUT_READ_QOS, raw=True)
             self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
-                                     self._on_forecast, qos.FORECAST_QOS, raw=True)
+                                     self._on_forecast, qos.INPUT_READ_QOS, raw=True)
         #: ``ignored`` at the last heartbeat (WARN when it grew since).
         self._ignored_at_beat = 0
         self.status = NodeStatus(self, 'policy', values['site_id'], self._summary)
@@ -133,7 +139,13 @@ class PolicyNode(Node):
                                 'clock_resets': self.clock_resets}
 
     def _on_query(self, msg: JointState) -> None:
-        x, w = conv.query_of(msg, self.ocp.n_x)
+        try:
+            x, w = conv.query_of(msg, self.ocp.n_x)
+        except ValueError as exc:
+            self.ignored += 1
+            self.get_logger().warning(f'query {msg.header.frame_id!r} ignored: {exc} '
+                                      f'({self.ignored} so far)', throttle_duration_sec=5.0)
+            return
         u = self._evaluate(x, w, f'query {msg.header.frame_id!r}')
         if u is None:
             return
@@ -170,7 +182,7 @@ class PolicyNode(Node):
         return None
 
     def _on_state(self, msg) -> None:
-        self._take('state', msg, self._add_state)
+        self._take('state', msg, self._add_state, interface.STATE_NAMES)
 
     def _add_state(self, stamp, x) -> None:
         now = self.get_clock().now().seconds_nanoseconds()
@@ -181,14 +193,16 @@ class PolicyNode(Node):
         self._pairs.add_state(stamp, x)
 
     def _on_forecast(self, msg) -> None:
-        self._take('forecast', msg, self._pairs.add_forecast)
+        self._take('forecast', msg, self._pairs.add_forecast, [])
 
-    def _take(self, what: str, msg, add) -> None:
+    def _take(self, what: str, msg, add, names) -> None:
         """Hand a raw state or forecast to ``add(stamp, values)`` and act; warn if unreadable."""
         try:
-            add(*conv.stamped_vector(msg))
+            add(*conv.stamped_vector(msg, names, what))
         except ValueError as exc:
-            self.get_logger().warning(f'{what} ignored: {exc}', throttle_duration_sec=5.0)
+            self.ignored += 1
+            self.get_logger().warning(f'{what} ignored: {exc} ({self.ignored} so far)',
+                                      throttle_duration_sec=5.0)
             return
         self._act()
 

@@ -95,3 +95,18 @@ def test_a_ctrl_c_that_broke_off_an_import_while_building_is_a_stop(ros_isolated
     assert run_node(_BrokenOffImport, 'node', ['node']) == STOPPED_STATUS
     with pytest.raises(ImportError, match='no_such_module'):
         run_node(_MissingModule, 'node', ['node'])
+
+
+@pytest.mark.parametrize('delay_s', [0.3, 0.8])
+def test_ctrl_c_while_the_node_modules_load_ends_quietly(ros_domain, delay_s):
+    """The console scripts' entry (nodes/launch.py): a Ctrl-C during the imports is 130."""
+    import subprocess
+    import sys
+    proc = subprocess.Popen(
+        [sys.executable, '-c', 'import sys; from pgmpc_ros.nodes.launch import pgmpc_node; '
+         'sys.exit(pgmpc_node())'], env=ros_domain, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+    time.sleep(delay_s)
+    status, out = finish(proc, signal.SIGINT, timeout=20.0)
+    assert status in (0, 130), out
+    assert 'Traceback' not in out and 'KeyboardInterrupt' not in out, out

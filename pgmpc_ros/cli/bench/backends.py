@@ -34,7 +34,7 @@ from pgmpc_ros.solvers.factory import make_solver
 
 #: The backends compared, in the order of the table, with their labels.
 BACKEND_ROWS = {
-    'clarabel': 'Clarabel (ClarabelSolver, the production default)',
+    'clarabel': 'Clarabel (ClarabelSolver, the fallback and the optimum)',
     'highs': 'HiGHS dual simplex, warm basis, lazy cuts (HighsSolver)',
 }
 

@@ -26,6 +26,7 @@ from typing import Callable
 
 from pgmpc_ros.cli.bench.problems import tiled_scenario
 from pgmpc_ros.core.closed_loop import full_horizon_optimum
+from pgmpc_ros.solvers.factory import optimum_solver
 
 
 def full_horizon(steps: int, ref_steps: int,
@@ -50,11 +51,10 @@ def full_horizon(steps: int, ref_steps: int,
         solver's ``steps``-step optimum.
 
     """
-    from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
     from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
     out = {'steps': steps, 'ref_steps': ref_steps}
-    for label, n, factory in (('production', steps, ClarabelSolver),
-                              ('production_ref', ref_steps, ClarabelSolver),
+    for label, n, factory in (('production', steps, optimum_solver),
+                              ('production_ref', ref_steps, optimum_solver),
                               ('cvxpy_ref', ref_steps, CvxpySolver)):
         scenario = tiled_scenario(n, 1)
         start = time.perf_counter()

@@ -152,8 +152,8 @@ def _full_horizon_lines(full: dict) -> List[str]:
     return [f'full-horizon optimum, {full["steps"]} steps (profile tiled): '
             f'{full["production_s"]:.2f} s (production), cost {full["cost"]:.1f}',
             f'  at {full["ref_steps"]} steps: {full["production_ref_s"]:.2f} s (production) '
-            f'against {full["cvxpy_ref_s"]:.2f} s (cvxpy reference, the default of '
-            f'full_horizon_optimum); costs {full["production_ref_cost"]:.1f} and '
+            f'against {full["cvxpy_ref_s"]:.2f} s (cvxpy reference); costs '
+            f'{full["production_ref_cost"]:.1f} and '
             f'{full["cvxpy_ref_cost"]:.1f}']
 
 

@@ -17,9 +17,9 @@ Per-step solve latency of seven solver paths on the problems of one PG-MPC close
 
 The rows, each on the closed-loop problems of the default scenario at N = 48:
 
-(a) production: :class:`~pgmpc_ros.solvers.clarabel_solver.ClarabelSolver`, Clarabel
-    called directly on a conic program built once with a fixed sparsity pattern; each
-    step changes only its data. Timed as ``pgmpc_compare`` times ``solve_ms_p50``: the
+(a) production: the ``production`` backend of :mod:`pgmpc_ros.solvers.factory` (HiGHS on
+    the horizon LP built once, warm-started, Clarabel behind it when a solve fails); each
+    step changes only costs and bounds. Timed as ``pgmpc_compare`` times ``solve_ms_p50``: the
     wall time of the solver's update and solve call (``Plan.solve_s``).
 (b) cvxpy rebuilt every step (:func:`~pgmpc_ros.cli.bench.peers.solve_rebuilt`): build,
     canonicalisation and solve, on a sample of the problems.
@@ -59,7 +59,7 @@ from pgmpc_ros.solvers.factory import make_solver
 
 #: Paths of the latency table, in order, with their labels.
 PATHS = {
-    'a': 'production (Clarabel direct, fixed pattern)',
+    'a': 'production (HiGHS warm, Clarabel fallback)',
     'b': 'cvxpy rebuilt every step',
     'c': 'cvxpy DPP + Clarabel (CvxpySolver)',
     'd': 'CasADi + IPOPT',
