@@ -409,16 +409,35 @@ def _start_recorder(env, bag, *extra):
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
+def _matched_source(context):
+    """Return ``(node, publishers, executor)`` of clock, state and cost, matched by a recorder."""
+    from pgmpc_ros.nodes import qos
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    node = Node('source', context=context)
+    pubs = {'clock': node.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS),
+            'state': node.create_publisher(JointState, interface.STATE, qos.STATE_QOS),
+            'cost': node.create_publisher(Float64, interface.PLANT_COST, qos.COST_QOS)}
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    assert _spin_until(executor, lambda: all(
+        p.get_subscription_count() for p in pubs.values()), timeout=30.0), \
+        'the recorder process did not subscribe'
+    _spin_until(executor, lambda: False, timeout=1.0)  # let the recorder match us too
+    return node, pubs, executor
+
+
 @pytest.mark.parametrize('storage, sig', [('mcap', signal.SIGKILL),
                                           ('sqlite3', signal.SIGKILL),
                                           ('mcap', signal.SIGINT),
                                           ('sqlite3', signal.SIGTERM)])
 def test_recorder_process_killed_or_stopped(ros_domain, tmp_path, storage, sig):
-    from pgmpc_ros.nodes import qos
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
@@ -428,16 +447,7 @@ def test_recorder_process_killed_or_stopped(ros_domain, tmp_path, storage, sig):
     context = Context()
     rclpy.init(context=context)
     try:
-        node = Node('source', context=context)
-        pubs = {'clock': node.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS),
-                'state': node.create_publisher(JointState, interface.STATE, qos.STATE_QOS),
-                'cost': node.create_publisher(Float64, interface.PLANT_COST, qos.COST_QOS)}
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        assert _spin_until(executor, lambda: all(
-            p.get_subscription_count() for p in pubs.values()), timeout=30.0), \
-            'the recorder process did not subscribe'
-        _spin_until(executor, lambda: False, timeout=1.0)  # let the recorder match us too
+        node, pubs, executor = _matched_source(context)
         _publish_steps(node, executor, pubs, range(20), Clock, JointState, Float64)
         _spin_until(executor, lambda: False, timeout=1.0)  # > flush_period
         proc.send_signal(sig)
@@ -586,11 +596,8 @@ def test_150_messages_on_one_topic_read_back_every_one(tmp_path, storage):
 def test_a_recorder_without_periodic_flush_checkpoints_each_step(ros_domain, tmp_path,
                                                                  storage):
     """flush_period 0: killed right after step k + 1 came, the bag still holds 0..k."""
-    from pgmpc_ros.nodes import qos
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
@@ -602,16 +609,7 @@ def test_a_recorder_without_periodic_flush_checkpoints_each_step(ros_domain, tmp
     context = Context()
     rclpy.init(context=context)
     try:
-        node = Node('source', context=context)
-        pubs = {'clock': node.create_publisher(Clock, interface.CLOCK, qos.CLOCK_QOS),
-                'state': node.create_publisher(JointState, interface.STATE, qos.STATE_QOS),
-                'cost': node.create_publisher(Float64, interface.PLANT_COST, qos.COST_QOS)}
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        assert _spin_until(executor, lambda: all(
-            p.get_subscription_count() for p in pubs.values()), timeout=30.0), \
-            'the recorder process did not subscribe'
-        _spin_until(executor, lambda: False, timeout=1.0)  # let the recorder match us too
+        node, pubs, executor = _matched_source(context)
         _publish_steps(node, executor, pubs, range(last + 1), Clock, JointState, Float64)
         assert pubs['state'].wait_for_all_acked(rclpy.duration.Duration(seconds=10))
         assert pubs['cost'].wait_for_all_acked(rclpy.duration.Duration(seconds=10))
