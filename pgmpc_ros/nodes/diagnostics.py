@@ -42,6 +42,7 @@ from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.parameters import ParamSpec
 from rclpy.clock import Clock, ClockType
+from rclpy.impl.implementation_singleton import rclpy_implementation
 
 #: Wall seconds between two heartbeats (diagnostic_updater's default period).
 HEARTBEAT_PERIOD_S = 1.0
@@ -127,12 +128,21 @@ class NodeStatus:
         self.publisher.publish(self.message(stamp, level, message, values))
 
     def beat(self) -> None:
-        """Publish the heartbeat: the node's summary, stamped with the node's ROS time now."""
-        if not self.listened():
+        """
+        Publish the heartbeat: the node's summary, stamped with the node's ROS time now.
+
+        An executor can still run a heartbeat that fell due just before its node was
+        destroyed (the ``EventsExecutor`` queues timer events in its own thread); the
+        destroyed publisher then raises ``InvalidHandle``, and there is nobody to tell.
+        """
+        try:
+            if not self.listened():
+                return
+            level, message, values = self._summary()
+            stamp = self._node.get_clock().now().seconds_nanoseconds()
+            self.publish(stamp, level, message, {HEARTBEAT_KEY: self.period_s, **values})
+        except rclpy_implementation.InvalidHandle:
             return
-        level, message, values = self._summary()
-        stamp = self._node.get_clock().now().seconds_nanoseconds()
-        self.publish(stamp, level, message, {HEARTBEAT_KEY: self.period_s, **values})
         self.heartbeats += 1
 
     def destroy(self) -> None:

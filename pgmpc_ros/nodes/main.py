@@ -199,17 +199,30 @@ def run_node(node_class, program: str, args: Optional[Sequence[str]] = None) -> 
             if not interrupted(exc):
                 raise
             return STOPPED_STATUS
+        status = stopped_status(node)
         if node is None:        # Ctrl-C or SIGTERM while the node was being built
-            return STOPPED_STATUS
-        # stopped before the spin ends: as a stop during it (0, or 130 for a node that ends)
-        status = 0 if getattr(node, 'finished', None) is None else STOPPED_STATUS
+            return status
         with until_shutdown(node.context):      # also a Ctrl-C before the spin starts
             executor = make_executor(node.context)
             executor.add_node(node)
             status = _spin(node, executor)
         return status
+    except KeyboardInterrupt:   # a Ctrl-C between two guarded sections, outside both
+        return stopped_status(node)
     finally:
         close_quietly(node, executor)
+
+
+def stopped_status(node) -> int:
+    """
+    Return the exit status of a process stopped before its spin ended.
+
+    As a stop during the spin: 0 for a node that runs until stopped, :data:`STOPPED_STATUS`
+    for a node that ends on its own (``finished``) or was not built yet.
+    """
+    if node is None or getattr(node, 'finished', None) is not None:
+        return STOPPED_STATUS
+    return 0
 
 
 def close_quietly(node, executor) -> None:

@@ -137,3 +137,15 @@ def test_a_step_whose_policy_did_not_answer_is_not_ok(ros_isolated):
     beats = controller_beats(probe)
     assert len(beats) > before and beats[-1].level == DiagnosticStatus.ERROR
     assert 'last step 4' in beats[-1].message
+
+
+def test_a_heartbeat_due_after_its_node_was_destroyed_publishes_nothing(ros_isolated):
+    """An executor may still run a timer event queued before the node was destroyed."""
+    with InProcessLoop(discovery='OFF') as loop:
+        loop.node(Arrivals)             # a subscriber: the heartbeat is published
+        policy = loop.node(PolicyNode)
+        assert loop.spin_until(lambda: policy.status.heartbeats > 0, 5.0)
+        beats = policy.status.heartbeats
+        loop.remove(policy)
+        policy.status.beat()            # the queued event, run on the destroyed node
+        assert policy.status.heartbeats == beats

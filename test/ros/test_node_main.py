@@ -19,6 +19,7 @@ import time
 
 from node_processes import finish, node_process, REPO, wait_for_log
 import pytest
+from rclpy.node import Node
 
 GOLDEN = REPO / 'test' / 'golden' / 'demo_pgmpc_96'
 
@@ -87,6 +88,27 @@ class _MissingModule:
 
     def __init__(self):
         raise ImportError('No module named no_such_module')
+
+
+class _StoppedAfterBuilt(Node):
+    """A node built quietly, then a Ctrl-C before its spin is set up (outside any guard)."""
+
+    def __init__(self):
+        super().__init__('stopped_after_built')
+        self.armed = True
+
+    @property
+    def context(self):
+        if getattr(self, 'armed', False):
+            self.armed = False
+            raise KeyboardInterrupt
+        return super().context
+
+
+def test_a_ctrl_c_between_building_and_spinning_is_a_quiet_stop(ros_isolated):
+    from pgmpc_ros.nodes.main import run_node
+
+    assert run_node(_StoppedAfterBuilt, 'node', ['node']) == 0
 
 
 def test_a_ctrl_c_that_broke_off_an_import_while_building_is_a_stop(ros_isolated):
