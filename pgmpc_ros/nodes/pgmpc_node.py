@@ -80,7 +80,8 @@ Reliability:
 * States and forecasts are kept by stamp, several of each
   (:class:`~pgmpc_ros.nodes.matching.StepPairs`), and the subscriptions queue several
   (:data:`~pgmpc_ros.nodes.qos.INPUT_READ_QOS`): a rejected message never displaces a
-  valid one of the same step, nor a valid one of another step the current step's pair.
+  valid one of the same step, nor a valid one of another step the current step's pair,
+  and a rejected forecast never makes the node act before the valid one of its step.
 * Every step that ends without a command from this node is counted with its cause
   (:class:`~pgmpc_ros.nodes.matching.StepLedger`: no state, state rejected, no usable
   forecast, no safe command; ``lost_*`` in ``/diagnostics``), logged, and named in the
@@ -105,12 +106,15 @@ Reliability:
   held state and forecast are dropped and the controller starts afresh
   (``clock_resets``); otherwise every state of the new timeline would be rejected as going
   backwards.
-* A valid state whose forecast is rejected (or has not come within ``forecast_timeout``
-  wall seconds, when that is > 0) is acted on without a solve: the first input of the
-  candidate ``zeta`` of the previous step's plan if the controller made one at the previous
-  step, else the safe grid-only input; the step data ``w(k)`` is the row of step ``k`` of the
+* A valid state whose valid forecast has not come within ``forecast_timeout`` wall
+  seconds (when that is > 0) is acted on without a solve: the first input of the candidate
+  ``zeta`` of the previous step's plan if the controller made one at the previous step,
+  else the safe grid-only input; the step data ``w(k)`` is the row of step ``k`` of the
   newest valid forecast held. The controller is reset (it re-centres at the next solve).
-  When no valid forecast covers the step, nothing is published.
+  When no valid forecast covers the step, nothing is published. A rejected forecast does
+  not cut the wait short (the valid one may come just after it): with
+  ``forecast_timeout: 0`` a step whose only forecasts were rejected gets no command and
+  is counted lost (``lost_forecast``, the rejection its reason).
 * Every command goes through :func:`pgmpc_ros.core.safety.safe_command` in one place just
   before it is published (:meth:`PgmpcNode._emit`), with the grid-only input as the fallback
   and, with ``eta2_margin > 0``, the pessimistic models ``eta2 -+ eta2_margin`` (a plant
@@ -735,7 +739,6 @@ class PgmpcNode(LifecycleNode):
     def _on_forecast(self, msg) -> None:
         read = self._read('forecast', msg)
         if read is None:
-            self._try_solve()       # the held state of a rejected forecast's step acts now
             return
         stamp, prices = read
         step, last = self._step(stamp), self.gate.last_state_step
@@ -751,8 +754,8 @@ class PgmpcNode(LifecycleNode):
         if not verdict.ok:
             self._bad_forecast_stamp = stamp
             self._reject('forecast', verdict.reason, step)
-        else:
-            self._pairs.add_forecast(stamp, prices)
+            return
+        self._pairs.add_forecast(stamp, prices)
         self._try_solve()
 
     def _on_tick(self) -> None:
@@ -760,7 +763,16 @@ class PgmpcNode(LifecycleNode):
         self._try_solve()
 
     def _try_solve(self) -> None:
-        """Act on a new matched pair, or on a held state whose forecast is bad or late."""
+        """
+        Act on a new matched pair, or on a held state whose forecast has not come in time.
+
+        A held state waits for a valid forecast of its step for ``forecast_timeout`` wall
+        seconds (0: for ever), whether or not a forecast of that step was rejected
+        meanwhile: a rejected forecast may come just before the valid one (another
+        publisher, a fault), and acting on it would leave the valid one a step already
+        done. After the timeout the step is acted on without a solve, named ``rejected``
+        when a forecast of its step was rejected, else ``late``.
+        """
         if not self.active or (self.trigger == 'timer' and self._due is None):
             return
         stamp = self._pairs.peek()
@@ -770,19 +782,14 @@ class PgmpcNode(LifecycleNode):
             stamp, x, prices = self._pairs.take()
             self._solve(stamp, x, prices)
             return
-        pending, late = None, False
-        if self._bad_forecast_stamp is not None:
-            pending = self._pairs.pending_state(self._bad_forecast_stamp)
-        if pending is None:
-            pending = self._pairs.pending_state()
-            late = (self.forecast_timeout > 0.0 and self._state_wall is not None
-                    and time.monotonic() - self._state_wall >= self.forecast_timeout)
-            if pending is None or not late:
-                return
-        if self.trigger == 'timer' and pending[0] > self._due:
+        pending = self._pairs.pending_state()
+        if (pending is None or self.forecast_timeout <= 0.0 or self._state_wall is None
+                or time.monotonic() - self._state_wall < self.forecast_timeout
+                or (self.trigger == 'timer' and pending[0] > self._due)):
             return
         stamp, x = self._pairs.take_state(pending[0])
-        self._act_without_forecast(stamp, x, 'late' if late else 'rejected')
+        self._act_without_forecast(
+            stamp, x, 'rejected' if stamp == self._bad_forecast_stamp else 'late')
 
     def _solve(self, stamp, x: np.ndarray, prices: np.ndarray) -> None:
         """Run the controller for the step of ``stamp`` and publish what it decided."""

@@ -159,6 +159,28 @@ def _bad_then_good(bad):
     return fault
 
 
+def _forecast_nan(forecast):
+    forecast.position = [float('nan')] + list(forecast.position[1:])
+    return forecast
+
+
+def _forecast_misnamed(forecast):
+    forecast.name = ['p'] * len(forecast.position)
+    return forecast
+
+
+def _forecast_good_then_bad(bad):
+    def fault(state, forecast, k):
+        return state, [forecast, bad(_restamped(forecast, conv.stamp_of(forecast)))]
+    return fault
+
+
+def _forecast_bad_then_good(bad):
+    def fault(state, forecast, k):
+        return state, [bad(_restamped(forecast, conv.stamp_of(forecast))), forecast]
+    return fault
+
+
 def _ahead_between_state_and_forecast(state, forecast, k):
     ahead = _restamped(state, conv.stamp_of_step(k + 2, DT))
     return [state, ahead], forecast
@@ -174,6 +196,10 @@ TOLERATED = {
     16: _good_then_bad(_names(['x1', 'foo/bar'], [0, 1])),
     18: _bad_then_good(_names(['x1', 'x1'], [0, 1])),
     20: _ahead_between_state_and_forecast,
+    7: _forecast_good_then_bad(_forecast_nan),
+    10: _forecast_bad_then_good(_forecast_nan),
+    15: _forecast_good_then_bad(_forecast_misnamed),
+    22: _forecast_bad_then_good(_forecast_misnamed),
 }
 
 
@@ -188,8 +214,9 @@ def test_tolerated_faults_leave_every_command_as_without_them(ros_isolated, tmp_
     np.testing.assert_array_equal(loop.run.states, clean.run.states)
     assert node.ledger.lost == 0
     # the garbage was rejected by kind, nothing valid was
-    assert {k: n for k, n in node.gate.counts.items() if n} == {'state_finite': 2,
-                                                                'state_names': 2}
+    assert {k: n for k, n in node.gate.counts.items() if n} == {
+        'state_finite': 2, 'state_names': 2, 'forecast_finite': 2, 'forecast_names': 2}
+    assert node.without_forecast == 0
     assert audit(loop, STEPS)['violating'] == 0
 
 
@@ -210,14 +237,15 @@ REJECTED = {
     13: ('state_names', 'state_rejected', _names(['x1'], [0])),
     17: ('state_grid', 'state_rejected', _state_off_grid),
 }
-#: A misnamed forecast: the step is acted on without a solve (not lost).
+#: A misnamed forecast: after ``forecast_timeout`` the step is acted on without a solve.
 FORECAST_MISNAMED = 21
 
 
 def test_every_step_without_a_command_is_counted_with_its_cause(ros_isolated, tmp_path):
     faults = {k: fault for k, (_, _, fault) in REJECTED.items()}
     faults[FORECAST_MISNAMED] = _forecast_named
-    loop = run_loop(tmp_path / 'bag', STEPS, faults, plant={'command_timeout': 1.5})
+    loop = run_loop(tmp_path / 'bag', STEPS, faults, pgmpc={'forecast_timeout': 0.3},
+                    plant={'command_timeout': 1.5})
     node = loop.pgmpc
     kinds, causes = {}, {}
     for kind, cause, _ in REJECTED.values():
@@ -235,6 +263,8 @@ def test_every_step_without_a_command_is_counted_with_its_cause(ros_isolated, tm
     assert any("duplicate ['x1']" in m for m in errors)
     assert any('off the step grid' in m for m in errors)
     assert any('forecast has names' in m for m in errors)
+    assert any(v.get('step') == str(FORECAST_MISNAMED) and 'forecast rejected' in m
+               for _, m, v in statuses)
     # the step after each lost one says so in its status (WARN at least)
     notes = [(int(v['step']), level) for level, m, v in statuses
              if 'step(s) before without a command' in m]
