@@ -105,7 +105,8 @@ Reliability:
   ``max_state_age`` (the simulation behind ``/clock`` restarted, a clock set back), the
   held state and forecast are dropped and the controller starts afresh
   (``clock_resets``); otherwise every state of the new timeline would be rejected as going
-  backwards.
+  backwards. A clock back at 0 once it has run is such a time (a restarted plant's step
+  0), not a clock that has not started: that step is commanded.
 * A valid state whose valid forecast has not come within ``forecast_timeout`` wall
   seconds (when that is > 0) is acted on without a solve: the first input of the candidate
   ``zeta`` of the previous step's plan if the controller made one at the previous step,
@@ -542,6 +543,8 @@ class PgmpcNode(LifecycleNode):
         self._due: Optional[tuple] = None
         self._bad_forecast_stamp: Optional[tuple] = None
         self._state_wall: Optional[float] = None
+        #: Whether the clock has shown a time other than 0 (see _now_step).
+        self._clock_started = False
         self._last_step: Optional[int] = None
         #: ``(level, message)`` of the last status of a step (the heartbeat's summary).
         self._last_status: Optional[tuple] = None
@@ -673,10 +676,18 @@ class PgmpcNode(LifecycleNode):
         return self.get_clock().now().seconds_nanoseconds()
 
     def _now_step(self) -> Optional[int]:
-        """Return the node's current step, None before its clock started (sim time)."""
+        """
+        Return the node's current step, None before its clock started (sim time).
+
+        Before the first ``/clock`` the ROS time reads 0. Once the clock has shown another
+        time, 0 is a time like any other: that of step 0 of a restarted simulation, whose
+        clock went back to 0 (taken for "not started", the clock's going back would go
+        unseen and the new plant's first state would be rejected as going backwards).
+        """
         sec, nanosec = self._now()
-        if sec == 0 and nanosec == 0:
+        if sec == 0 and nanosec == 0 and not self._clock_started:
             return None
+        self._clock_started = True
         return interface.step_of_stamp(sec, nanosec, self.dt_s)
 
     def _read(self, what: str, msg):

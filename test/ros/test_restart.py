@@ -135,14 +135,14 @@ def test_plant_restarted_with_its_clock_back_at_zero_is_commanded_at_once(ros_is
             'steps': second, 'command_timeout': COMMAND_TIMEOUT, 'x0': x_end})
         assert loop.run([again], 60.0).done
     run = again.result()
-    # The new plant's first state can arrive before its first /clock tick (the new /clock
-    # publisher matches on its own; the tick is volatile): then it is still rejected as
-    # going backwards and that one step times out. From the first tick on, every step is
-    # commanded.
-    assert run.missed <= 1 and sum(run.rejected.values()) == 0
+    # Its clock back at 0 is a time like any other once the clock has run: step 0 of the
+    # new plant is commanded (its state is not rejected as going backwards). The old
+    # controller's latched last command may reach the new plant: ignored as stale.
+    assert run.missed == 0 and sum(run.rejected.values()) == 0
+    assert run.inputs.shape[0] == second
     assert controller.clock_resets == 1
-    assert controller.gate.rejected == run.missed
-    assert controller.steps_done == first + second - run.missed
+    assert controller.ledger.lost == 0 and controller.ledger.last_commanded == second - 1
+    assert controller.steps_done == first + second
     assert controller.level_counts[0] == controller.steps_done     # all solved
 
 
