@@ -721,15 +721,22 @@ def recover_bag(bag_dir, out_dir, storage: Optional[str] = None,
     return copy_bag(bag_dir, out_dir, storage=storage, compress=compress)
 
 
-def message_values(msgtype: str, msg) -> np.ndarray:
+def message_values(msgtype: str, msg, names: Optional[Sequence[str]] = None,
+                   what: str = 'message') -> np.ndarray:
     """
     Return the numbers a message carries, as a float array (its layout per type).
 
-    JointState: ``position``; Float64MultiArray: ``data`` reshaped by its layout dims;
-    Float64: ``[data]``; Clock: ``[t in s]``; DiagnosticArray: the level of each status.
+    JointState: ``position``, read by name when ``names`` (the interface's, in its order)
+    are given (:func:`pgmpc_ros.interface.by_name`: a permutation is mapped, other names
+    raise :class:`~pgmpc_ros.interface.NameMismatch` naming ``what``), else as it is;
+    Float64MultiArray: ``data`` reshaped by its layout dims; Float64: ``[data]``; Clock:
+    ``[t in s]``; DiagnosticArray: the level of each status.
     """
     if msgtype == 'sensor_msgs/msg/JointState':
-        return np.asarray(msg.position, dtype=float)
+        position = np.asarray(msg.position, dtype=float)
+        if names is None:
+            return position
+        return interface.by_name(msg.name, position, names, what)
     if msgtype == 'std_msgs/msg/Float64MultiArray':
         data = np.asarray(msg.data, dtype=float)[msg.layout.data_offset:]
         shape = tuple(int(d.size) for d in msg.layout.dim)
@@ -783,9 +790,15 @@ class TopicSeries(_Series):
 
 
 def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
-                dt_s: Optional[float] = None) -> dict:
+                dt_s: Optional[float] = None, raw: bool = False) -> dict:
     """
     Read a bag into per-topic numpy arrays keyed by step.
+
+    The named vectors of the interface (the ``JointState`` topics of
+    :data:`~pgmpc_ros.interface.VECTOR_NAMES`: state, forecast, command, ``x_f``, policy
+    query and answer) are read by name, as the nodes read them: a permutation of the names
+    is put in the interface's order; unknown, missing or duplicate names are a
+    :class:`BagError` naming the topic, the step and the names.
 
     Parameters
     ----------
@@ -795,6 +808,9 @@ def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
         Topics to read (default: all topics of the bag).
     dt_s : float, optional
         Step length; default: the one the bag was recorded with.
+    raw : bool
+        Read every ``JointState`` as it was recorded, ``position`` in its order whatever
+        its names (a record of what a faulty publisher sent, garbage included).
 
     Returns
     -------
@@ -803,6 +819,11 @@ def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
         ``values`` float array ``(n, ...)`` from :func:`message_values` (NaN-padded when
         message sizes differ), and ``stamps_ns``. Topics of the bag without messages map
         to empty arrays.
+
+    Raises
+    ------
+    BagError
+        A named vector whose names are not the interface's (unless ``raw``).
 
     """
     dt_s = bag_dt_s(bag_dir) if dt_s is None else dt_s
@@ -815,11 +836,22 @@ def read_topics(bag_dir, topics: Optional[Sequence[str]] = None,
             decoded = _deserialize(msg)
             if decoded is not None:
                 stamps[msg.topic].append(int(msg.t_ns))
-                values[msg.topic].append(message_values(msg.msgtype, decoded))
+                values[msg.topic].append(_values(bag_dir, msg, decoded, raw, dt_s,
+                                                 origin_s))
     return {t: TopicSeries(np.asarray([step_of_ns(ns, dt_s, origin_s) for ns in stamps[t]],
                                       dtype=int),
                            _stack(values[t]), np.asarray(stamps[t], dtype=np.int64))
             for t in sorted(wanted)}
+
+
+def _values(bag_dir, msg, decoded, raw: bool, dt_s: float, origin_s: int) -> np.ndarray:
+    """Return the numbers of a bag entry (see :func:`read_topics`); BagError on bad names."""
+    names = None if raw else interface.VECTOR_NAMES.get(msg.topic)
+    try:
+        return message_values(msg.msgtype, decoded, names, msg.topic)
+    except interface.NameMismatch as exc:
+        step = step_of_ns(msg.t_ns, dt_s, origin_s)
+        raise BagError(f'{bag_dir}: {msg.topic} message of step {step}: {exc}') from None
 
 
 def unreadable_messages(bag_dir) -> dict:
@@ -910,7 +942,12 @@ def _columns(series: Optional[TopicSeries], ncols: int):
 
 
 def read_run(bag_dir) -> RunTrajectories:
-    """Return the state, command, x_f, price and cost trajectories of a run's bag."""
+    """
+    Return the state, command, x_f, price and cost trajectories of a run's bag.
+
+    The states, commands and centres are read by name (:func:`read_topics`): a BagError
+    names a message whose names are not the interface's.
+    """
     dt_s = bag_dt_s(bag_dir)
     data = read_topics(bag_dir, [interface.STATE, interface.COMMAND, interface.X_F,
                                  interface.PRICE_FORECAST, interface.PLANT_COST], dt_s)

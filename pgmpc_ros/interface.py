@@ -31,7 +31,15 @@ Layouts (``sensor_msgs/JointState`` is used as a stamped, named float64 vector):
 * policy query: ``name = ['x1', 'x2', 'p']``, ``position = [x1, x2, p]``, stamp = step of
   the query;
 * policy answer: ``name = ['u1', ..., 'u5']``, stamp copied from the query.
+
+Every named vector is read by name (:func:`by_name`, the one reader of names, used by the
+nodes and the bag readers): a permutation is mapped, unknown, missing or duplicate names
+are rejected with the reason (:class:`NameMismatch`).
 """
+
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
 
 #: Topic names as resolved in the root namespace (and as bags hold them). The nodes create
 #: them relative (:func:`node_topic`): in a namespace (``--ros-args -r __ns:=/site_1``)
@@ -71,6 +79,17 @@ INPUT_NAMES = ['u1', 'u2', 'u3', 'u4', 'u5']
 #: A policy query: the state, then the step data (the price).
 QUERY_NAMES = STATE_NAMES + ['p']
 
+#: The names of the vector each ``JointState`` topic carries, in the interface's order
+#: (the forecast: none, its ``name`` must be empty).
+VECTOR_NAMES = {
+    STATE: STATE_NAMES,
+    PRICE_FORECAST: [],
+    COMMAND: INPUT_NAMES,
+    X_F: STATE_NAMES,
+    POLICY_QUERY: QUERY_NAMES,
+    POLICY_ANSWER: INPUT_NAMES,
+}
+
 
 def node_topic(topic: str) -> str:
     """Return the name a node creates ``topic`` with: relative, but for :data:`GLOBAL_TOPICS`."""
@@ -92,3 +111,58 @@ def stamp_of_step(k: int, dt_s: float, origin_s: int = 0) -> tuple:
 def step_of_stamp(sec: int, nanosec: int, dt_s: float, origin_s: int = 0) -> int:
     """Return the step index ``k`` of a stamp (nearest step) for step 0 at ``origin_s``."""
     return int(round(((sec - int(origin_s)) + nanosec * 1e-9) / dt_s))
+
+
+class NameMismatch(ValueError):
+    """
+    The names of a received vector are not the interface's (see :func:`by_name`).
+
+    Raised by :func:`pgmpc_ros.nodes.conversions.stamped_vector`, it carries the message's
+    ``stamp``.
+    """
+
+    stamp: Optional[Tuple[int, int]] = None
+
+
+def by_name(names: Sequence[str], values: np.ndarray, expected: Sequence[str],
+            what: str) -> np.ndarray:
+    """
+    Return ``values`` in the order of ``expected``, read by their ``names``.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The ``name`` field as received; empty when ``expected`` is (the forecast).
+    values : numpy.ndarray
+        The ``position`` field as received.
+    expected : sequence of str
+        The interface's names, in its order.
+    what : str
+        The vector, for the reason (``state``, ``command``, ...).
+
+    Raises
+    ------
+    NameMismatch
+        With the reason: names where none are expected, a count of names other than of
+        values, duplicate, unknown or missing names.
+
+    """
+    names = list(names)
+    if not expected:
+        if names:
+            raise NameMismatch(f'{what} has names {names!r}, expected none')
+        return values
+    if len(names) != values.size:
+        raise NameMismatch(f'{what} has {len(names)} names for {values.size} values '
+                           f'(names {names!r}, expected {list(expected)!r})')
+    duplicate = sorted({n for n in names if names.count(n) > 1})
+    unknown = [n for n in names if n not in expected]
+    missing = [n for n in expected if n not in names]
+    if duplicate or unknown or missing:
+        parts = [f'{label} {items!r}' for label, items in (
+            ('duplicate', duplicate), ('unknown', unknown), ('missing', missing)) if items]
+        raise NameMismatch(f'{what} names {names!r}: {", ".join(parts)} '
+                           f'(expected {list(expected)!r})')
+    if names == list(expected):
+        return values
+    return values[[names.index(n) for n in expected]]

@@ -247,7 +247,8 @@ def audit(loop, steps):
     run, plant, ocp = loop.run, loop.plant, loop.plant.ocp
     assert plant.done and run.inputs.shape == (steps, ocp.n_u)
     assert np.all(np.isfinite(run.states))
-    data = bags.read_topics(loop.bag_dir, [interface.COMMAND, interface.STATE])
+    # raw: the garbage states a fault published are in the bag as they were sent
+    data = bags.read_topics(loop.bag_dir, [interface.COMMAND, interface.STATE], raw=True)
     cmd = data[interface.COMMAND]
     probe_steps = [conv.step_of(m, DT) for m in loop.probe.commands]
     assert cmd.steps.tolist() == probe_steps, 'the bag lost or added commands'

@@ -27,10 +27,10 @@ with :func:`stamped_vector` (``rclpy.serialization``): bytes that are not a ``Jo
 are then a rejected message, not an exception inside the executor.
 
 The nodes read every named vector they receive (state, command, policy query and answer)
-by name (:func:`by_name`; ``x_f`` carries the state's names for its readers): a
-permutation of the names is put in the interface's order, unknown, missing or duplicate
-names are rejected with the reason. Only the forecast has no names (its ``name`` must be
-empty).
+by name with :func:`~pgmpc_ros.interface.by_name` (the bag readers read these and
+``x_f``, which carries the state's names, with it too): a permutation of the names is
+put in the interface's order, unknown, missing or duplicate names are rejected with the
+reason. Only the forecast has no names (its ``name`` must be empty).
 
 A policy query carries an id in ``header.frame_id`` that its answer copies, so an answer
 can be matched to the query that asked (several queries may share a step's stamp).
@@ -43,6 +43,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from pgmpc_ros import interface
+from pgmpc_ros.interface import by_name, NameMismatch
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -50,16 +51,6 @@ from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
 
 
 Stamp = Tuple[int, int]
-
-
-class NameMismatch(ValueError):
-    """
-    The names of a received vector are not the interface's (see :func:`by_name`).
-
-    Raised by :func:`stamped_vector`, it carries the message's ``stamp``.
-    """
-
-    stamp: Optional[Tuple[int, int]] = None
 
 
 def doubles(values) -> array:
@@ -181,50 +172,6 @@ def query_of(msg: JointState, n_x: int) -> Tuple[np.ndarray, np.ndarray]:
     return values[:n_x], values[n_x:]
 
 
-def by_name(names: Sequence[str], values: np.ndarray, expected: Sequence[str],
-            what: str) -> np.ndarray:
-    """
-    Return ``values`` in the order of ``expected``, read by their ``names``.
-
-    Parameters
-    ----------
-    names : sequence of str
-        The ``name`` field as received; empty when ``expected`` is (the forecast).
-    values : numpy.ndarray
-        The ``position`` field as received.
-    expected : sequence of str
-        The interface's names, in its order.
-    what : str
-        The vector, for the reason (``state``, ``command``, ...).
-
-    Raises
-    ------
-    NameMismatch
-        With the reason: names where none are expected, a count of names other than of
-        values, duplicate, unknown or missing names.
-
-    """
-    names = list(names)
-    if not expected:
-        if names:
-            raise NameMismatch(f'{what} has names {names!r}, expected none')
-        return values
-    if len(names) != values.size:
-        raise NameMismatch(f'{what} has {len(names)} names for {values.size} values '
-                           f'(names {names!r}, expected {list(expected)!r})')
-    duplicate = sorted({n for n in names if names.count(n) > 1})
-    unknown = [n for n in names if n not in expected]
-    missing = [n for n in expected if n not in names]
-    if duplicate or unknown or missing:
-        parts = [f'{label} {items!r}' for label, items in (
-            ('duplicate', duplicate), ('unknown', unknown), ('missing', missing)) if items]
-        raise NameMismatch(f'{what} names {names!r}: {", ".join(parts)} '
-                           f'(expected {list(expected)!r})')
-    if names == list(expected):
-        return values
-    return values[[names.index(n) for n in expected]]
-
-
 def answer_msg(u: np.ndarray, query: JointState) -> JointState:
     """Return the answer ``pi(x)`` to a query, with the query's stamp and id."""
     msg = vector_msg(u, (0, 0), interface.INPUT_NAMES, frame_id=query.header.frame_id)
@@ -330,15 +277,16 @@ def stamped_vector(msg, names: Optional[Sequence[str]] = None,
         The message.
     names : sequence of str, optional
         The interface's names of the vector: ``position`` is read by name
-        (:func:`by_name`; ``[]``: the message must have no names). None: read as it is.
+        (:func:`~pgmpc_ros.interface.by_name`; ``[]``: the message must have no names).
+        None: read as it is.
     what : str
         The vector, for the reason.
 
     Raises
     ------
     ValueError
-        When the bytes are not a serialized ``JointState``; :class:`NameMismatch` when the
-        names do not match.
+        When the bytes are not a serialized ``JointState``;
+        :class:`~pgmpc_ros.interface.NameMismatch` when the names do not match.
 
     """
     if isinstance(msg, (bytes, bytearray, memoryview)):

@@ -66,12 +66,18 @@ def state_of(k):
     return [100.0 + k, 2000.0 - 3.0 * k]
 
 
+#: The centre ``x_f`` of every step of :func:`write_run`, by name.
+X_F = {'x1': 50.0, 'x2': 60.0}
+
+
 def write_run(path, steps, storage='mcap', checkpoint=True, perturb=0.0, skip_cost=False,
-              offered=None, compress=False):
+              offered=None, compress=False, x_f_names=('x1', 'x2')):
     """
     Write a synthetic run of ``steps`` steps with every topic of the interface.
 
     ``offered``: topic -> QoS profile its publishers offer (recorded in the bag), or None.
+    ``x_f_names``: the names of ``x_f``, its values (:data:`X_F`) in their order (70 for a
+    name not in it).
     """
     with bags.BagWriter(path, storage=storage, dt_s=DT, label='pgmpc',
                         compress=compress) as writer:
@@ -86,7 +92,8 @@ def write_run(path, steps, storage='mcap', checkpoint=True, perturb=0.0, skip_co
                              _joint(k, 0.1 + 0.01 * np.arange(k, k + 5)))
             writer.write_msg(interface.COMMAND, t_ns,
                              _joint(k, [k + perturb, 0, 1, 2, 3], interface.INPUT_NAMES))
-            writer.write_msg(interface.X_F, t_ns, _joint(k, [50.0, 60.0], ['x1', 'x2']))
+            writer.write_msg(interface.X_F, t_ns, _joint(
+                k, [X_F.get(name, 70.0) for name in x_f_names], x_f_names))
             writer.write_msg(interface.PLAN, t_ns, _plan(np.full((4, 7), float(k))))
             writer.write_msg(interface.DIAGNOSTICS, t_ns, _diag(k, k % 2))
             if not skip_cost:
@@ -126,6 +133,37 @@ def test_read_run_gives_trajectories(tmp_path):
     np.testing.assert_array_equal(run.states, run.x)
     runs = bags.read_runs(tmp_path / 'runs')
     assert list(runs) == ['pgmpc']
+
+
+def test_x_f_is_read_by_name_a_permutation_mapped(tmp_path):
+    plain = write_run(tmp_path / 'plain', 4)
+    permuted = write_run(tmp_path / 'permuted', 4, x_f_names=('x2', 'x1'))
+    for bag in (plain, permuted):
+        np.testing.assert_array_equal(bags.read_run(bag).x_f, [[50.0, 60.0]] * 4)
+        np.testing.assert_array_equal(bags.read_topics(bag)[interface.X_F].values,
+                                      [[50.0, 60.0]] * 4)
+    assert bags.compare_bags(plain, permuted, rtol=0.0, atol=0.0).ok
+    assert bags.read_topics(permuted, raw=True)[interface.X_F].values.tolist() == [
+        [60.0, 50.0]] * 4                                   # as recorded
+
+
+@pytest.mark.parametrize('names, words', [
+    (('x1', 'foo'), "unknown ['foo'], missing ['x2']"),
+    (('x1', 'x1'), "duplicate ['x1'], missing ['x2']"),
+    (('x1',), "names ['x1']: missing ['x2']"),
+    (('x2', 'x1', 'x3'), "unknown ['x3']"),
+])
+def test_x_f_with_a_wrong_name_is_a_bag_error(tmp_path, names, words):
+    bag = write_run(tmp_path / 'bad', 3, x_f_names=names)
+    for read in (bags.read_run, bags.read_topics,
+                 lambda b: bags.compare_bags(b, write_run(tmp_path / 'ok', 3))):
+        with pytest.raises(bags.BagError) as info:
+            read(bag)
+        message = str(info.value)
+        assert f'{interface.X_F} message of step 0' in message and words in message
+        assert str(bag) in message and '\n' not in message
+    # as recorded, for a record of what a faulty publisher sent
+    assert bags.read_topics(bag, [interface.X_F], raw=True)[interface.X_F].steps.size == 3
 
 
 def test_compare_identical_and_within_tolerance(tmp_path):
