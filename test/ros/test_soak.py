@@ -19,9 +19,10 @@ One controller (PG-MPC, N = 4 so that a step is quick, the policy asked over top
 through :data:`SEGMENTS` plants in turn, each of :data:`SEGMENT_STEPS` steps (a plant
 restart: a new plant from step 0, the clock going back). At random steps a plant publishes
 garbage states and forecasts (NaN, misnamed, off the step grid, negative prices), some
-replacing the valid message (the step is lost, or acted on without a solve), most next to
-it (nothing may be lost); in each segment the policy node is killed and a new one started
-a few dozen steps later. No recorder: the plant's own accounts are the record.
+replacing the valid message (the step is lost, or acted on without a solve after
+:data:`FORECAST_TIMEOUT_S`), most next to it, before or after it (nothing may be lost, no
+step acted on without a solve); in each segment the policy node is killed and a new one
+started a few dozen steps later. No recorder: the plant's own accounts are the record.
 
 It asserts no unsafe command (the plants rejected none, every state within the bounds),
 every lost step accounted for (the plants' missed steps are the controller's lost steps,
@@ -46,6 +47,8 @@ P_BESIDE, P_REPLACE = 0.02, 0.004
 #: No fault in the first and last steps of a segment: every lost step has a commanded
 #: step after it in the same timeline, which is when the controller accounts for it.
 QUIET = 3
+#: The controller's forecast_timeout (wall s; the plant's command_timeout is 1 s).
+FORECAST_TIMEOUT_S = 0.3
 #: Wall seconds the whole soak may take.
 BUDGET_S = 1500.0
 #: Growth of the resident memory allowed from the end of the first segment to the end.
@@ -136,7 +139,7 @@ def test_soak_20000_steps_with_random_faults(ros_isolated):
     with InProcessLoop(discovery='OFF') as loop:
         node = loop.node(PgmpcNode, parameters={
             'use_sim_time': True, 'horizon': N, 'policy_source': 'topic',
-            'policy_timeout': 0.05})
+            'policy_timeout': 0.05, 'forecast_timeout': FORECAST_TIMEOUT_S})
         policy = loop.node(PolicyNode, parameters={'use_sim_time': True}, background=True)
         for _ in range(SEGMENTS):
             plant, policy = _segment(loop, policy, rng, counts, plants)
@@ -172,10 +175,12 @@ def test_soak_20000_steps_with_random_faults(ros_isolated):
     assert node.steps_done + node.ledger.lost == steps
     assert missed == node.ledger.lost + late
     assert 0 <= late <= sum(run.stale for run in runs) and late <= SEGMENTS
-    # a replaced state costs its step; a restarted plant's first state may come before its
-    # /clock and be rejected as stale (the clock still on the old timeline): lost as well
-    lost_states = node.ledger.counts['state_rejected']
-    assert counts['state_replaced'] <= lost_states <= counts['state_replaced'] + SEGMENTS - 1
+    # a replaced state costs its step, nothing else does (a restarted plant's first step
+    # is commanded); only a replaced forecast makes a step go without a solve (a garbage
+    # forecast beside the valid one, before or after it, does not)
+    assert node.ledger.counts['state_rejected'] == counts['state_replaced']
+    assert node.ledger.counts['forecast'] == 0
+    assert node.without_forecast <= counts['forecast_replaced']
     assert node.ledger.counts['unsafe'] == 0
     assert node.clock_resets == SEGMENTS - 1
     assert node.topic_policy.timeouts >= SEGMENTS
