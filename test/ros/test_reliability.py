@@ -276,6 +276,23 @@ def test_every_step_without_a_command_is_counted_with_its_cause(ros_isolated, tm
     assert audit(loop, STEPS)['violating'] == 0
 
 
+def test_a_step_whose_only_forecast_is_rejected_waits_for_a_valid_one(ros_isolated,
+                                                                      tmp_path):
+    """With ``forecast_timeout: 0`` (wait) it gets no command: lost, the rejection its cause."""
+    steps, bad = 8, 4
+    loop = run_loop(tmp_path / 'bag', steps, {bad: _forecast_named},
+                    plant={'command_timeout': 1.0})
+    node = loop.pgmpc
+    commanded = {c.header.stamp.sec // 1800 for c in loop.probe.commands}
+    assert sorted(set(range(steps)) - commanded) == [bad]
+    assert node.without_forecast == 0 and loop.run.missed == 1
+    assert {c: n for c, n in node.ledger.counts.items() if n} == {'forecast': 1}
+    warned = [v for _, m, v in loop.probe.statuses()
+              if 'step(s) before without a command (forecast)' in m]
+    assert [v['step'] for v in warned] == [str(bad + 1)]
+    assert audit(loop, steps)['violating'] == 0
+
+
 # Parameters ------------------------------------------------------------------------------
 
 def test_use_sim_time_is_read_only_at_runtime(ros_context):
