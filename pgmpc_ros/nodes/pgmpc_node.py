@@ -72,7 +72,7 @@ constraint, the default 0).
 
 Reliability:
 
-* Every state is read by name (:func:`~pgmpc_ros.nodes.conversions.by_name`): a
+* Every state is read by name (:func:`~pgmpc_ros.interface.by_name`): a
   permutation of ``x1, x2`` is mapped, unknown, missing or duplicate names are rejected
   with the reason; a forecast must have no names. A stamp further than
   ``stamp_tolerance`` from the step grid ``k * control_period`` is rejected; one within it
