@@ -146,11 +146,16 @@ def read_params(path: Path, node_fqn: str) -> Tuple[Dict[str, object], List[str]
 
 @dataclass(frozen=True)
 class Recording:
-    """The states, forecasts and commands of one site's recording, keyed by stamp."""
+    """
+    The states, forecasts and commands of one site's recording, keyed by stamp.
+
+    ``states`` and ``forecasts`` hold every one of a stamp, in the order recorded: the
+    node uses the first valid one, whatever came before it; ``commands`` the first.
+    """
 
     namespace: str
-    states: Dict[Stamp, np.ndarray]
-    forecasts: Dict[Stamp, np.ndarray]
+    states: Dict[Stamp, List[np.ndarray]]
+    forecasts: Dict[Stamp, List[np.ndarray]]
     commands: Dict[Stamp, np.ndarray]
 
 
@@ -167,27 +172,35 @@ def _site_namespace(topics) -> str:
 
 
 def read_recording(bag) -> Recording:
-    """Read a bag's states, forecasts and commands by their header stamps (first of each)."""
+    """
+    Read a bag's states, forecasts and commands by their header stamps (see :class:`Recording`).
+
+    Each is read by name as the node reads it: a message whose names are not the
+    interface's is dropped, as the node drops it.
+    """
     from pgmpc_ros.nodes.conversions import stamped_vector
 
     try:
         types = bags.bag_topics(bag)
         namespace = _site_namespace(types)
-        topics = {namespace + t: {} for t in (interface.STATE, interface.PRICE_FORECAST,
-                                              interface.COMMAND)}
+        kinds = (interface.STATE, interface.PRICE_FORECAST, interface.COMMAND)
+        topics = {namespace + t: {} for t in kinds}
+        names = {namespace + t: interface.VECTOR_NAMES[t] for t in kinds}
         if namespace + interface.COMMAND not in types:
             raise ReplayError(f'the bag has no {namespace + interface.COMMAND} topic: '
                               'nothing to compare with')
         for msg in bags.read_messages(bag):
             if msg.topic in topics:
                 try:
-                    stamp, values = stamped_vector(msg.data)
+                    stamp, values = stamped_vector(msg.data, names[msg.topic], msg.topic)
                 except ValueError:
-                    continue            # bytes that are no JointState: the node drops them
-                topics[msg.topic].setdefault(tuple(stamp), values)
+                    continue            # no JointState, or not its names: the node drops it
+                topics[msg.topic].setdefault(tuple(stamp), []).append(values)
     except bags.BagError as exc:
         raise ReplayError(str(exc)) from None
-    return Recording(namespace, *topics.values())
+    states, forecasts, commands = topics.values()
+    return Recording(namespace, states, forecasts,
+                     {stamp: values[0] for stamp, values in commands.items()})
 
 
 @dataclass(frozen=True)
@@ -220,9 +233,10 @@ def replay(setup, values: dict, recording: Recording) -> Tuple[List[StepResult],
     setup.controller.reset()
     for stamp in sorted(recording.states):
         k = interface.step_of_stamp(stamp[0], stamp[1], dt_s)
-        x, prices = recording.states[stamp], recording.forecasts.get(stamp)
-        if (prices is None or not gate.state(x, k, None).ok
-                or not gate.forecast(prices, k, None).ok):
+        x = _first_valid(recording.states[stamp], lambda v: gate.state(v, k, None).ok)
+        prices = _first_valid(recording.forecasts.get(stamp, []),
+                              lambda v: gate.forecast(v, k, None).ok)
+        if x is None or prices is None:
             skipped += 1
             continue
         w = prices.reshape(-1, setup.ocp.n_w)
@@ -237,6 +251,11 @@ def replay(setup, values: dict, recording: Recording) -> Tuple[List[StepResult],
         results.append(StepResult(k, stamp, recording.commands.get(stamp),
                                   u if report.safe else None))
     return results, skipped
+
+
+def _first_valid(candidates: List[np.ndarray], valid) -> Optional[np.ndarray]:
+    """Return the first of ``candidates`` that is ``valid``, None if none is."""
+    return next((values for values in candidates if valid(values)), None)
 
 
 def differs(result: StepResult, rtol: float, atol: float) -> bool:

@@ -62,14 +62,23 @@ def params_with(tmp_path, name, **changes):
     return path
 
 
+def _bad_states(ts, data: bytes, msgtype: str) -> list:
+    """Return two states the node drops, of the stamp of ``data``: NaN, and misnamed."""
+    nan, misnamed = ts.deserialize_cdr(data, msgtype), ts.deserialize_cdr(data, msgtype)
+    nan.position = np.full_like(nan.position, np.nan)
+    misnamed.name, misnamed.position = ['foo', 'bar'], np.zeros_like(misnamed.position)
+    return [ts.serialize_cdr(msg, msgtype) for msg in (nan, misnamed)]
+
+
 def rosbag2_style(out: Path, storage: StoragePlugin, namespace: str = '', steps: int = 24,
-                  nudged_step: int = -1):
+                  nudged_step: int = -1, bad_states_at=()):
     """
     Write the first ``steps`` steps of the golden bag as ``ros2 bag record`` would.
 
     No sidecar and no custom data; each message logged at a wall-clock receive time (not
     its stamp), a little later for each message; topics under ``namespace``. The command
-    of ``nudged_step`` is changed by 1e-3 kW (its u1).
+    of ``nudged_step`` is changed by 1e-3 kW (its u1); the state of each step of
+    ``bad_states_at`` comes after two of its stamp that the node drops (:func:`_bad_states`).
     """
     ts = bags.typestore()
     offer = Qos(QosHistory.UNKNOWN, 0, QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL,
@@ -86,6 +95,10 @@ def rosbag2_style(out: Path, storage: StoragePlugin, namespace: str = '', steps:
                     command = ts.deserialize_cdr(data, msg.msgtype)
                     command.position = command.position + np.eye(1, 5)[0] * 1e-3
                     data = ts.serialize_cdr(command, msg.msgtype)
+                if (msg.topic == interface.STATE
+                        and msg.t_ns in [k * 1800 * 10**9 for k in bad_states_at]):
+                    for bad in _bad_states(ts, data, msg.msgtype):
+                        writer.write(conns[msg.topic], wall_ns + i * 7_000_000 - 1, bad)
                 writer.write(conns[msg.topic], wall_ns + i * 7_000_000, data)
     return out
 
@@ -130,6 +143,16 @@ def test_a_rosbag2_recording_of_a_site_replays(capsys, tmp_path, storage):
     result = json.loads(out[-1])
     assert result['namespace'] == '/site_007'
     assert result['steps_replayed'] == result['commands_compared'] == 24
+
+
+def test_states_the_node_drops_do_not_hide_the_valid_one_of_their_step(capsys, tmp_path):
+    """A NaN and a misnamed state before the valid one: replayed as the node acts on it."""
+    bag = rosbag2_style(tmp_path / 'bag', StoragePlugin.MCAP, bad_states_at=(3, 7, 8))
+    status, out, err = run(capsys, bag, '--json')
+    assert status == 0, err
+    result = json.loads(out[-1])
+    assert result['steps_replayed'] == result['commands_compared'] == 24
+    assert result['steps_differing'] == 0 and result['states_skipped'] == 0
 
 
 def test_a_command_off_by_1e_3_kw_is_a_regression_unless_the_tolerance_allows_it(
