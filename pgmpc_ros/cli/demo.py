@@ -83,6 +83,13 @@ def model_overrides(scenario: Scenario, with_policy: bool) -> Dict[str, float]:
     return {k: float(v) for k, v in values.items()}
 
 
+def guide_parameters(scenario: Scenario) -> Dict[str, object]:
+    """Return the guide-policy parameters of a scenario (``p_bar_mode``, ...)."""
+    g = scenario.guide
+    return {'p_bar_mode': g.mode, 'p_bar_window': int(g.window),
+            'p_bar_quantile': float(g.quantile)}
+
+
 def node_parameters(scenario: Scenario, price_csv, controller: str = 'pgmpc',
                     policy_source: str = 'inline', backend: str = 'production',
                     command_timeout: float = 30.0) -> Tuple[dict, dict, dict]:
@@ -106,9 +113,11 @@ def node_parameters(scenario: Scenario, price_csv, controller: str = 'pgmpc',
                  time_zone=scenario.tz)
     # In mode guide the policy node only answers queries (stamps copied from them): it
     # needs no clock, so it does not subscribe to /clock every step.
-    policy = dict(model_overrides(scenario, True), use_sim_time=controller == 'policy',
+    policy = dict(model_overrides(scenario, True), **guide_parameters(scenario),
+                  use_sim_time=controller == 'policy',
                   mode='control' if controller == 'policy' else 'guide')
-    pgmpc = dict(model_overrides(scenario, True), use_sim_time=True,
+    pgmpc = dict(model_overrides(scenario, True), **guide_parameters(scenario),
+                 use_sim_time=True,
                  controller=controller if controller != 'policy' else 'pgmpc',
                  policy_source=policy_source, solver_backend=backend,
                  horizon=int(scenario.N), gamma=float(scenario.gamma),

@@ -348,8 +348,11 @@ def lipschitz_bound(scenario: Scenario) -> Optional[float]:
 
     Uses :func:`pgmpc_ros.energy.lipschitz.rule_policy_lipschitz_bound` over the episode's data
     window ``p(0..steps+N-1)`` (a sampled estimate would be a lower bound: useless for
-    ``d = 0``); None when that module is not available.
+    ``d = 0``); None when that module is not available, or when the guide policy's
+    threshold follows the market (the bound is the fixed-threshold rule's).
     """
+    if scenario.guide.mode != 'fixed':
+        return None
     try:
         from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
     except ImportError:

@@ -32,7 +32,7 @@ ends, so a single month can show a capture above 1 (the optimum moved savings ac
 cut); the total cannot exceed 1 by more than the solver tolerance.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime
 from typing import Callable, Dict, Optional, Sequence, Tuple
 
@@ -44,12 +44,11 @@ from pgmpc_ros.core.problem import EconomicOCP
 from pgmpc_ros.energy.errors import ScenarioError
 from pgmpc_ros.energy.forecast import time_zone
 from pgmpc_ros.energy.model import EnergyParams, grid_only_input
-from pgmpc_ros.energy.policies import (guide_settings, GuideSettings, make_policy,
-                                       ObservingController)
+from pgmpc_ros.energy.policies import GuideSettings
 from pgmpc_ros.energy.prices import PriceSeries
-from pgmpc_ros.energy.runs import on_forecast, scenario_controller
+from pgmpc_ros.energy.runs import guided_controller
 from pgmpc_ros.energy.scenario import Scenario
-from pgmpc_ros.energy.site_config import CONTROLLER_NODE, site_scenario, SiteConfig
+from pgmpc_ros.energy.site_config import site_scenario, SiteConfig
 from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
 
 #: Closed-loop controllers a backtest can run, in the order of its table.
@@ -59,27 +58,32 @@ BACKTEST_CONTROLLERS = ('pgmpc', 'mpc', 'policy')
 @dataclass(frozen=True)
 class Period:
     """
-    A backtest period: the scenario to run and the price record before it.
+    A backtest period: the scenario to run, with the guide policy and its price record.
 
     Attributes
     ----------
     scenario : Scenario
         The site on the period: ``scenario.steps`` closed-loop steps from
         ``scenario.start``, its prices ``N`` steps longer (the last windows), its forecast
-        mode and time zone.
-    history : numpy.ndarray
-        Realised prices before the period, oldest first (the guide policy's record).
-    guide : GuideSettings
-        The guide policy.
+        mode, time zone, guide policy and the realised prices before the period
+        (``scenario.history``).
     source : str
         The price file and column, for reports.
 
     """
 
     scenario: Scenario
-    history: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    guide: GuideSettings = GuideSettings()
     source: str = ''
+
+    @property
+    def guide(self) -> GuideSettings:
+        """Return the guide policy of the period."""
+        return self.scenario.guide
+
+    @property
+    def history(self) -> np.ndarray:
+        """Return the realised prices before the period, oldest first."""
+        return self.scenario.history
 
     @property
     def prices(self) -> np.ndarray:
@@ -131,12 +135,8 @@ def market_period(series: PriceSeries, site: SiteConfig, start: Optional[datetim
                             f'N + 1 = {site.N + 1} prices')
     part = PriceSeries(series.instant(first), series.dt_s,
                        series.prices[first:last + site.N], source=series.source)
-    try:
-        guide = guide_settings(site.sections.get(CONTROLLER_NODE, {}))
-    except ValueError as exc:
-        raise ScenarioError(f'{site.source or "params"}: {exc}') from None
-    return Period(site_scenario(site, part, steps=last - first),
-                  np.array(series.prices[:first]), guide, series.source)
+    return Period(site_scenario(site, part, steps=last - first,
+                                history=series.prices[:first]), series.source)
 
 
 def _step_of(series: PriceSeries, instant: datetime, what: str) -> int:
@@ -177,11 +177,8 @@ def closed_loop(name: str, period: Period,
     if name not in BACKTEST_CONTROLLERS:
         raise ValueError(f'unknown controller {name!r}; choose from '
                          f'{", ".join(BACKTEST_CONTROLLERS)}')
-    s, guide = period.scenario, period.guide
-    policy = make_policy(s.params, guide.mode, guide.window, guide.quantile, period.history)
-    controller = on_forecast(ObservingController(scenario_controller(name, s, policy=policy),
-                                                 policy), s)
-    return simulate(s.ocp, controller, s.x0, s.w, s.steps, progress=progress)
+    s = period.scenario
+    return simulate(s.ocp, guided_controller(name, s), s.x0, s.w, s.steps, progress=progress)
 
 
 def perfect_foresight_optimum(period: Period) -> ClosedLoopResult:

@@ -26,6 +26,7 @@ from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.energy.forecast import OnForecast
 from pgmpc_ros.energy.model import EnergyParams, grid_only_input, RulePolicy
+from pgmpc_ros.energy.policies import make_policy, ObservingController
 from pgmpc_ros.energy.scenario import Scenario
 from pgmpc_ros.solvers.factory import make_solver, optimum_solver
 
@@ -97,13 +98,29 @@ def on_forecast(controller, scenario: Scenario):
     return OnForecast(controller, scenario.forecaster())
 
 
+def guided_controller(name: str, scenario: Scenario, backend: str = 'production'):
+    """
+    Return the closed-loop controller ``name`` of ``scenario``, guided by ``scenario.guide``.
+
+    The one place a command builds its guide policy: ``scenario.guide`` (the site's
+    ``p_bar_mode``, ``p_bar_window``, ``p_bar_quantile``) from ``scenario.history``; a
+    policy with a price record observes each step's realised price before the controller
+    decides (:class:`~pgmpc_ros.energy.policies.ObservingController`), and the controller
+    plans on the scenario's forecast (:func:`on_forecast`).
+    """
+    g = scenario.guide
+    policy = make_policy(scenario.params, g.mode, g.window, g.quantile, scenario.history)
+    return on_forecast(ObservingController(
+        scenario_controller(name, scenario, backend, policy=policy), policy), scenario)
+
+
 def run(name: str, scenario: Scenario, backend: str = 'production',
         progress: Optional[Callable[[int], None]] = None) -> ClosedLoopResult:
     """Run controller ``name`` on ``scenario`` (``optimum`` solves the whole episode once)."""
     if name == 'optimum':
         return full_horizon_optimum(scenario.ocp, scenario.x0, scenario.w, scenario.steps,
                                     optimum_solver)
-    controller = on_forecast(scenario_controller(name, scenario, backend), scenario)
+    controller = guided_controller(name, scenario, backend)
     return simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps,
                     progress=progress)
 

@@ -30,6 +30,7 @@ from pgmpc_ros.core.problem import EconomicOCP, RHO_MAX, TerminalIngredients
 from pgmpc_ros.energy.errors import ScenarioError
 from pgmpc_ros.energy.forecast import DEFAULT_TZ, forecast_mode, Forecaster, time_zone
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams
+from pgmpc_ros.energy.policies import GuideSettings
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.energy.prices import EPOCH, PriceSeries
 
@@ -69,6 +70,12 @@ class Scenario:
         (see :mod:`pgmpc_ros.energy.forecast`). The plant always pays the realised price.
     tz : str
         The market's IANA time zone (the day-ahead rule runs on its local days).
+    guide : GuideSettings
+        The guide policy (``p_bar_mode``, ``p_bar_window``, ``p_bar_quantile``; the site's
+        ``pgmpc_node`` parameters), which every closed loop of the run is guided by.
+    history : numpy.ndarray
+        Realised prices before step 0, oldest first (the record a trailing guide policy
+        starts from; empty: it starts with ``params.p_bar``, as the nodes do).
 
     """
 
@@ -83,11 +90,14 @@ class Scenario:
     start: datetime = EPOCH
     forecast: str = 'perfect'
     tz: str = DEFAULT_TZ
+    guide: GuideSettings = GuideSettings()
+    history: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def __post_init__(self):
         try:
             prices = np.array(self.prices, dtype=float)
             x0 = np.array(self.x0, dtype=float).reshape(-1)
+            history = np.array(self.history, dtype=float).reshape(-1)
         except (TypeError, ValueError):
             raise ScenarioError('prices and x0 must be numbers') from None
         if prices.ndim > 1 and prices.size != prices.shape[0]:
@@ -97,7 +107,9 @@ class Scenario:
         prices = prices.reshape(-1)
         prices.setflags(write=False)
         x0.setflags(write=False)
+        history.setflags(write=False)
         object.__setattr__(self, 'prices', prices)
+        object.__setattr__(self, 'history', history)
         object.__setattr__(self, 'x0', x0)
         object.__setattr__(self, 'forecast', forecast_mode(self.forecast))
         time_zone(self.tz)
@@ -150,8 +162,10 @@ def validate(s: Scenario) -> None:
         raise ScenarioError(
             f'x0 = ({float(s.x0[0])!r}, {float(s.x0[1])!r}) is outside the battery bounds '
             f'0 <= x1 <= {x_max[0]:g}, 0 <= x2 <= {x_max[1]:g}')
-    if not np.all(np.isfinite(s.prices)):
+    if not np.all(np.isfinite(s.prices)) or not np.all(np.isfinite(s.history)):
         raise ScenarioError('prices must be finite')
+    if not isinstance(s.guide, GuideSettings):
+        raise ScenarioError(f'guide must be GuideSettings, got {s.guide!r}')
     needed = s.steps + s.N
     if s.prices.size < needed:
         raise ScenarioError(

@@ -35,6 +35,7 @@ from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.energy.errors import ScenarioError
 from pgmpc_ros.energy.forecast import DEFAULT_TZ, forecast_mode
 from pgmpc_ros.energy.model import EnergyParams
+from pgmpc_ros.energy.policies import guide_settings, GuideSettings
 from pgmpc_ros.energy.price_profile import DEFAULT_X0
 from pgmpc_ros.energy.prices import DEFAULT_DT_S, PriceSeries
 from pgmpc_ros.energy.scenario import (make_terminal, PAPER_GAMMA, PAPER_HORIZON, PAPER_RHO,
@@ -318,7 +319,8 @@ def load_site(path: Optional[str]) -> SiteConfig:
 
 
 def site_scenario(site: SiteConfig, series: PriceSeries, steps: Optional[int] = None,
-                  x0: Optional[Sequence[float]] = None) -> Scenario:
+                  x0: Optional[Sequence[float]] = None,
+                  history: Optional[Sequence[float]] = None) -> Scenario:
     """
     Return the :class:`~pgmpc_ros.energy.scenario.Scenario` of ``site`` on a price series.
 
@@ -332,16 +334,19 @@ def site_scenario(site: SiteConfig, series: PriceSeries, steps: Optional[int] = 
         Closed-loop steps; default all the series supports (``series.steps - N``).
     x0 : sequence of float, optional
         Initial state; default the site's.
+    history : sequence of float, optional
+        Realised prices before the series, the guide policy's record (default none).
 
     Returns
     -------
     Scenario
-        The run.
+        The run, guided by the site's guide policy (:func:`site_guide`).
 
     Raises
     ------
     ScenarioError
-        The series' step is not the site's, or the series is too short.
+        The series' step is not the site's, the series is too short, or a bad guide
+        policy parameter.
 
     """
     if series.dt_s != site.dt_s:
@@ -353,4 +358,21 @@ def site_scenario(site: SiteConfig, series: PriceSeries, steps: Optional[int] = 
     return Scenario(prices=series.prices, x0=np.array(site.x0 if x0 is None else x0),
                     steps=series.steps - site.N if steps is None else steps, N=site.N,
                     gamma=site.gamma, terminal=site.terminal, params=site.params,
-                    start=series.start, forecast=site.forecast, tz=site.tz)
+                    start=series.start, forecast=site.forecast, tz=site.tz,
+                    guide=site_guide(site), history=() if history is None else history)
+
+
+def site_guide(site: SiteConfig) -> GuideSettings:
+    """
+    Return the guide policy of a site: its controller's ``p_bar_mode``, ... (defaults else).
+
+    Raises
+    ------
+    ScenarioError
+        A value of the wrong type or out of range (one line naming the file).
+
+    """
+    try:
+        return guide_settings(site.sections.get(CONTROLLER_NODE, {}))
+    except ValueError as exc:
+        raise ScenarioError(f'{site.source or "params"}: {exc}') from None

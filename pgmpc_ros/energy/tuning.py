@@ -106,8 +106,9 @@ class TuneResult:
 def run_cell(period: Period, cell: Cell) -> CellResult:
     """Run one cell over the history and return its total cost."""
     s = period.scenario
-    scenario = s.replace(terminal=replace(s.terminal, tau=cell.tau, rho=cell.rho))
-    run = closed_loop(cell.controller, Period(scenario, period.history, cell.guide))
+    scenario = s.replace(terminal=replace(s.terminal, tau=cell.tau, rho=cell.rho),
+                         guide=cell.guide)
+    run = closed_loop(cell.controller, Period(scenario, period.source))
     return CellResult(cell, run.total_cost, run.max_violation)
 
 

@@ -93,7 +93,8 @@ def test_sweep_on_a_dask_scheduler_writes_the_local_csv(tmp_path, capsys, cluste
 
 def test_tune_on_a_dask_cluster_equals_the_run_in_this_process(scenario, cluster):
     history = default_scenario().prices[:200]
-    period = Period(scenario, history, GuideSettings('trailing_quantile', 96, 0.5))
+    period = Period(scenario.replace(history=history,
+                                     guide=GuideSettings('trailing_quantile', 96, 0.5)))
     grids = {'windows': (48, 96), 'quantiles': (0.4, 0.6), 'taus': (840.0, 1680.0),
              'rhos': (0.5, 2.0)}
     here = tune(period, **grids)

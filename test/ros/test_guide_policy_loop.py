@@ -55,7 +55,7 @@ def test_trailing_quantile_loop_equals_the_backtest(ros_context):
         assert spin_until(executor, lambda: plant.done, timeout_s=120.0), 'loop did not finish'
     finally:
         stop_executor(executor, nodes)
-    core = closed_loop('pgmpc', Period(scenario, np.zeros(0), GUIDE))
+    core = closed_loop('pgmpc', Period(scenario.replace(guide=GUIDE)))
     ros = plant.result()
     assert ros.missed == 0 and sum(ros.rejected.values()) == 0
     # the node's threshold followed the prices it heard: the last 12 realised ones
