@@ -49,7 +49,7 @@
     u_max: 100.0
     p_bar: 2.0
     u3_bar: 50.0
-    p_bar_mode: fixed         # fixed (p_bar) | trailing_quantile (inline / control mode)
+    p_bar_mode: fixed         # fixed (p_bar) | trailing_quantile (p_bar(k) of past prices)
     p_bar_window: 336         # trailing_quantile: steps of past prices (7 days)
     p_bar_quantile: 0.4       # trailing_quantile: quantile of them that is p_bar(k)
     controller: pgmpc         # pgmpc | mpc
@@ -83,7 +83,7 @@
     u_max: 100.0
     p_bar: 2.0
     u3_bar: 50.0
-    p_bar_mode: fixed         # fixed (p_bar) | trailing_quantile (inline / control mode)
+    p_bar_mode: fixed         # fixed (p_bar) | trailing_quantile (p_bar(k) of past prices)
     p_bar_window: 336         # trailing_quantile: steps of past prices (7 days)
     p_bar_quantile: 0.4       # trailing_quantile: quantile of them that is p_bar(k)
     mode: guide               # guide | control

@@ -57,9 +57,11 @@ ERROR (:func:`step_status`).
 ``policy_node`` (``mode: guide``) over topics with a blocking round trip; the answers
 arrive on a helper node ``<name>_policy_client`` spun by a thread of its own (see
 :mod:`pgmpc_ros.nodes.topic_policy`). Both give the identical closed loop.
-``p_bar_mode: trailing_quantile`` (inline only) makes the rule policy's threshold a quantile
-of the last ``p_bar_window`` realised prices, each heard from the step's forecast before the
-solve (:func:`pgmpc_ros.energy.policies.observe_price`), as in the core closed loop.
+``p_bar_mode: trailing_quantile`` makes the rule policy's threshold a quantile of the last
+``p_bar_window`` realised prices, each heard from the step's forecast before the solve
+(:func:`pgmpc_ros.energy.policies.observe_price`), as in the core closed loop; with
+``policy_source: topic`` the policy node's own ``p_bar_mode`` decides (it hears the same
+forecasts, see :mod:`pgmpc_ros.nodes.policy_node`).
 
 ``tau`` and ``rho`` may be changed at runtime (validated, then applied with
 ``PolicyGuidedMPC.set_terminal``); everything else is read-only, ``use_sim_time`` too (the
@@ -385,9 +387,6 @@ def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
     except ValueError as exc:
         raise NodeConfigError(str(exc)) from None
     if topic_policy is not None:
-        if guide.mode != 'fixed':
-            raise NodeConfigError(f'p_bar_mode {guide.mode} needs policy_source inline '
-                                  '(the threshold follows the prices this node sees)')
         policy = topic_policy()
     else:
         try:

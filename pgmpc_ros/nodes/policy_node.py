@@ -39,10 +39,17 @@ control mode a state older than the last step acted on while the clock agrees wi
 The policy is ``policy_class`` (``module:Class``, built with ``params=EnergyParams(...)``
 from the model parameters), by default the rule policy. ``p_bar_mode: trailing_quantile``
 makes the rule's threshold a quantile of the last ``p_bar_window`` realised prices
-(:mod:`pgmpc_ros.energy.policies`); it needs mode ``control``, where each step's forecast
-starts with the realised price.
+(:mod:`pgmpc_ros.energy.policies`), each the first entry of a step's forecast (known in every
+forecast mode). In mode ``control`` the node acts on that forecast. In mode ``guide`` a
+query's ``w`` is a rollout step's data, not the step's realised price, so the node also
+reads the forecast topic: it hears the price of each step once, in the order the steps
+come, and answers a query stamped with step ``k`` with the threshold ``p_bar(k)``, after
+``p(k)`` and before ``p(k + 1)``, as the core closed loop evaluates it
+(:class:`~pgmpc_ros.energy.policies.ObservingController`). A query that arrives before its
+step's forecast waits for it; one whose step has passed gets no answer (``ignored``).
 """
 
+from collections import deque
 import sys
 from typing import Optional
 
@@ -68,6 +75,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 MODES = ('guide', 'control')
+#: Queries kept for a step whose forecast has not arrived (a PG-MPC step asks N + 2 times).
+QUERIES_WAITING = 1024
 
 SPECS = model_specs(POLICY_MODEL) + GUIDE_SPECS + [
     ParamSpec('mode', 'guide', "'guide' (answer queries) or 'control' (drive the plant)"),
@@ -90,10 +99,6 @@ class PolicyNode(Node):
             guide = guide_settings(values)
         except (TypeError, ValueError) as exc:
             raise NodeConfigError(str(exc)) from None
-        if self.mode == 'guide' and guide.mode != 'fixed':
-            # queries carry rollout steps, not the step's realised price: no record to keep
-            raise NodeConfigError(f'p_bar_mode {guide.mode} runs in mode control or inline '
-                                  'in pgmpc_node (policy_source inline), not in mode guide')
         self.ocp = energy_ocp(self.params)
         if guide.mode == 'fixed':
             self.policy = load_policy_class(values['policy_class'], self.ocp, params=self.params)
@@ -115,6 +120,12 @@ class PolicyNode(Node):
                 JointState, node_topic(interface.POLICY_ANSWER), qos.POLICY_QOS)
             self.create_subscription(JointState, node_topic(interface.POLICY_QUERY),
                                      self._on_query, qos.POLICY_QOS)
+            #: The stamp of the last step whose price the policy heard, and the queries
+            #: of a later step waiting for that step's forecast.
+            self._heard, self._waiting = None, deque(maxlen=QUERIES_WAITING)
+            if hasattr(self.policy, 'observe'):
+                self.create_subscription(JointState, node_topic(interface.PRICE_FORECAST),
+                                         self._on_guide_forecast, qos.INPUT_READ_QOS, raw=True)
         else:
             self._pairs = StepPairs()
             self._command_pub = self.create_publisher(
@@ -139,6 +150,54 @@ class PolicyNode(Node):
                                 'clock_resets': self.clock_resets}
 
     def _on_query(self, msg: JointState) -> None:
+        if hasattr(self.policy, 'observe') and conv.stamp_of(msg) != self._heard:
+            self._hold(msg)
+            return
+        self._answer(msg)
+
+    def _hold(self, msg: JointState) -> None:
+        """Keep a query of a step not heard yet; drop one of a step that has passed."""
+        stamp = conv.stamp_of(msg)
+        if self._heard is not None and stamp < self._heard:
+            self._drop(msg, f'its step at {stamp[0]}.{stamp[1]:09d} s has passed')
+        else:
+            self._waiting.append(msg)
+
+    def _drop(self, msg: JointState, why: str) -> None:
+        self.ignored += 1
+        self.get_logger().warning(f'query {msg.header.frame_id!r} ignored: {why} '
+                                  f'({self.ignored} so far)', throttle_duration_sec=5.0)
+
+    def _on_guide_forecast(self, msg) -> None:
+        """Hear ``p(k)`` of a new step's forecast, then answer the queries of that step."""
+        try:
+            stamp, prices = conv.stamped_vector(msg, [], 'forecast')
+        except ValueError as exc:
+            self.ignored += 1
+            self.get_logger().warning(f'forecast ignored: {exc} ({self.ignored} so far)',
+                                      throttle_duration_sec=5.0)
+            return
+        if stamp == self._heard:
+            return
+        if prices.size < self.ocp.n_w or not np.all(np.isfinite(prices)):
+            self.ignored += 1
+            self.get_logger().warning(f'forecast at {stamp[0]}.{stamp[1]:09d} s ignored: not '
+                                      f'{self.ocp.n_w} finite prices ({self.ignored} so far)',
+                                      throttle_duration_sec=5.0)
+            return
+        observe_price(self.policy, prices.reshape(-1, self.ocp.n_w))
+        self._heard = stamp
+        waiting, self._waiting = list(self._waiting), deque(maxlen=QUERIES_WAITING)
+        for query in waiting:
+            if conv.stamp_of(query) == stamp:
+                self._answer(query)
+            elif conv.stamp_of(query) < stamp:
+                self._drop(query, "its step's forecast never came")
+            else:
+                self._waiting.append(query)
+
+    def _answer(self, msg: JointState) -> None:
+        """Publish ``pi(x, w)`` for a query (nothing for a bad one: counted, warned)."""
         try:
             x, w = conv.query_of(msg, self.ocp.n_x)
         except ValueError as exc:

@@ -104,3 +104,20 @@ def test_sweep_runs_the_trailing_policy_of_the_params_file(capsys, files, tmp_pa
                                      terminal=scenario.terminal.__class__(0.0, 0.5)))
     assert costs['trailing'] == pytest.approx(closed_loop('pgmpc', period).total_cost,
                                               rel=1e-9)
+
+
+@pytest.mark.parametrize('controller, source', [('policy', 'inline'), ('pgmpc', 'inline'),
+                                                ('pgmpc', 'topic')])
+def test_demo_runs_the_trailing_policy_of_the_params_file_through_ros(
+        ros_isolated, capsys, files, controller, source):
+    records = {}
+    for site in ('fixed', 'trailing'):
+        argv = market_argv(files, site, steps=16) + [
+            '--controller', controller, '--policy-source', source, '--baselines', controller,
+            '--json', '--quiet']
+        assert demo.main(argv) == 0
+        records[site] = last_json(capsys)[controller]
+    for record in records.values():
+        assert record['source'] == 'ros' and record['missed'] == 0
+        assert record['rel_diff'] <= 1e-6       # ROS equals the core with the same policy
+    assert records['trailing']['cost'] != pytest.approx(records['fixed']['cost'])

@@ -12,7 +12,7 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""The trailing-quantile guide policy in pgmpc_node: the ROS closed loop equals the backtest's."""
+"""The trailing-quantile guide policy in the nodes: the ROS closed loop equals the core's."""
 
 import math
 
@@ -21,10 +21,13 @@ from pgmpc_ros.energy.backtest import closed_loop, Period
 from pgmpc_ros.energy.policies import GuideSettings
 from pgmpc_ros.energy.price_profile import DEFAULT_X0
 from pgmpc_ros.energy.prices import load_price_series, parse_instant
-from pgmpc_ros.energy.scenario import Scenario
+from pgmpc_ros.energy.runs import run
+from pgmpc_ros.energy.scenario import default_scenario, Scenario
 from pgmpc_ros.energy.shipped import config_file, MARKET_EXCERPT
+from pgmpc_ros.nodes.in_process import InProcessLoop
 from pgmpc_ros.nodes.pgmpc_node import PgmpcNode
 from pgmpc_ros.nodes.plant_sim_node import PlantSimNode
+from pgmpc_ros.nodes.policy_node import PolicyNode
 from pgmpc_ros.nodes.spinning import make_executor, spin_until, stop_executor
 from rclpy.parameter import Parameter
 
@@ -63,3 +66,25 @@ def test_trailing_quantile_loop_equals_the_backtest(ros_context):
     assert math.isclose(ros.total_cost, core.total_cost, rel_tol=1e-6, abs_tol=1e-9)
     np.testing.assert_allclose(ros.states, core.states, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(ros.inputs, core.inputs, rtol=1e-9, atol=1e-9)
+
+
+def test_trailing_quantile_over_the_policy_topic_equals_the_core_loop(ros_isolated):
+    """policy_node (mode guide) hears each step's price on the forecast topic, answers causally."""
+    from test_nodes_loop import assert_matches_core
+    steps = 48
+    scenario = default_scenario(steps=steps).replace(guide=GUIDE)
+    trailing = {'p_bar_mode': GUIDE.mode, 'p_bar_window': GUIDE.window,
+                'p_bar_quantile': GUIDE.quantile}
+    with InProcessLoop(discovery='OFF') as loop:
+        pgmpc = loop.node(PgmpcNode, parameters={'policy_source': 'topic', 'use_sim_time': True,
+                                                 **trailing})
+        policy = loop.node(PolicyNode, parameters={'mode': 'guide', **trailing},
+                           background=True)
+        plant = loop.node(PlantSimNode, parameters={'steps': steps, 'command_timeout': 60.0})
+        assert loop.run([plant], timeout_s=120.0).done, 'loop did not finish'
+    core = assert_matches_core(scenario, plant, 'pgmpc')
+    assert policy.ignored == 0 and policy.answered == pgmpc.topic_policy.queries >= 2 * steps
+    # the threshold of the last step: the quantile of the last 12 realised prices
+    assert policy.policy.p_bar == np.quantile(scenario.prices[steps - 12:steps], 0.4)
+    fixed = run('pgmpc', scenario.replace(guide=GuideSettings()))
+    assert not math.isclose(core.total_cost, fixed.total_cost, rel_tol=1e-6)

@@ -18,6 +18,7 @@ import argparse
 from datetime import datetime
 
 import numpy as np
+from pgmpc_ros import interface
 from pgmpc_ros.cli import tune as tune_cli
 from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.energy.backtest import market_period
@@ -78,22 +79,25 @@ def test_the_tuned_file_starts_the_three_nodes(ros_context, tuned_file):
             node.destroy_node()
 
 
-def test_trailing_quantile_needs_the_prices_of_the_steps(ros_context):
+def test_trailing_quantile_runs_in_every_mode_of_the_nodes(ros_context):
     trailing = [Parameter('p_bar_mode', value='trailing_quantile'),
                 Parameter('p_bar_window', value=48), Parameter('p_bar_quantile', value=0.5)]
-    with pytest.raises(NodeConfigError, match='needs policy_source inline'):
-        PgmpcNode(context=ros_context,
-                  parameter_overrides=[*trailing, Parameter('policy_source', value='topic')])
-    with pytest.raises(NodeConfigError, match='not in mode guide'):
-        PolicyNode(context=ros_context, parameter_overrides=trailing)
     with pytest.raises(NodeConfigError, match='p_bar_mode must be one of'):
         PgmpcNode(context=ros_context,
                   parameter_overrides=[Parameter('p_bar_mode', value='adaptive')])
-    node = PolicyNode(context=ros_context,
-                      parameter_overrides=[*trailing, Parameter('mode', value='control')])
+    topic = Parameter('policy_source', value='topic')
+    nodes = [PgmpcNode(context=ros_context, parameter_overrides=[*trailing, topic])]
     try:
-        assert isinstance(node.policy, TrailingQuantilePolicy)
-        assert node.policy.window == 48 and node.policy.quantile == 0.5
-        assert np.isfinite(node.policy.p_bar)
+        for mode in ('guide', 'control'):
+            given = [*trailing, Parameter('mode', value=mode)]
+            nodes.append(PolicyNode(context=ros_context, parameter_overrides=given))
+            policy = nodes[-1].policy
+            assert isinstance(policy, TrailingQuantilePolicy)
+            assert policy.window == 48 and policy.quantile == 0.5
+            assert np.isfinite(policy.p_bar)
+        # mode guide hears the step prices on the forecast topic
+        topics = {sub.topic_name for sub in nodes[1].subscriptions}
+        assert interface.PRICE_FORECAST in topics, topics
     finally:
-        node.destroy_node()
+        for node in nodes:
+            node.destroy_node()
