@@ -53,7 +53,8 @@ from pgmpc_ros.core.pgmpc import Decision, SAFE
 from pgmpc_ros.core.problem import EconomicOCP
 from pgmpc_ros.core.safety import safe_command
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input
-from pgmpc_ros.energy.runs import on_forecast, scenario_controller
+from pgmpc_ros.energy.policies import ObservingController
+from pgmpc_ros.energy.runs import on_forecast, scenario_controller, scenario_policy
 from pgmpc_ros.energy.scenario import Scenario
 
 #: An energy beyond its bound by more than this (kWh) counts as a physical violation.
@@ -288,8 +289,11 @@ def run_on_plant(name: str, scenario: Scenario, config: MismatchConfig,
                  progress: Optional[Callable[[int], None]] = None) -> MismatchRun:
     """Run controller ``name`` on the plant ``config`` describes (``progress(k)`` each step)."""
     ocp, params = scenario.ocp, scenario.params
-    inner = scenario_controller(name, scenario, backend)
-    guarded = GuardedController(inner, ocp, grid_only_input(params),
+    policy = scenario_policy(scenario)
+    inner = scenario_controller(name, scenario, backend, policy=policy)
+    # the policy observes w[0, 0], the realised price, which the forecast noise leaves alone
+    observed = ObservingController(inner, policy)
+    guarded = GuardedController(observed, ocp, grid_only_input(params),
                                 pessimistic_models(params, config.eta2_margin, scenario.N))
     controller = on_forecast(NoisyForecast(guarded, config.price_noise, config.seed), scenario)
     plant = MismatchPlant(params, config.eta2_plant,

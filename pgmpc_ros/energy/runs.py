@@ -98,18 +98,27 @@ def on_forecast(controller, scenario: Scenario):
     return OnForecast(controller, scenario.forecaster())
 
 
+def scenario_policy(scenario: Scenario):
+    """
+    Return the guide policy of ``scenario``: the one place a command builds it.
+
+    ``scenario.guide`` (the site's ``p_bar_mode``, ``p_bar_window``, ``p_bar_quantile``),
+    its price record started from ``scenario.history``.
+    """
+    g = scenario.guide
+    return make_policy(scenario.params, g.mode, g.window, g.quantile, scenario.history)
+
+
 def guided_controller(name: str, scenario: Scenario, backend: str = 'production'):
     """
     Return the closed-loop controller ``name`` of ``scenario``, guided by ``scenario.guide``.
 
-    The one place a command builds its guide policy: ``scenario.guide`` (the site's
-    ``p_bar_mode``, ``p_bar_window``, ``p_bar_quantile``) from ``scenario.history``; a
-    policy with a price record observes each step's realised price before the controller
-    decides (:class:`~pgmpc_ros.energy.policies.ObservingController`), and the controller
-    plans on the scenario's forecast (:func:`on_forecast`).
+    The policy is :func:`scenario_policy`; one with a price record observes each step's
+    realised price before the controller decides
+    (:class:`~pgmpc_ros.energy.policies.ObservingController`), and the controller plans on
+    the scenario's forecast (:func:`on_forecast`).
     """
-    g = scenario.guide
-    policy = make_policy(scenario.params, g.mode, g.window, g.quantile, scenario.history)
+    policy = scenario_policy(scenario)
     return on_forecast(ObservingController(
         scenario_controller(name, scenario, backend, policy=policy), policy), scenario)
 

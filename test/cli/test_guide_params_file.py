@@ -18,7 +18,7 @@ import csv
 import json
 import math
 
-from pgmpc_ros.cli import compare, demo, sweep
+from pgmpc_ros.cli import compare, demo, mismatch, sweep
 from pgmpc_ros.cli.args import scenario_from_args
 from pgmpc_ros.energy.backtest import closed_loop, Period
 from pgmpc_ros.energy.policies import GuideSettings
@@ -104,6 +104,16 @@ def test_sweep_runs_the_trailing_policy_of_the_params_file(capsys, files, tmp_pa
                                      terminal=scenario.terminal.__class__(0.0, 0.5)))
     assert costs['trailing'] == pytest.approx(closed_loop('pgmpc', period).total_cost,
                                               rel=1e-9)
+
+
+def test_mismatch_runs_the_trailing_policy_of_the_params_file(capsys, files):
+    costs = {}
+    for site in ('fixed', 'trailing'):
+        argv = market_argv(files, site) + ['--controllers', 'policy,pgmpc', '--json']
+        assert mismatch.main(argv) == 0
+        costs[site] = {r['controller']: r['mismatched_cost'] for r in last_json(capsys)['rows']}
+    for name in ('policy', 'pgmpc'):
+        assert costs['trailing'][name] != pytest.approx(costs['fixed'][name]), name
 
 
 @pytest.mark.parametrize('controller, source', [('policy', 'inline'), ('pgmpc', 'inline'),
