@@ -151,17 +151,11 @@ class PolicyNode(Node):
 
     def _on_query(self, msg: JointState) -> None:
         if hasattr(self.policy, 'observe') and conv.stamp_of(msg) != self._heard:
-            self._hold(msg)
+            # kept until the forecast of its step: a restarted plant's first step may come
+            # with a stamp before the last one heard
+            self._waiting.append(msg)
             return
         self._answer(msg)
-
-    def _hold(self, msg: JointState) -> None:
-        """Keep a query of a step not heard yet; drop one of a step that has passed."""
-        stamp = conv.stamp_of(msg)
-        if self._heard is not None and stamp < self._heard:
-            self._drop(msg, f'its step at {stamp[0]}.{stamp[1]:09d} s has passed')
-        else:
-            self._waiting.append(msg)
 
     def _drop(self, msg: JointState, why: str) -> None:
         self.ignored += 1
@@ -192,7 +186,7 @@ class PolicyNode(Node):
             if conv.stamp_of(query) == stamp:
                 self._answer(query)
             elif conv.stamp_of(query) < stamp:
-                self._drop(query, "its step's forecast never came")
+                self._drop(query, 'its step has passed')
             else:
                 self._waiting.append(query)
 

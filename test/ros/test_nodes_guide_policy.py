@@ -101,3 +101,31 @@ def test_trailing_quantile_runs_in_every_mode_of_the_nodes(ros_context):
     finally:
         for node in nodes:
             node.destroy_node()
+
+
+def test_mode_guide_answers_a_query_with_the_threshold_of_its_step(ros_context):
+    from pgmpc_ros.nodes import conversions as conv
+    trailing = [Parameter('p_bar_mode', value='trailing_quantile'),
+                Parameter('p_bar_window', value=2), Parameter('p_bar_quantile', value=0.5)]
+    node = PolicyNode(context=ros_context, parameter_overrides=trailing)
+    answers = []
+    node._answer_pub.publish = answers.append
+    x, w = np.array([100.0, 5000.0]), np.array([0.15])
+    try:
+        forecast = [conv.vector_msg([p, 9.0, 9.0], (1800 * k, 0)) for k, p in
+                    enumerate([0.1, 0.3, 0.5])]
+        node._on_guide_forecast(forecast[0])
+        # the query of step 1 comes before step 1's forecast: it waits for p(1)
+        node._on_query(conv.query_msg(x, w, (1800, 0), 'q1'))
+        assert answers == [] and node.policy.p_bar == 0.1
+        node._on_guide_forecast(forecast[1])
+        assert [a.header.frame_id for a in answers] == ['q1'] and node.policy.p_bar == 0.2
+        # the rollout price 0.15 is below p_bar(1) = 0.2 (not below p_bar(0) = 0.1): charge
+        np.testing.assert_array_equal(conv.vector_of(answers[0]), [40.0, 0.0, 50.0, 0.0, 0.0])
+        node._on_guide_forecast(forecast[1])            # the same step again: heard once
+        assert node.policy.p_bar == 0.2
+        node._on_query(conv.query_msg(x, w, (0, 0), 'late'))   # waits, then has passed
+        node._on_guide_forecast(forecast[2])
+        assert node.policy.p_bar == 0.4 and len(answers) == 1 and node.ignored == 1
+    finally:
+        node.destroy_node()
