@@ -83,6 +83,14 @@ def test_compare_runs_the_trailing_policy_of_the_params_file(capsys, files):
         assert costs['trailing'][name]['cost'] == closed_loop(name, period).total_cost
 
 
+def test_a_trailing_guide_is_not_the_papers_setting(tmp_path):
+    site = tmp_path / 'site.yaml'
+    site.write_text('/**/pgmpc_node:\n  ros__parameters:\n    p_bar_mode: trailing_quantile\n')
+    parse = compare.build_parser().parse_args
+    assert compare.is_paper_setting(scenario_from_args(parse([])))
+    assert not compare.is_paper_setting(scenario_from_args(parse(['--params-file', str(site)])))
+
+
 def test_sweep_runs_the_trailing_policy_of_the_params_file(capsys, files, tmp_path):
     costs, marks = {}, {}
     for site in ('fixed', 'trailing'):
