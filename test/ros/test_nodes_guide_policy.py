@@ -18,6 +18,7 @@ import argparse
 from datetime import datetime
 
 import numpy as np
+from pgmpc_ros import interface
 from pgmpc_ros.cli import tune as tune_cli
 from pgmpc_ros.core.problem import TerminalIngredients
 from pgmpc_ros.energy.backtest import market_period
@@ -78,22 +79,53 @@ def test_the_tuned_file_starts_the_three_nodes(ros_context, tuned_file):
             node.destroy_node()
 
 
-def test_trailing_quantile_needs_the_prices_of_the_steps(ros_context):
+def test_trailing_quantile_runs_in_every_mode_of_the_nodes(ros_context):
     trailing = [Parameter('p_bar_mode', value='trailing_quantile'),
                 Parameter('p_bar_window', value=48), Parameter('p_bar_quantile', value=0.5)]
-    with pytest.raises(NodeConfigError, match='needs policy_source inline'):
-        PgmpcNode(context=ros_context,
-                  parameter_overrides=[*trailing, Parameter('policy_source', value='topic')])
-    with pytest.raises(NodeConfigError, match='not in mode guide'):
-        PolicyNode(context=ros_context, parameter_overrides=trailing)
     with pytest.raises(NodeConfigError, match='p_bar_mode must be one of'):
         PgmpcNode(context=ros_context,
                   parameter_overrides=[Parameter('p_bar_mode', value='adaptive')])
-    node = PolicyNode(context=ros_context,
-                      parameter_overrides=[*trailing, Parameter('mode', value='control')])
+    topic = Parameter('policy_source', value='topic')
+    nodes = [PgmpcNode(context=ros_context, parameter_overrides=[*trailing, topic])]
     try:
-        assert isinstance(node.policy, TrailingQuantilePolicy)
-        assert node.policy.window == 48 and node.policy.quantile == 0.5
-        assert np.isfinite(node.policy.p_bar)
+        for mode in ('guide', 'control'):
+            given = [*trailing, Parameter('mode', value=mode)]
+            nodes.append(PolicyNode(context=ros_context, parameter_overrides=given))
+            policy = nodes[-1].policy
+            assert isinstance(policy, TrailingQuantilePolicy)
+            assert policy.window == 48 and policy.quantile == 0.5
+            assert np.isfinite(policy.p_bar)
+        # mode guide hears the step prices on the forecast topic
+        topics = {sub.topic_name for sub in nodes[1].subscriptions}
+        assert interface.PRICE_FORECAST in topics, topics
+    finally:
+        for node in nodes:
+            node.destroy_node()
+
+
+def test_mode_guide_answers_a_query_with_the_threshold_of_its_step(ros_context):
+    from pgmpc_ros.nodes import conversions as conv
+    trailing = [Parameter('p_bar_mode', value='trailing_quantile'),
+                Parameter('p_bar_window', value=2), Parameter('p_bar_quantile', value=0.5)]
+    node = PolicyNode(context=ros_context, parameter_overrides=trailing)
+    answers = []
+    node._answer_pub.publish = answers.append
+    x, w = np.array([100.0, 5000.0]), np.array([0.15])
+    try:
+        forecast = [conv.vector_msg([p, 9.0, 9.0], (1800 * k, 0)) for k, p in
+                    enumerate([0.1, 0.3, 0.5])]
+        node._on_guide_forecast(forecast[0])
+        # the query of step 1 comes before step 1's forecast: it waits for p(1)
+        node._on_query(conv.query_msg(x, w, (1800, 0), 'q1'))
+        assert answers == [] and node.policy.p_bar == 0.1
+        node._on_guide_forecast(forecast[1])
+        assert [a.header.frame_id for a in answers] == ['q1'] and node.policy.p_bar == 0.2
+        # the rollout price 0.15 is below p_bar(1) = 0.2 (not below p_bar(0) = 0.1): charge
+        np.testing.assert_array_equal(conv.vector_of(answers[0]), [40.0, 0.0, 50.0, 0.0, 0.0])
+        node._on_guide_forecast(forecast[1])            # the same step again: heard once
+        assert node.policy.p_bar == 0.2
+        node._on_query(conv.query_msg(x, w, (0, 0), 'late'))   # waits, then has passed
+        node._on_guide_forecast(forecast[2])
+        assert node.policy.p_bar == 0.4 and len(answers) == 1 and node.ignored == 1
     finally:
         node.destroy_node()
