@@ -35,6 +35,7 @@ Each function takes the step data window ``w`` of the solve: ``w[j] = w(k + j)``
 """
 
 from dataclasses import dataclass
+import math
 import time
 from typing import Callable, Optional, Tuple
 
@@ -168,7 +169,7 @@ def zeta(policy: Policy, u0: np.ndarray, x0_N: np.ndarray, w_N: np.ndarray,
     """
     if pi_N is None:
         pi_N = policy(x0_N, w_N)
-    out = np.empty_like(u0, dtype=float)
+    out = np.empty(np.shape(u0))
     out[:-1] = u0[1:]
     out[-1] = pi_N
     return out
@@ -199,7 +200,7 @@ def predict(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np
     steps = np.asarray(u, dtype=float).reshape(len(u), ocp.n_u) @ linear.B.T
     if linear.integrator:
         states[1:] = steps
-        return np.cumsum(states, axis=0, out=states)
+        return states.cumsum(axis=0, out=states)
     for j, step in enumerate(steps):
         states[j + 1] = linear.A @ states[j] + step
     return states
@@ -257,17 +258,15 @@ def in_U_N(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
     if not input_sequence_violation(ocp, u) <= FEASIBILITY_TOL:     # False for NaN, inf
         return False
     states = predict(ocp, x, u, w)
-    if not np.isfinite(states).all():
-        return False
     X = states[1:]
-    excess = np.maximum(ocp.x_lb - X, X - ocp.x_ub).max(axis=1)
-    terminal = -np.inf if x_f is None else terminal_distance(ocp, states[-1], x_f) - tau
-    if not terminal == terminal:        # a centre that is not finite
-        return False
+    excess = np.maximum(ocp.x_lb - X, X - ocp.x_ub)
+    terminal = -math.inf if x_f is None else terminal_distance(ocp, states[-1], x_f) - tau
     if excess.max() <= FEASIBILITY_TOL and terminal <= FEASIBILITY_TOL:
-        return True                     # the common case: no tolerance to grow
+        return True     # the common case: no tolerance to grow (False for NaN, inf)
+    if not (np.isfinite(states).all() and terminal == terminal):   # not finite, NaN centre
+        return False
     tol = prediction_tolerance(states)
-    return bool(np.all(excess <= tol) and terminal <= tol[-1])
+    return bool((excess.max(axis=1) <= tol).all() and terminal <= tol[-1])
 
 
 def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
@@ -471,23 +470,24 @@ class PolicyGuidedMPC:
 
     def _accept(self, u_plan: np.ndarray, x_plan: np.ndarray, level: int, status: str,
                 solve_s: float, w: np.ndarray) -> Decision:
-        N = self.ocp.N
-        x0_N, w_N = x_plan[N], w[N]
+        ocp = self.ocp
+        x0_N, w_N = x_plan[ocp.N], w[ocp.N]
         x_f_used = self.x_f
         try:
             pi_N = np.asarray(self.policy(x0_N, w_N), dtype=float)
-            if pi_N.shape != (self.ocp.n_u,):
+            if pi_N.shape != (ocp.n_u,):
                 raise ValueError(f'pi(x0(N)) has shape {pi_N.shape}')
-            self.x_f = x_f_update(self.ocp, self.policy, x0_N, w_N, pi_N)
+            self.x_f = x_f_update(ocp, self.policy, x0_N, w_N, pi_N)
             self.candidate = zeta(self.policy, u_plan, x0_N, w_N, pi_N)
         except Exception:  # a faulty policy: re-centre at the next step
             self._forget()
-        if (self.x_f is None or self.x_f.shape != (self.ocp.n_x,)
-                or not (np.isfinite(self.x_f).all() and np.isfinite(pi_N).all())):
+        # the sum of a few numbers is finite iff each is (or they overflow: re-centre too)
+        if (self.x_f is None or self.x_f.shape != (ocp.n_x,)
+                or not math.isfinite(sum(self.x_f.tolist()) + sum(pi_N.tolist()))):
             self._forget()
-        distance = terminal_distance(self.ocp, x0_N, x_f_used)
+        distance = terminal_distance(ocp, x0_N, x_f_used)
         slack = distance - self.terminal.tau
-        return Decision(u=applied_input(self.ocp, u_plan[0]), level=level, status=status,
+        return Decision(u=applied_input(ocp, u_plan[0]), level=level, status=status,
                         solve_s=solve_s, plan_u=u_plan, plan_x=x_plan, x_f=x_f_used,
                         x_f_next=self.x_f, terminal_distance=distance,
                         terminal_slack=slack if slack > FEASIBILITY_TOL else 0.0)

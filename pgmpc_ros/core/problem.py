@@ -165,8 +165,9 @@ class EconomicOCP:
     state_names, input_names : tuple of str
         Labels for reports and messages.
 
-    Derived from these (not fields): ``scalar`` (:class:`ScalarData`) and ``least_norm``
-    (``E^T (E E^T)^-1``, None without rows or with dependent rows).
+    Derived from these (not fields): ``scalar`` (:class:`ScalarData`), ``least_norm``
+    (``E^T (E E^T)^-1``, None without rows or with dependent rows) and ``terminal_index``
+    (``terminal_idx`` as an index array).
 
     """
 
@@ -208,6 +209,9 @@ class EconomicOCP:
         object.__setattr__(self, 'scalar', _scalar_data(self.x_lb, self.x_ub, self.u_lb,
                                                         self.u_ub, E, self.e))
         object.__setattr__(self, 'least_norm', _least_norm_map(E))
+        index = np.array(self.terminal_idx, dtype=np.intp)
+        index.setflags(write=False)
+        object.__setattr__(self, 'terminal_index', index)
 
     def with_horizon(self, N: int) -> 'EconomicOCP':
         """Return the same problem with horizon ``N``."""
@@ -472,7 +476,7 @@ def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
 
     """
     u = np.asarray(u, dtype=float)
-    if u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
+    if u.shape != (ocp.n_u,) or not all(map(math.isfinite, u.tolist())):
         return None
     # minimum/maximum: np.clip's argument handling costs more than the clipping of 5 numbers
     u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
@@ -484,7 +488,8 @@ def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
     else:   # nearly dependent rows: a direct solve, or numpy's error for dependent ones
         u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
     u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
-    if is_exact_input(ocp, u):
+    values = u.tolist()
+    if all(map(math.isfinite, values)) and _exact_values(ocp.scalar, values):
         return u
     u = _pivot_repair(ocp, u)
     return u if u is not None and is_exact_input(ocp, u) else None

@@ -28,15 +28,23 @@ The norm is Euclidean over the state components ``EconomicOCP.terminal_idx`` (th
 components of ``x`` and ``x_f`` coincide).
 """
 
+import math
+
 import numpy as np
 
 from pgmpc_ros.core.problem import EconomicOCP, state_violation, TerminalIngredients
 
 
 def terminal_distance(ocp: EconomicOCP, x: np.ndarray, x_f: np.ndarray) -> float:
-    """Return ``|x - x_f|``, the Euclidean norm over ``ocp.terminal_idx``."""
-    idx = list(ocp.terminal_idx)
-    return float(np.linalg.norm(np.asarray(x, float)[idx] - np.asarray(x_f, float)[idx]))
+    """
+    Return ``|x - x_f|``, the Euclidean norm over ``ocp.terminal_idx``.
+
+    ``sqrt(d . d)`` of the difference ``d``, as ``numpy.linalg.norm`` takes it, without
+    its dispatch (the controller takes this norm at every step).
+    """
+    idx = ocp.terminal_index
+    d = np.asarray(x, float)[idx] - np.asarray(x_f, float)[idx]
+    return math.sqrt(d.dot(d))
 
 
 def V_f(ocp: EconomicOCP, terminal: TerminalIngredients, x: np.ndarray,
