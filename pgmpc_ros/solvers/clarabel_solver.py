@@ -530,7 +530,7 @@ class ClarabelSolver:
         if self.terminal is not None:
             if x_f is None:
                 raise ValueError('PG-MPC solve needs x_f')
-            centre = np.asarray(x_f, dtype=float)[list(ocp.terminal_idx)]
+            centre = np.asarray(x_f, dtype=float)[ocp.terminal_index]
             start_t = self._row_soc + 1
             b[start_t:start_t + self._n_t] = -centre
             if not self._soft:

@@ -140,7 +140,7 @@ class CvxpySolver:
         if self.terminal is not None:
             if x_f is None:
                 raise ValueError('PG-MPC solve needs x_f')
-            self._x_f.value = np.asarray(x_f, dtype=float)[list(ocp.terminal_idx)]
+            self._x_f.value = np.asarray(x_f, dtype=float)[ocp.terminal_index]
         start = time.perf_counter()
         try:
             self._problem.solve(solver=cp.CLARABEL, warm_start=False, **self._options)

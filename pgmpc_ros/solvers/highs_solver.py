@@ -229,13 +229,19 @@ class HighsSolver:
             h.setOptionValue(key, value)
         h.passModel(lp)
         self._h = h
-        # the plan rows and all bounds as numbers too: the check of the returned values
-        self._A_plan = A.tocsr()
-        self._row_lower, self._row_upper = np.array(lp.row_lower_), np.array(lp.row_upper_)
-        self._col_lower, self._col_upper = col_lower.copy(), col_upper.copy()
+        # the plan rows over the columns, and the identity under them, with every bound of
+        # both in one vector: the check of the returned values is one product and one
+        # comparison (the row and column bounds are views into these vectors)
+        self._A_check = sparse.vstack([A, sparse.identity(n_col)], format='csr')
+        self._lower = np.concatenate([lp.row_lower_, col_lower])
+        self._upper = np.concatenate([lp.row_upper_, col_upper])
+        n_plan = A.shape[0]
+        self._row_lower, self._row_upper = self._lower[:n_plan], self._upper[:n_plan]
+        self._col_lower, self._col_upper = self._lower[n_plan:], self._upper[n_plan:]
         self._v_cols = np.arange(self._x_off, dtype=np.int32)
         self._x0_rows = np.arange(n_x, dtype=np.int32)
         self._disc = ocp.gamma ** np.arange(N)
+        self._disc_col = self._disc[:, None]
         self._GT = ocp.linear.G @ elim.T
         self._G_uc = ocp.linear.G @ elim.u_c
         self._B_uc = ocp.linear.B @ elim.u_c
@@ -245,7 +251,8 @@ class HighsSolver:
         self._n_initial = 0
         if self.terminal is not None:
             self._n_initial = len(initial_directions(len(self._xN_cols)))
-            directions, self._directions = self._directions, np.zeros((0, len(self._xN_cols)))
+            directions = self._directions
+            self._set_directions(np.zeros((0, len(self._xN_cols))))
             for g in directions:
                 self._add_cut(g)
             self.set_terminal(self.terminal)
@@ -305,7 +312,21 @@ class HighsSolver:
         cols = np.concatenate([[self._t_col], self._xN_cols]).astype(np.int32)
         values = np.concatenate([[1.0], -g])
         self._h.addRow(-_INF, _INF, len(cols), cols, values)
-        self._directions = np.vstack([self._directions, g])
+        self._set_directions(np.vstack([self._directions, g]))
+
+    def _set_directions(self, directions: np.ndarray) -> None:
+        """
+        Keep the cut directions, and the rows whose bounds a step sets, with their bounds.
+
+        The rows are those of ``x(0)`` (the first dynamics rows) and the cut rows, set in
+        one call per step; the upper bounds of the cuts stay infinite.
+        """
+        self._directions = directions
+        n_x, n_cuts = self.ocp.n_x, directions.shape[0]
+        cut_rows = np.arange(self._cut_start, self._cut_start + n_cuts)
+        self._step_rows = np.concatenate([self._x0_rows, cut_rows]).astype(np.int32)
+        self._step_lower = np.empty(n_x + n_cuts)
+        self._step_upper = np.full(n_x + n_cuts, _INF)
 
     def _drop_slack_cuts(self) -> None:
         """Delete the added cuts whose rows are basic (not binding) in the current basis."""
@@ -317,7 +338,7 @@ class HighsSolver:
             self._h.deleteRows(len(rows), np.array(rows, dtype=np.int32))
             keep = np.ones(self._directions.shape[0], dtype=bool)
             keep[np.array(rows) - self._cut_start] = False
-            self._directions = self._directions[keep]
+            self._set_directions(self._directions[keep])
 
     # -- HorizonSolver ------------------------------------------------------------------
 
@@ -375,16 +396,17 @@ class HighsSolver:
         if self.terminal is not None:
             if x_f is None:
                 raise ValueError('PG-MPC solve needs x_f')
-            centre = np.asarray(x_f, dtype=float)[list(ocp.terminal_idx)]
+            centre = np.asarray(x_f, dtype=float)[ocp.terminal_index]
         start = time.perf_counter()
         h = self._h
-        costs = (self._disc[:, None] * (w @ self._GT)).ravel()
+        costs = (self._disc_col * (w @ self._GT)).ravel()
         h.changeColsCost(len(self._v_cols), self._v_cols, costs)
         b0 = self._B_uc + ocp.linear.A @ x
-        h.changeRowsBounds(n_x, self._x0_rows, b0, b0)
         self._row_lower[:n_x] = self._row_upper[:n_x] = b0
-        if centre is not None:
-            self._set_cut_bounds(centre)
+        if centre is None:
+            h.changeRowsBounds(n_x, self._x0_rows, b0, b0)
+        else:
+            self._set_step_bounds(b0, centre)
         status, t_gap = self._solve_with_cuts(centre, start)
         elapsed = time.perf_counter() - start
         if status != 'optimal':
@@ -393,11 +415,12 @@ class HighsSolver:
 
     # -- solving ------------------------------------------------------------------------
 
-    def _set_cut_bounds(self, centre: np.ndarray) -> None:
-        n_cuts = self._directions.shape[0]
-        rows = np.arange(self._cut_start, self._cut_start + n_cuts, dtype=np.int32)
-        self._h.changeRowsBounds(n_cuts, rows, -(self._directions @ centre),
-                                 np.full(n_cuts, _INF))
+    def _set_step_bounds(self, b0: np.ndarray, centre: np.ndarray) -> None:
+        """Set ``x(0)``'s rows to ``b0`` and each cut ``t - g^T x(N) >= -g^T x_f``."""
+        lower, upper, n_x = self._step_lower, self._step_upper, self.ocp.n_x
+        lower[:n_x] = upper[:n_x] = b0
+        np.negative(self._directions @ centre, out=lower[n_x:])
+        self._h.changeRowsBounds(len(lower), self._step_rows, lower, upper)
 
     def _solve_with_cuts(self, centre: Optional[np.ndarray], start: float):
         """
@@ -450,12 +473,13 @@ class HighsSolver:
                     return 'time_limit'
                 h.setOptionValue('time_limit', left)
             h.run()
-            self.simplex_iterations += int(h.getInfo().simplex_iteration_count)
+            # one figure of the run's info: getInfo copies the whole record
+            self.simplex_iterations += int(h.getInfoValue('simplex_iteration_count')[1])
             status = _model_status_word(h, h.getModelStatus(), self._bounded)
             if status == 'optimal':
                 # the column values once per run, as an array: the cuts and the plan read them
-                self._z = np.asarray(h.getSolution().col_value, dtype=float)
-                if self._bound_miss() > RESIDUAL_TOL:
+                self._z = np.fromiter(h.getSolution().col_value, float, self.n_variables)
+                if not self._bound_miss() <= RESIDUAL_TOL:      # NaN: values not finite
                     status = 'numerical_error'
             if status in ('optimal', 'infeasible', 'time_limit'):
                 return status
@@ -463,11 +487,14 @@ class HighsSolver:
         return status
 
     def _bound_miss(self) -> float:
-        """Return how far the column values miss the bounds of the columns and plan rows."""
-        z = self._z
-        r = self._A_plan @ z
-        return max(0.0, float(np.maximum(self._row_lower - r, r - self._row_upper).max()),
-                   float(np.maximum(self._col_lower - z, z - self._col_upper).max()))
+        """
+        Return how far the column values miss the bounds of the columns and plan rows.
+
+        Negative when every value is strictly within its bounds; NaN when a value is not
+        finite (NaN itself, or an infinity beside an infinite bound).
+        """
+        r = self._A_check @ self._z
+        return float(np.maximum(self._lower - r, r - self._upper).max())
 
     def _plan(self, x: np.ndarray, w: np.ndarray, t_gap: float, elapsed: float) -> Plan:
         """Return the plan of the optimal LP solution in the solver."""
@@ -477,12 +504,13 @@ class HighsSolver:
         z = self._z
         v = z[:self._x_off].reshape(N, self._n_v)
         u = elim.u_c[None, :] + v @ elim.T.T
-        xs = np.vstack([x[None, :], z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)])
-        objective = float(h.getInfo().objective_function_value) + float(
-            self._disc @ (w @ self._G_uc))
+        xs = np.empty((N + 1, n_x))
+        xs[0] = x
+        xs[1:] = z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)
+        objective = float(h.getObjectiveValue()) + float(self._disc @ (w @ self._G_uc))
         if self.terminal is not None:
             objective += ocp.gamma ** N * self.terminal.rho * t_gap
-        if not (np.all(np.isfinite(z)) and np.isfinite(objective)):
+        if not math.isfinite(objective):        # z is finite: _bound_miss checked it
             return failed_plan('numerical_error', N, n_x, ocp.n_u, elapsed)
         slack = max(0.0, float(z[self._s_col])) if self._soft else 0.0
         return Plan(ok=True, status='optimal', u=u, x=xs, objective=objective, solve_s=elapsed,
