@@ -142,9 +142,15 @@ class HighsSolver:
         PG-MPC terminal ingredients; None gives the standard economic MPC problem.
     time_limit : float or None
         Wall-time budget of one :meth:`solve` (all its cut rounds), in seconds.
+    warm_start : bool
+        Start each solve from the basis the previous one ended with (the default, the
+        production path); False solves every problem from scratch, with the cuts found so
+        far (the benchmarks' cold reference).
 
     Attributes
     ----------
+    warm_solves : int
+        Solves that started from the previous solve's basis.
     cuts_added : int
         Tangent cuts added to the initial directions so far. They persist across steps,
         up to :data:`MAX_ADDED_CUTS` at a time (see :attr:`n_cuts`).
@@ -158,7 +164,7 @@ class HighsSolver:
     """
 
     def __init__(self, ocp: EconomicOCP, terminal: Optional[TerminalIngredients] = None,
-                 time_limit: Optional[float] = None):
+                 time_limit: Optional[float] = None, warm_start: bool = True):
         if ocp.linear is None:
             raise ValueError('the highs solver needs a problem with linear structure '
                              '(EconomicOCP.linear): affine dynamics and a linear stage cost')
@@ -171,6 +177,8 @@ class HighsSolver:
         self.terminal = terminal
         self.elim = eliminate_inputs(ocp)
         self._time_limit = None if time_limit is None else float(time_limit)
+        self._warm_start = bool(warm_start)
+        self.warm_solves = 0
         n_t = len(ocp.terminal_idx)
         self._directions = initial_directions(n_t) if terminal is not None else None
         self.cuts_added = 0
@@ -229,6 +237,7 @@ class HighsSolver:
             h.setOptionValue(key, value)
         h.passModel(lp)
         self._h = h
+        self._has_basis = False
         # the plan rows over the columns, and the identity under them, with every bound of
         # both in one vector: the check of the returned values is one product and one
         # comparison (the row and column bounds are views into these vectors)
@@ -381,8 +390,9 @@ class HighsSolver:
         """
         Solve for state ``x``, data ``w(k..k+N-1)`` and centre ``x_f`` (see HorizonSolver).
 
-        Every solve starts from the basis the previous one ended with (``warm_u`` is not
-        needed for that and is ignored). ``Plan.solve_s`` is the wall time of the updates
+        Every solve starts from the basis the previous one ended with, unless the solver
+        was built with ``warm_start=False`` (``warm_u`` is not needed for that and is
+        ignored). ``Plan.solve_s`` is the wall time of the updates
         and of all cut rounds; ``Plan.objective`` is ``V_N`` of the returned plan with the
         true norm.
         """
@@ -399,6 +409,10 @@ class HighsSolver:
             centre = np.asarray(x_f, dtype=float)[ocp.terminal_index]
         start = time.perf_counter()
         h = self._h
+        if not self._warm_start:
+            self._clear_basis()
+        elif self._has_basis:
+            self.warm_solves += 1
         costs = (self._disc_col * (w @ self._GT)).ravel()
         h.changeColsCost(len(self._v_cols), self._v_cols, costs)
         b0 = self._B_uc + ocp.linear.A @ x
@@ -465,7 +479,7 @@ class HighsSolver:
                 h.setBasis(h.getBasis())
                 self.reinversions += 1
             elif attempt == 'cold':
-                h.clearSolver()
+                self._clear_basis()
                 self.cold_retries += 1
             if self._time_limit is not None:
                 left = self._time_limit - (time.perf_counter() - start)
@@ -473,6 +487,7 @@ class HighsSolver:
                     return 'time_limit'
                 h.setOptionValue('time_limit', left)
             h.run()
+            self._has_basis = True
             # one figure of the run's info: getInfo copies the whole record
             self.simplex_iterations += int(h.getInfoValue('simplex_iteration_count')[1])
             status = _model_status_word(h, h.getModelStatus(), self._bounded)
@@ -483,8 +498,12 @@ class HighsSolver:
                     status = 'numerical_error'
             if status in ('optimal', 'infeasible', 'time_limit'):
                 return status
-        h.clearSolver()         # the next solve starts from scratch, not from this basis
+        self._clear_basis()     # the next solve starts from scratch, not from this basis
         return status
+
+    def _clear_basis(self) -> None:
+        self._h.clearSolver()
+        self._has_basis = False
 
     def _bound_miss(self) -> float:
         """
