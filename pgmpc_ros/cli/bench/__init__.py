@@ -18,9 +18,9 @@
 Every part runs in one process on the default scenario (24 days, N = 48, 1152 steps) or
 on its price profile tiled, so that the ratios compare runs made minutes apart on the
 same machine. Ratios are the figures to read: on a shared machine the speed drifts
-within seconds, which is why paired timings run by turns (a problem by one solver right
-after the other, a ROS loop right after its core loop) and repeated timings report their
-best round or the median of paired ratios.
+within seconds, which is why paired timings run by turns (a pass over a loop's problems
+by one solver, then one by the other; a ROS loop right after its core loop) and repeated
+timings report their best round or the median over rounds.
 
 Modules, one per part of the report:
 
@@ -32,7 +32,8 @@ Modules, one per part of the report:
 * :mod:`~pgmpc_ros.cli.bench.backends`: the HiGHS and Clarabel backends side by side;
 * :mod:`~pgmpc_ros.cli.bench.horizon_scaling`: the production per-step cost against
   ``N`` and its fitted exponent;
-* :mod:`~pgmpc_ros.cli.bench.warm_start`: the production solver warm against cold;
+* :mod:`~pgmpc_ros.cli.bench.warm_start`: warm against cold solves, the production
+  backend (HiGHS) and the Clarabel backend;
 * :mod:`~pgmpc_ros.cli.bench.full_horizon`: the full-horizon optimum, timed;
 * :mod:`~pgmpc_ros.cli.bench.core_loop`: the full 1152-step PG-MPC core loop, timed;
 * :mod:`~pgmpc_ros.cli.bench.year_backtest`: a backtest of three controllers over a year
@@ -42,13 +43,14 @@ Modules, one per part of the report:
 * :mod:`~pgmpc_ros.cli.bench.suite`: all parts in order, the configurations and the
   targets; :mod:`~pgmpc_ros.cli.bench.report`: the tables;
   :mod:`~pgmpc_ros.cli.bench.command`: the command line;
-* :mod:`~pgmpc_ros.cli.bench.problems`, :mod:`~pgmpc_ros.cli.bench.instruments` and
-  :mod:`~pgmpc_ros.cli.bench.stats`: the problems timed, the solver wrappers that record
-  them, the statistics.
+* :mod:`~pgmpc_ros.cli.bench.problems`, :mod:`~pgmpc_ros.cli.bench.passes`,
+  :mod:`~pgmpc_ros.cli.bench.instruments` and :mod:`~pgmpc_ros.cli.bench.stats`: the
+  problems timed, the timed passes over them, the solver wrappers that record them, the
+  statistics.
 
-``pgmpc_compare`` runs the production path, and its ``solve_ms_p50`` is the same
-quantity as path (a): the wall time of the production solver's update and solve call
-that each ``Decision.solve_s`` carries.
+``pgmpc_compare`` runs the production path, and its ``solve_ms_p50`` is the quantity the
+latency table reports beside path (a) as (a) in the loop: the wall time of the
+production solver's update and solve call that each ``Decision.solve_s`` carries.
 """
 
 from pgmpc_ros.cli.bench.backends import BACKEND_ROWS

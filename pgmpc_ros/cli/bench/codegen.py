@@ -20,10 +20,12 @@ compiles a C solver for the exact problem of path (c), the
 :class:`~pgmpc_ros.solvers.cvxpy_solver.CvxpySolver`'s DPP problem, with the conic solver
 :data:`CODEGEN_SOLVER`. The code is generated into a temporary directory at bench time (one
 to two minutes of compilation) and imported from there; each step sets the parameters
-and calls ``problem.solve(method='CPG')``, the generated solve method, timed by wall
-clock as (c) is. A fresh production solver replays the same calls by turns with it, so the
-ratio pairs runs made milliseconds apart. The row is skipped, with its reason, in the
-quick configuration, without cvxpygen or a C compiler, or when generation fails.
+and calls ``problem.solve(method='CPG')``, the generated solve method. It is timed as (a)
+and (c) are (:mod:`~pgmpc_ros.cli.bench.passes`): passes over the loop's problems by
+turns with passes of a fresh production solver replaying the loop's calls, so that the
+ratio pairs runs made seconds apart, after the compilation. The row is skipped, with its
+reason, in the quick configuration, without cvxpygen or a C compiler, or when generation
+fails.
 """
 
 import contextlib
@@ -38,9 +40,9 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from pgmpc_ros.cli.bench.stats import p50_ms, percentiles, rel_diff
+from pgmpc_ros.cli.bench.passes import pass_row, PASSES, production_pass, timed_pass
+from pgmpc_ros.cli.bench.stats import rel_diff
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver, discounted_weights
-from pgmpc_ros.solvers.factory import make_solver
 
 #: The conic solver CVXPYgen generates code for (ECOS: second-order cones, no Rust needed).
 CODEGEN_SOLVER = 'ECOS'
@@ -91,26 +93,36 @@ def generate(problem, workdir: str) -> Callable:
     return importlib.import_module(f'{_module_name()}.cpg_solver').cpg_solve
 
 
-def _by_turns(scenario, calls: list, ref: CvxpySolver, scale: float) -> dict:
-    """Time the generated solve and a fresh production solver by turns on ``calls``."""
-    production = make_solver(scenario.ocp, scenario.terminal, 'production')
-    idx = list(scenario.ocp.terminal_idx)
-    a_s, g_s, diffs, failed = [], [], [], 0
-    for x, w, x_f, warm_u, plan in calls:
-        a_s.append(production.solve(x, w, x_f, warm_u).solve_s)
+def _generated_solve(scenario, ref: CvxpySolver) -> Callable:
+    """Return the generated solve as ``solve(x, w, x_f, warm_u) -> objective or None``."""
+    idx = scenario.ocp.terminal_index
+
+    def solve(x, w, x_f, warm_u):
         ref._x0.value = np.asarray(x, dtype=float)
         ref._q.value = discounted_weights(scenario.ocp, w)
         ref._x_f.value = np.asarray(x_f, dtype=float)[idx]
-        start = time.perf_counter()
         ref._problem.solve(method='CPG')
-        g_s.append(time.perf_counter() - start)
         status = str(ref._problem.status).split(' ', 1)[0]
-        if status in _OK and ref._problem.value is not None:
-            diffs.append(rel_diff(plan.objective, float(ref._problem.value), scale))
-        else:
-            failed += 1
-    return {**percentiles(g_s), 'a_p50_ms': p50_ms(a_s), 'ratio': p50_ms(g_s) / p50_ms(a_s),
-            'objective_rel_diff': max(diffs) if diffs else float('nan'), 'failed': failed}
+        value = ref._problem.value
+        return float(value) if status in _OK and value is not None else None
+    return solve
+
+
+def _in_passes(scenario, calls: list, ref: CvxpySolver, scale: float) -> dict:
+    """Time the generated solve and a fresh production solver in passes by turns."""
+    solve = _generated_solve(scenario, ref)
+    solved = [call for call in calls if call[4].ok]
+    a_passes, g_passes = [], []
+    for _ in range(PASSES):
+        a_passes.append(production_pass(scenario, calls))
+        g_passes.append(timed_pass(solve, solved))
+    values = [(call[4].objective, value) for done in g_passes
+              for call, value in zip(solved, done['results'])]
+    diffs = [rel_diff(planned, value, scale) for planned, value in values if value is not None]
+    row, a_row = pass_row(g_passes), pass_row(a_passes)
+    return {**row, 'a_p50_ms': a_row['p50_ms'], 'ratio': row['p50_ms'] / a_row['p50_ms'],
+            'objective_rel_diff': max(diffs) if diffs else float('nan'),
+            'failed': sum(value is None for value in g_passes[0]['results'])}
 
 
 def codegen_row(scenario, calls: list, scale: float, quick: bool,
@@ -123,7 +135,9 @@ def codegen_row(scenario, calls: list, scale: float, quick: bool,
     scenario : Scenario
         The scenario of the loop (its ``ocp`` and ``terminal``).
     calls : list of tuple
-        The loop's solve calls ``(x, w, x_f, warm_u, plan)`` that succeeded.
+        The loop's solve calls ``(x, w, x_f, warm_u, plan)``, failed ones too (the
+        production passes replay them all; the generated code solves those that
+        succeeded).
     scale : float
         The magnitude of an optimum (for the relative objective difference).
     quick : bool
@@ -134,9 +148,11 @@ def codegen_row(scenario, calls: list, scale: float, quick: bool,
     Returns
     -------
     dict
-        ``skipped`` (the reason), or the percentiles of the generated solve with
-        ``a_p50_ms`` (the production replay timed by turns), ``ratio`` (generated over
-        production p50), ``objective_rel_diff``, ``failed``, ``solver`` and ``build_s``.
+        ``skipped`` (the reason), or the row of the generated solve
+        (:func:`~pgmpc_ros.cli.bench.passes.pass_row`) with ``a_p50_ms`` (its own passes of
+        the production replay), ``ratio`` (generated over production p50),
+        ``objective_rel_diff``, ``failed`` (solves of one pass not optimal), ``solver`` and
+        ``build_s``.
 
     """
     reason = '--quick (generating and compiling the C code takes a minute or two)' \
@@ -155,6 +171,6 @@ def codegen_row(scenario, calls: list, scale: float, quick: bool,
             return {'skipped': f'code generation failed: {text}'}
         build_s = time.perf_counter() - start
         ref._problem.register_solve('CPG', cpg_solve)
-        row = _by_turns(scenario, calls, ref, scale)
+        row = _in_passes(scenario, calls, ref, scale)
     tick('CVXPYgen')
     return {**row, 'solver': CODEGEN_SOLVER, 'build_s': build_s}

@@ -43,9 +43,10 @@ def _latency_lines(lat: dict, ratios: dict) -> List[str]:
     lines = [f'per-step solve latency, default scenario, N = {lat["N"]}, '
              f'{lat["problems"]} closed-loop problems (PG-MPC total {lat["core_loop_cost"]:.1f}, '
              f'{lat["fallback_steps"]} steps not solved first time)',
-             "(a) and (c) timed by turns on each problem, (a) replaying the loop's solve "
-             f'calls (the same plans: {lat["a_replay_equal"]}; (a) in the loop itself: p50 '
-             f'{lat["a_loop_p50_ms"]:.2f} ms)',
+             f'(a) and (c) each timed in {lat["passes"]} uninterrupted pass(es) over the '
+             "loop's problems, by turns (medians over the passes), (a) replaying the loop's "
+             f'solve calls (the same plans: {lat["a_replay_equal"]}; (a) in the loop itself: '
+             f'p50 {lat["a_loop_p50_ms"]:.2f} ms)',
              f'{"path":<48} {"p50 [ms]":>9} {"p95 [ms]":>9} {"max [ms]":>9} {"n":>5} '
              f'{"x (a)":>7} {"obj diff":>9} {"cpu p50":>8}']
     lines.append('-' * len(lines[-1]))
@@ -63,7 +64,7 @@ def _latency_lines(lat: dict, ratios: dict) -> List[str]:
     g = lat['paths']['g']
     if 'skipped' not in g:
         lines.append(f'(g): {g["solver"]} code generated and compiled in {g["build_s"]:.0f} s; '
-                     f'x (a) over its own replay of (a) by turns (p50 {g["a_p50_ms"]:.2f} ms); '
+                     f'x (a) over its own passes of (a) by turns (p50 {g["a_p50_ms"]:.2f} ms); '
                      f'{g["failed"]} of {g["n"]} solves not optimal')
     return lines
 
@@ -133,12 +134,24 @@ def _horizon_lines(scaling: dict) -> List[str]:
 
 
 def _warm_start_lines(warm: dict) -> List[str]:
-    """Return the table of the warm start against the cold solve."""
-    lines = [f'warm start against cold, the same {warm["steps"]}-step PG-MPC loop\'s '
-             f'problems (production: warm from N = {warm["min_n"]} on); x cold: total time',
+    """Return the tables of the warm start against the cold solve, HiGHS then Clarabel."""
+    return (_warm_table(warm['rows'], f'production (HiGHS): the previous basis against a '
+                                      f'solve from scratch, each in a pass over the same '
+                                      f'{warm["steps"]}-step PG-MPC loop\'s problems; '
+                                      'the production path is warm at every N')
+            + [''] + _warm_table(warm['clarabel'], f'Clarabel backend (the fallback): warm '
+                                                   f'against cold, the same '
+                                                   f'{warm["steps"]}-step loop\'s problems '
+                                                   f'by turns; warm from N = '
+                                                   f'{warm["clarabel_min_n"]} on'))
+
+
+def _warm_table(rows: List[dict], title: str) -> List[str]:
+    """Return one warm-start table under ``title`` (x cold: total time)."""
+    lines = [f'warm start against cold, {title}; x cold: total time',
              f'{"N":>5} {"cold iterations":>16} {"warm iterations":>16} {"cold p50 [ms]":>14} '
-             f'{"warm p50 [ms]":>14} {"x cold":>7} {"solved again cold":>18} {"obj diff":>9}']
-    for row in warm['rows']:
+             f'{"warm p50 [ms]":>14} {"x cold":>7} {"solved again":>18} {"obj diff":>9}']
+    for row in rows:
         lines.append(f'{row["N"]:5d} {row["cold_iters_p50"]:16.1f} {row["warm_iters_p50"]:16.1f} '
                      f'{row["cold_p50_ms"]:14.2f} {row["warm_p50_ms"]:14.2f} '
                      f'{row["warm_over_cold"]:7.2f} '

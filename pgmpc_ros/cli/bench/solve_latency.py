@@ -19,8 +19,7 @@ The rows, each on the closed-loop problems of the default scenario at N = 48:
 
 (a) production: the ``production`` backend of :mod:`pgmpc_ros.solvers.factory` (HiGHS on
     the horizon LP built once, warm-started, Clarabel behind it when a solve fails); each
-    step changes only costs and bounds. Timed as ``pgmpc_compare`` times ``solve_ms_p50``: the
-    wall time of the solver's update and solve call (``Plan.solve_s``).
+    step changes only costs and bounds.
 (b) cvxpy rebuilt every step (:func:`~pgmpc_ros.cli.bench.peers.solve_rebuilt`): build,
     canonicalisation and solve, on a sample of the problems.
 (c) cvxpy DPP + Clarabel (:class:`~pgmpc_ros.solvers.cvxpy_solver.CvxpySolver`): the
@@ -32,26 +31,30 @@ The rows, each on the closed-loop problems of the default scenario at N = 48:
 (f) the solve time Clarabel itself reports inside (c): ``(c) - (f)`` is cvxpy's
     overhead per step.
 (g) C code that CVXPYgen generates for (c)'s problem
-    (:mod:`~pgmpc_ros.cli.bench.codegen`), on every problem, timed by turns with its own
-    replay of (a): its ``x (a)`` is over that replay's p50. Skipped in the quick
+    (:mod:`~pgmpc_ros.cli.bench.codegen`), on every problem, in passes by turns with
+    passes of (a) of its own: its ``x (a)`` is over those passes' p50. Skipped in the quick
     configuration and where CVXPYgen or a C compiler is missing.
 
-Timing by turns: the speed of a shared machine drifts within seconds, so (a) and (c)
-are timed problem by problem, one right after the other, and the drift hits both alike.
-(a) replays the loop's solve calls in order on a fresh production solver: the same
-calls give the same plans (``a_replay_equal``), and (a)'s p50 in the loop itself is
-reported beside it (``a_loop_p50_ms``). (a) is per solve call, the loop's figure per
-step: the two are the same when every step is solved first time (``fallback_steps`` 0).
-Every path's objective is compared with (a)'s (``objective_rel_diff_vs_a``): all of them
-solve the same problems.
+(a) and (c) are timed in passes (:mod:`~pgmpc_ros.cli.bench.passes`): each solves all the
+loop's problems in order in one uninterrupted run, so that the warm-started production
+solver is timed as it runs in the loop, and the cvxpy reference as it would run in a loop
+of its own; a pass of (a), then one of (c), :data:`~pgmpc_ros.cli.bench.passes.PASSES`
+times (once in the quick configuration), and each figure is the median over the passes.
+Both are timed by the same clocks around the whole ``solve`` call. (a) replays the loop's
+solve calls, failed ones too, on a fresh production solver each pass: the same calls give
+the same plans (``a_replay_equal``), and (a)'s p50 in the loop itself, the solver's own
+``Plan.solve_s`` as ``pgmpc_compare`` reports it, is beside it (``a_loop_p50_ms``). (a) is
+per solve call, the loop's figure per step: the two are the same when every step is solved
+first time (``fallback_steps`` 0). Every path's objective is compared with (a)'s
+(``objective_rel_diff_vs_a``): all of them solve the same problems.
 """
 
-import time
 from typing import Callable, Dict, List
 
 import numpy as np
 
 from pgmpc_ros.cli.bench.codegen import codegen_row, CODEGEN_SOLVER
+from pgmpc_ros.cli.bench.passes import pass_row, PASSES, production_pass, timed_pass
 from pgmpc_ros.cli.bench.peers import DoMpcPeer, solve_rebuilt
 from pgmpc_ros.cli.bench.problems import pgmpc_loop, sample_calls, tiled_scenario
 from pgmpc_ros.cli.bench.stats import p50_ms, percentiles, rel_diff
@@ -71,35 +74,39 @@ PATHS = {
 LATENCY_N = 48
 
 
-def _by_turns(scenario, calls: list, scale: float):
+def _reference_pass(ref, calls: list) -> dict:
+    """Return a timed pass of the cvxpy reference ``ref`` over ``calls`` (with (f) in it)."""
+    f_s = []
+
+    def solve(x, w, x_f, warm_u):
+        plan = ref.solve(x, w, x_f)
+        f_s.append(ref._problem.solver_stats.solve_time)
+        return plan
+    done = timed_pass(solve, calls)
+    done['f'] = f_s
+    return done
+
+
+def _in_passes(scenario, calls: list, scale: float, passes: int):
     """
-    Time (a) and (c) by turns on ``calls``; return ``(rows, (c)'s diff, replay equal)``.
+    Time (a) and (c) in ``passes`` passes each, by turns; return ``(rows, diff, equal)``.
 
     (a) replays every call, failed ones too, so that the production solver's state
-    follows the loop's; (c) solves the problems the loop solved.
+    follows the loop's; (c) solves the problems the loop solved, with one reference
+    solver for all its passes, as one loop would. ``diff`` is (c)'s largest relative
+    objective difference from the loop's plans, ``equal`` whether every pass of (a)
+    gave the loop's plans.
     """
-    production = make_solver(scenario.ocp, scenario.terminal, 'production')
     ref = make_solver(scenario.ocp, scenario.terminal, 'cvxpy')
-    a_s, a_cpu, c_s, c_cpu, f_s, diffs = [], [], [], [], [], []
-    replay_equal = True
-    for x, w, x_f, warm_u, plan in calls:
-        start = time.thread_time()
-        again = production.solve(x, w, x_f, warm_u)
-        a_cpu.append(time.thread_time() - start)
-        a_s.append(again.solve_s)
-        replay_equal &= again.ok == plan.ok and (not plan.ok or np.array_equal(again.u, plan.u))
-        if not plan.ok:
-            continue
-        start = time.thread_time()
-        ref_plan = ref.solve(x, w, x_f)
-        c_cpu.append(time.thread_time() - start)
-        c_s.append(ref_plan.solve_s)
-        f_s.append(ref._problem.solver_stats.solve_time)
-        diffs.append(rel_diff(plan.objective, ref_plan.objective, scale))
-    rows = {'a': dict(percentiles(a_s), cpu_p50_ms=p50_ms(a_cpu)),
-            'c': dict(percentiles(c_s), cpu_p50_ms=p50_ms(c_cpu)),
-            'f': percentiles(f_s)}
-    return rows, max(diffs), bool(replay_equal)
+    solved = [call for call in calls if call[4].ok]
+    a_passes, c_passes = [], []
+    for _ in range(passes):
+        a_passes.append(production_pass(scenario, calls))
+        c_passes.append(_reference_pass(ref, solved))
+    diffs = [rel_diff(call[4].objective, plan.objective, scale)
+             for done in c_passes for call, plan in zip(solved, done['results'])]
+    rows = {'a': pass_row(a_passes), 'c': pass_row(c_passes), 'f': pass_row(c_passes, 'f')}
+    return rows, max(diffs), all(done['equal'] for done in a_passes)
 
 
 def _sampled(calls: list, scale: float, solve: Callable):
@@ -183,7 +190,7 @@ def latency(steps: int, sample: int, notes: List[str], quick: bool = False,
     notes : list of str
         Gets a line for each path skipped.
     quick : bool
-        The quick configuration (no CVXPYgen row).
+        The quick configuration (no CVXPYgen row, one pass of (a) and (c)).
     tick : callable
         Called with a label after each part.
 
@@ -193,7 +200,7 @@ def latency(steps: int, sample: int, notes: List[str], quick: bool = False,
         ``paths`` (key of :data:`PATHS` -> percentiles, or ``skipped``),
         ``objective_rel_diff_vs_a``, ``core_loop_wall_s``, ``core_loop_cost``,
         ``a_replay_equal``, ``a_loop_p50_ms``, ``fallback_steps``, ``steps``, ``N``,
-        ``problems``.
+        ``problems``, ``passes`` (of (a) and of (c) each).
 
     """
     scenario = tiled_scenario(steps, LATENCY_N)
@@ -202,12 +209,13 @@ def latency(steps: int, sample: int, notes: List[str], quick: bool = False,
     calls = [c for c in recorder.calls if c[4].ok]
     scale = scenario.params.e_ref * float(np.mean(scenario.prices)) * ocp.N
     tick('(a) production closed loop')
-    paths, c_diff, replay_equal = _by_turns(scenario, recorder.calls, scale)
+    passes = 1 if quick else PASSES
+    paths, c_diff, replay_equal = _in_passes(scenario, recorder.calls, scale, passes)
     tick('(c), (f) cvxpy DPP')
     sampled, agree = _sampled_paths(ocp, terminal, sample_calls(calls, sample), scale, tick)
     paths.update(sampled)
     agree = {'c': c_diff, **agree}
-    paths['g'] = codegen_row(scenario, calls, scale, quick, tick)
+    paths['g'] = codegen_row(scenario, recorder.calls, scale, quick, tick)
     if 'skipped' not in paths['g']:
         agree['g'] = paths['g']['objective_rel_diff']
     for key in ('d', 'e', 'g'):
@@ -217,7 +225,7 @@ def latency(steps: int, sample: int, notes: List[str], quick: bool = False,
             'core_loop_cost': loop.total_cost, 'a_replay_equal': replay_equal,
             'a_loop_p50_ms': p50_ms(loop.solve_s),
             'fallback_steps': int(np.count_nonzero(loop.levels != 0)),
-            'steps': steps, 'N': ocp.N, 'problems': len(calls)}
+            'steps': steps, 'N': ocp.N, 'problems': len(calls), 'passes': passes}
 
 
 def ratios(paths: dict) -> Dict[str, float]:
