@@ -92,18 +92,24 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
     assert math.isfinite(res['horizons']['iteration_exponent'])
     assert math.isfinite(res['horizons']['exponent'])
     assert math.isfinite(res['horizons']['cpu_exponent'])
-    # the warm start against the cold solve on the same problems: the same optima
+    # the warm start against the cold solve on the same problems, the production backend
+    # (HiGHS) and the Clarabel backend: the same optima
     warm = res['warm_start']
-    assert [r['N'] for r in warm['rows']] == list(bench.QUICK['horizons'])
     assert warm['steps'] == bench.QUICK['scale_steps']
-    for r in warm['rows']:
+    for rows in (warm['rows'], warm['clarabel']):
+        assert [r['N'] for r in rows] == list(bench.QUICK['horizons'])
+    for r in warm['rows'] + warm['clarabel']:
         # every solve after the first continues the run and is warm-started
         assert r['warm_solves'] == bench.QUICK['scale_steps'] - 1
         assert 0 <= r['warm_fallbacks'] <= r['warm_solves']
         assert r['objective_rel_diff'] <= 1e-6
-        keys = ('cold_iters_p50', 'warm_iters_p50', 'cold_p50_ms', 'warm_p50_ms',
-                'warm_over_cold')
+        keys = ('cold_iters_p50', 'cold_p50_ms', 'warm_p50_ms', 'warm_over_cold')
         assert all(positive(r[k]) for k in keys), r
+        # a warm simplex start may need no iteration: the median count can be 0
+        assert r['warm_iters_p50'] >= 0
+    # a simplex solve from scratch takes more iterations than one from the last basis
+    assert all(r['cold_iters_p50'] > r['warm_iters_p50'] for r in warm['rows'])
+    assert warm['clarabel_min_n'] > max(bench.QUICK['horizons'])
     full = res['full_horizon']
     assert full['steps'] == bench.QUICK['full_steps'] and positive(full['production_s'])
     assert full['max_violation'] <= 1e-6 and full['cost'] >= 0.0
