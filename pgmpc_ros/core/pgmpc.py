@@ -255,6 +255,11 @@ def in_U_N(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
     re-prediction adds up, and the first state, where the applied input leads, is held to
     :data:`FEASIBILITY_TOL`.
     """
+    last = _within_feasibility_tol(ocp, x, u)
+    if last is not None:
+        terminal = -math.inf if x_f is None else terminal_distance(ocp, last, x_f) - tau
+        if terminal <= FEASIBILITY_TOL:
+            return True     # the common case: no tolerance to grow
     if not input_sequence_violation(ocp, u) <= FEASIBILITY_TOL:     # False for NaN, inf
         return False
     states = predict(ocp, x, u, w)
@@ -267,6 +272,36 @@ def in_U_N(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
         return False
     tol = prediction_tolerance(states)
     return bool((excess.max(axis=1) <= tol).all() and terminal <= tol[-1])
+
+
+def _within_feasibility_tol(ocp: EconomicOCP, x: np.ndarray, u) -> Optional[np.ndarray]:
+    """
+    Return ``phi_hat(N)`` when ``u`` and its prediction keep :data:`FEASIBILITY_TOL`, else None.
+
+    :func:`in_U_N`'s common case in one pass over the plan, for a problem whose states
+    integrate the inputs and whose bounds are finite (``ocp.plan_bounds``): the inputs and
+    the predicted states side by side, row ``j`` holding ``u(j)`` and ``phi_hat(j + 1)``
+    (the states summed as :func:`predict` sums them, to the same bits), against the bounds
+    of both at once, and ``E u = e``. None also for any other problem, a plan of another
+    shape and one that is not finite: :func:`in_U_N` then checks it in full.
+    """
+    bounds, linear = ocp.plan_bounds, ocp.linear
+    U = np.asarray(u, dtype=float)
+    if (bounds is None or linear is None or not linear.integrator or U.ndim != 2
+            or U.shape[1] != ocp.n_u):
+        return None
+    n_u = ocp.n_u
+    plan = np.empty((U.shape[0], n_u + ocp.n_x))
+    plan[:, :n_u] = U
+    X = plan[:, n_u:]
+    X[:] = U @ linear.B.T
+    X[0] += x
+    X.cumsum(axis=0, out=X)
+    if not np.maximum(bounds[0] - plan, plan - bounds[1]).max() <= FEASIBILITY_TOL:
+        return None     # False for NaN, inf
+    if ocp.E.shape[0] and not np.abs(U @ ocp.E.T - ocp.e).max() <= FEASIBILITY_TOL:
+        return None
+    return X[-1]
 
 
 def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,

@@ -98,6 +98,17 @@ def _least_norm_map(E: np.ndarray) -> Optional[np.ndarray]:
     return out
 
 
+def _plan_bounds(ocp) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """Return ``((u_lb, x_lb), (u_ub, x_ub))`` concatenated and read-only, None if not finite."""
+    lower = np.concatenate([ocp.u_lb, ocp.x_lb])
+    upper = np.concatenate([ocp.u_ub, ocp.x_ub])
+    if not (np.isfinite(lower).all() and np.isfinite(upper).all()):
+        return None
+    lower.setflags(write=False)
+    upper.setflags(write=False)
+    return lower, upper
+
+
 @dataclass(frozen=True)
 class LinearStructure:
     """
@@ -166,8 +177,10 @@ class EconomicOCP:
         Labels for reports and messages.
 
     Derived from these (not fields): ``scalar`` (:class:`ScalarData`), ``least_norm``
-    (``E^T (E E^T)^-1``, None without rows or with dependent rows) and ``terminal_index``
-    (``terminal_idx`` as an index array).
+    (``E^T (E E^T)^-1``, None without rows or with dependent rows), ``terminal_index``
+    (``terminal_idx`` as an index array) and ``plan_bounds`` (the pair ``(lower, upper)``
+    of ``(u_lb, x_lb)`` and ``(u_ub, x_ub)``, one row of a plan's input and next state, or
+    None when a bound is infinite).
 
     """
 
@@ -212,6 +225,7 @@ class EconomicOCP:
         index = np.array(self.terminal_idx, dtype=np.intp)
         index.setflags(write=False)
         object.__setattr__(self, 'terminal_index', index)
+        object.__setattr__(self, 'plan_bounds', _plan_bounds(self))
 
     def with_horizon(self, N: int) -> 'EconomicOCP':
         """Return the same problem with horizon ``N``."""

@@ -25,8 +25,9 @@ ends 1.2e-6 below empty while the solver's states are inside ``X``.
 from dataclasses import replace
 
 import numpy as np
-from pgmpc_ros.core.pgmpc import (FEASIBILITY_TOL, in_U_N, plan_violation, POLICY,
-                                  PolicyGuidedMPC, predict, prediction_tolerance, SOLVED)
+from pgmpc_ros.core.pgmpc import (_within_feasibility_tol, FEASIBILITY_TOL, in_U_N,
+                                  plan_violation, POLICY, PolicyGuidedMPC, predict,
+                                  prediction_tolerance, SOLVED)
 from pgmpc_ros.core.problem import state_sequence_violation
 from pgmpc_ros.energy.model import grid_only_input, RulePolicy
 from pgmpc_ros.energy.scenario import default_scenario
@@ -125,3 +126,17 @@ def test_the_first_state_and_the_inputs_keep_feasibility_tol():
     assert not in_U_N(OCP, x, outside, W, None, None)
     assert not in_U_N(OCP, x, grid * np.nan, W, None, None)
     assert not in_U_N(OCP, x, grid[:, :4], W, None, None)
+
+
+def test_the_one_pass_common_case_predicts_as_predict_does():
+    plan_u = controller(0.0).step(X0, W[:N + 1]).plan_u
+    last = _within_feasibility_tol(OCP, X0, plan_u)
+    assert last is not None
+    assert np.array_equal(last, predict(OCP, X0, plan_u, W)[-1])     # the same bits
+    # beyond FEASIBILITY_TOL (here the first state, 2e-6 below empty) it leaves the plan
+    # to the full check, which rejects it
+    u = np.tile(grid_only_input(PARAMS), (N, 1))
+    u[0, 3] = 2e-6 * PARAMS.eta1
+    u[0, 0] -= u[0, 3]
+    assert _within_feasibility_tol(OCP, np.array([0.0, 6720.0]), u) is None
+    assert not in_U_N(OCP, np.array([0.0, 6720.0]), u, W, None, None)
