@@ -396,11 +396,15 @@ def balance_residual(ocp: EconomicOCP, u: np.ndarray) -> float:
 
 
 def _balance_residual(data: ScalarData, values: Sequence[float]) -> float:
+    """Return :func:`balance_residual` of finite floats: the products of each row once."""
     if not data.E:
         return 0.0
-    scale = max(1.0, max(map(abs, data.e)),
-                max(sum([abs(c * values[j]) for j, c in row]) for row in data.E))
-    return balance_excess(data, values) / scale
+    worst, scale = 0.0, max(1.0, max(map(abs, data.e)))
+    for row, target in zip(data.E, data.e):
+        terms = [c * values[j] for j, c in row]
+        worst = max(worst, abs(sum(terms) - target))
+        scale = max(scale, sum(map(abs, terms)))
+    return worst / scale
 
 
 def is_exact_input(ocp: EconomicOCP, u: np.ndarray) -> bool:
