@@ -415,10 +415,10 @@ def is_exact_input(ocp: EconomicOCP, u: np.ndarray) -> bool:
     :func:`balance_residual` at most :data:`BALANCE_RTOL`.
     """
     values = finite_floats(u, ocp.n_u)
-    return values is not None and _exact_values(ocp.scalar, values)
+    return values is not None and exact_values(ocp.scalar, values)
 
 
-def _exact_values(data: ScalarData, values: Sequence[float]) -> bool:
+def exact_values(data: ScalarData, values: Sequence[float]) -> bool:
     """Return :func:`is_exact_input` for a list of ``n_u`` finite floats."""
     return (bounds_excess(values, data.u_lb, data.u_ub) == 0.0
             and _balance_residual(data, values) <= BALANCE_RTOL)
@@ -507,7 +507,7 @@ def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
         u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
     u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
     values = u.tolist()
-    if all(map(math.isfinite, values)) and _exact_values(ocp.scalar, values):
+    if all(map(math.isfinite, values)) and exact_values(ocp.scalar, values):
         return u
     u = _pivot_repair(ocp, u)
     return u if u is not None and is_exact_input(ocp, u) else None

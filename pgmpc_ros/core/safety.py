@@ -87,8 +87,8 @@ from typing import Callable, List, Optional, Sequence, Tuple
 import numpy as np
 
 from pgmpc_ros.core.problem import (balance_excess, bounds_excess, EconomicOCP, exact_input,
-                                    finite_floats, input_violation, is_exact_input,
-                                    state_violation)
+                                    exact_values, finite_floats, input_violation,
+                                    is_exact_input, state_violation)
 
 #: Largest change a repair may make to a command: solver round-off, not a new command.
 REPAIR_TOL = 1e-6
@@ -415,7 +415,7 @@ class SafetyFilter:
             values, x_values = finite_floats(u, ocp.n_u), finite_floats(x, ocp.n_x)
         except (TypeError, ValueError):
             return None
-        if values is None or x_values is None or not is_exact_input(ocp, values):
+        if values is None or x_values is None or not exact_values(ocp.scalar, values):
             return None
         u_out = np.array(values)
         violation = self._next_violation(np.array(x_values), u_out,
