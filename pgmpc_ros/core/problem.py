@@ -98,6 +98,17 @@ def _least_norm_map(E: np.ndarray) -> Optional[np.ndarray]:
     return out
 
 
+def _plan_bounds(ocp) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """Return ``((u_lb, x_lb), (u_ub, x_ub))`` concatenated and read-only, None if not finite."""
+    lower = np.concatenate([ocp.u_lb, ocp.x_lb])
+    upper = np.concatenate([ocp.u_ub, ocp.x_ub])
+    if not (np.isfinite(lower).all() and np.isfinite(upper).all()):
+        return None
+    lower.setflags(write=False)
+    upper.setflags(write=False)
+    return lower, upper
+
+
 @dataclass(frozen=True)
 class LinearStructure:
     """
@@ -165,8 +176,11 @@ class EconomicOCP:
     state_names, input_names : tuple of str
         Labels for reports and messages.
 
-    Derived from these (not fields): ``scalar`` (:class:`ScalarData`) and ``least_norm``
-    (``E^T (E E^T)^-1``, None without rows or with dependent rows).
+    Derived from these (not fields): ``scalar`` (:class:`ScalarData`), ``least_norm``
+    (``E^T (E E^T)^-1``, None without rows or with dependent rows), ``terminal_index``
+    (``terminal_idx`` as an index array) and ``plan_bounds`` (the pair ``(lower, upper)``
+    of ``(u_lb, x_lb)`` and ``(u_ub, x_ub)``, one row of a plan's input and next state, or
+    None when a bound is infinite).
 
     """
 
@@ -208,6 +222,10 @@ class EconomicOCP:
         object.__setattr__(self, 'scalar', _scalar_data(self.x_lb, self.x_ub, self.u_lb,
                                                         self.u_ub, E, self.e))
         object.__setattr__(self, 'least_norm', _least_norm_map(E))
+        index = np.array(self.terminal_idx, dtype=np.intp)
+        index.setflags(write=False)
+        object.__setattr__(self, 'terminal_index', index)
+        object.__setattr__(self, 'plan_bounds', _plan_bounds(self))
 
     def with_horizon(self, N: int) -> 'EconomicOCP':
         """Return the same problem with horizon ``N``."""
@@ -378,11 +396,15 @@ def balance_residual(ocp: EconomicOCP, u: np.ndarray) -> float:
 
 
 def _balance_residual(data: ScalarData, values: Sequence[float]) -> float:
+    """Return :func:`balance_residual` of finite floats: the products of each row once."""
     if not data.E:
         return 0.0
-    scale = max(1.0, max(map(abs, data.e)),
-                max(sum([abs(c * values[j]) for j, c in row]) for row in data.E))
-    return balance_excess(data, values) / scale
+    worst, scale = 0.0, max(1.0, max(map(abs, data.e)))
+    for row, target in zip(data.E, data.e):
+        terms = [c * values[j] for j, c in row]
+        worst = max(worst, abs(sum(terms) - target))
+        scale = max(scale, sum(map(abs, terms)))
+    return worst / scale
 
 
 def is_exact_input(ocp: EconomicOCP, u: np.ndarray) -> bool:
@@ -393,10 +415,10 @@ def is_exact_input(ocp: EconomicOCP, u: np.ndarray) -> bool:
     :func:`balance_residual` at most :data:`BALANCE_RTOL`.
     """
     values = finite_floats(u, ocp.n_u)
-    return values is not None and _exact_values(ocp.scalar, values)
+    return values is not None and exact_values(ocp.scalar, values)
 
 
-def _exact_values(data: ScalarData, values: Sequence[float]) -> bool:
+def exact_values(data: ScalarData, values: Sequence[float]) -> bool:
     """Return :func:`is_exact_input` for a list of ``n_u`` finite floats."""
     return (bounds_excess(values, data.u_lb, data.u_ub) == 0.0
             and _balance_residual(data, values) <= BALANCE_RTOL)
@@ -472,7 +494,7 @@ def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
 
     """
     u = np.asarray(u, dtype=float)
-    if u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
+    if u.shape != (ocp.n_u,) or not all(map(math.isfinite, u.tolist())):
         return None
     # minimum/maximum: np.clip's argument handling costs more than the clipping of 5 numbers
     u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
@@ -484,7 +506,8 @@ def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
     else:   # nearly dependent rows: a direct solve, or numpy's error for dependent ones
         u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
     u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
-    if is_exact_input(ocp, u):
+    values = u.tolist()
+    if all(map(math.isfinite, values)) and exact_values(ocp.scalar, values):
         return u
     u = _pivot_repair(ocp, u)
     return u if u is not None and is_exact_input(ocp, u) else None
