@@ -16,22 +16,29 @@
 The console scripts of the nodes: a Ctrl-C while a node's modules still load ends quietly.
 
 Importing a node module loads rclpy, numpy, scipy and the solvers, which takes a second or
-more; a Ctrl-C in that time would print Python's traceback of the interrupted import. The
-entry points therefore name these small functions, which import the node's module under a
-``KeyboardInterrupt`` guard (exit 130, as :func:`pgmpc_ros.nodes.main.run_node` gives for a
-Ctrl-C later on) and then call its ``main``. ``python -m pgmpc_ros.nodes.<node>`` runs the
-same ``main`` without the guard.
+more. A ``KeyboardInterrupt`` raised in that time can land anywhere: in the interrupted
+import (a traceback), or in a callback of the import machinery, where Python prints
+"Exception ignored" and drops it, so the node then runs as if nobody had pressed Ctrl-C.
+The entry points therefore name these small functions, which import the node's module
+while SIGINT only takes note, and then exit 130 (as
+:func:`pgmpc_ros.nodes.main.run_node` gives for a Ctrl-C later on) or call its ``main``.
+``python -m pgmpc_ros.nodes.<node>`` runs the same ``main`` without the guard.
 """
 
 import importlib
+import signal
 import sys
 
 
 def _run(module: str) -> int:
     """Import ``pgmpc_ros.nodes.<module>`` and return its ``main()``; 130 on a Ctrl-C."""
+    stops = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: stops.append(signum))
     try:
         main = importlib.import_module(f'pgmpc_ros.nodes.{module}').main
-    except KeyboardInterrupt:
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if stops:
         print(f'{module}: interrupted while starting', file=sys.stderr)
         return 130
     return main()

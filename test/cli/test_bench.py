@@ -121,7 +121,8 @@ def test_quick_run_scaling_fleet_and_loops(quick_run):
         assert positive(row['period_ms']) and positive(row['per_site_ms'])
         assert row['per_site_ms'] == pytest.approx(row['period_ms'] / row['sites'])
         assert positive(row['python_kb_per_site'])
-        assert row['rss_mb_per_site'] is None or row['rss_mb_per_site'] >= 0.0
+        # a difference of the process's RSS: negative when the allocator gave memory back
+        assert row['rss_mb_per_site'] is None or math.isfinite(row['rss_mb_per_site'])
         if 'ros_skipped' in row:
             continue
         # the ROS sites ran the core sites' closed loops, every step

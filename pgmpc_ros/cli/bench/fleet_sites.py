@@ -62,7 +62,9 @@ def fleet(sites: int, periods: int, with_ros: bool = True,
     -------
     dict
         ``sites``, ``periods``; the core's ``period_ms`` (mean wall time of one period of
-        all sites), ``per_site_ms``, ``rss_mb_per_site``, ``python_kb_per_site``; and
+        all sites), ``per_site_ms``, ``rss_mb_per_site`` (the process's resident memory
+        after the run less before it, per site: negative when the allocator gave back
+        more than the sites took), ``python_kb_per_site``; and
         ``ros_period_ms``, ``ros_per_site_ms``, ``ros_rss_mb_per_site``, ``ros_setup_s``,
         ``ros_bit_equal``, ``ros_missed`` (or ``ros_skipped``).
 
