@@ -33,7 +33,7 @@ TOPIC_ENDS: Dict[str, Tuple[str, str]] = {
     interface.CLOCK: ('plant_sim_node, bag_player_node', 'all nodes (use_sim_time)'),
     interface.STATE: ('plant_sim_node, bag_player_node', 'pgmpc_node, policy_node (control)'),
     interface.PRICE_FORECAST: ('plant_sim_node, bag_player_node',
-                               'pgmpc_node, policy_node (control)'),
+                               'pgmpc_node, policy_node (control; guide: trailing_quantile)'),
     interface.COMMAND: ('pgmpc_node, policy_node (control)',
                         'plant_sim_node, bag_player_node (lockstep)'),
     interface.PLAN: ('pgmpc_node', '-'),
