@@ -231,7 +231,7 @@ def command_violation(ocp, x, u, w_k) -> float:
     if u.shape != (ocp.n_u,) or not np.all(np.isfinite(u)):
         return float('inf')
     bounds = max(0.0, float(np.max(ocp.u_lb - u)), float(np.max(u - ocp.u_ub)))
-    balance = max(0.0, input_violation(ocp, u) - BALANCE_TOL)
+    balance = max(0.0, input_violation(ocp, u, w_k) - BALANCE_TOL)
     beyond = max(0.0, state_violation(ocp, ocp.f(x, u, w_k)) - STATE_TOL)
     return max(bounds, balance, beyond)
 

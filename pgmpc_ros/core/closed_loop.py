@@ -82,9 +82,15 @@ class ClosedLoopResult:
         return float(np.median(self.solve_s) * 1e3) if self.solve_s.size else None
 
 
-def trajectory_violation(ocp: EconomicOCP, states: np.ndarray, inputs: np.ndarray) -> float:
-    """Return the largest input or state constraint violation along a trajectory."""
-    return max(input_sequence_violation(ocp, inputs), state_sequence_violation(ocp, states))
+def trajectory_violation(ocp: EconomicOCP, states: np.ndarray, inputs: np.ndarray,
+                         w: np.ndarray) -> float:
+    """
+    Return the largest input or state constraint violation along a trajectory.
+
+    Row ``k`` of ``w`` is the data of input ``k``, whose balance is ``E u = e + D w(k)``.
+    """
+    return max(input_sequence_violation(ocp, inputs, w),
+               state_sequence_violation(ocp, states))
 
 
 def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps: int,
@@ -154,7 +160,7 @@ def simulate(ocp: EconomicOCP, controller, x0: np.ndarray, w: np.ndarray, steps:
     return ClosedLoopResult(
         name=controller.name, states=states, inputs=inputs, stage_costs=costs,
         total_cost=float(costs.sum()),
-        max_violation=trajectory_violation(ocp, states, inputs),
+        max_violation=trajectory_violation(ocp, states, inputs, w),
         solve_s=np.array(solve_s), levels=levels,
         centres=np.array(centres) if len(centres) == steps else None, wall_s=wall,
         cpu_s=cpu)
@@ -204,7 +210,7 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
     plan = solver_factory(full).solve(np.asarray(x0, float), w)
     if not plan.ok:
         raise RuntimeError(f'full-horizon optimum not solved: {plan.status}')
-    inputs = np.array([applied_input(ocp, u) for u in plan.u])
+    inputs = np.array([applied_input(ocp, u, w_k) for u, w_k in zip(plan.u, w)])
     states = np.empty((steps + 1, ocp.n_x))
     states[0] = x0
     for k in range(steps):
@@ -213,6 +219,6 @@ def full_horizon_optimum(ocp: EconomicOCP, x0: np.ndarray, w: np.ndarray, steps:
     return ClosedLoopResult(
         name='optimum', states=states, inputs=inputs, stage_costs=costs,
         total_cost=float(costs.sum()),
-        max_violation=trajectory_violation(ocp, states, inputs),
+        max_violation=trajectory_violation(ocp, states, inputs, w),
         solve_s=np.array([]), levels=np.zeros(steps, dtype=int), centres=None,
         wall_s=time.perf_counter() - start, cpu_s=time.process_time() - cpu_start)

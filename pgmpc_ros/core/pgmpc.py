@@ -42,8 +42,9 @@ from typing import Callable, Optional, Tuple
 import numpy as np
 
 from pgmpc_ros.core.policy import phi_pi, Policy
-from pgmpc_ros.core.problem import (EconomicOCP, exact_input, input_sequence_violation,
-                                    input_violation, state_sequence_violation, state_violation,
+from pgmpc_ros.core.problem import (balance_rhs_sequence, EconomicOCP, exact_input,
+                                    input_sequence_violation, input_violation,
+                                    state_sequence_violation, state_violation,
                                     TerminalIngredients)
 from pgmpc_ros.core.solver import HorizonSolver, Plan, reset_solver
 from pgmpc_ros.core.terminal import terminal_distance
@@ -255,12 +256,12 @@ def in_U_N(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
     re-prediction adds up, and the first state, where the applied input leads, is held to
     :data:`FEASIBILITY_TOL`.
     """
-    last = _within_feasibility_tol(ocp, x, u)
+    last = _within_feasibility_tol(ocp, x, u, w)
     if last is not None:
         terminal = -math.inf if x_f is None else terminal_distance(ocp, last, x_f) - tau
         if terminal <= FEASIBILITY_TOL:
             return True     # the common case: no tolerance to grow
-    if not input_sequence_violation(ocp, u) <= FEASIBILITY_TOL:     # False for NaN, inf
+    if not input_sequence_violation(ocp, u, w) <= FEASIBILITY_TOL:  # False for NaN, inf
         return False
     states = predict(ocp, x, u, w)
     X = states[1:]
@@ -274,7 +275,8 @@ def in_U_N(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray,
     return bool((excess.max(axis=1) <= tol).all() and terminal <= tol[-1])
 
 
-def _within_feasibility_tol(ocp: EconomicOCP, x: np.ndarray, u) -> Optional[np.ndarray]:
+def _within_feasibility_tol(ocp: EconomicOCP, x: np.ndarray, u,
+                            w: np.ndarray) -> Optional[np.ndarray]:
     """
     Return ``phi_hat(N)`` when ``u`` and its prediction keep :data:`FEASIBILITY_TOL`, else None.
 
@@ -282,8 +284,9 @@ def _within_feasibility_tol(ocp: EconomicOCP, x: np.ndarray, u) -> Optional[np.n
     integrate the inputs and whose bounds are finite (``ocp.plan_bounds``): the inputs and
     the predicted states side by side, row ``j`` holding ``u(j)`` and ``phi_hat(j + 1)``
     (the states summed as :func:`predict` sums them, to the same bits), against the bounds
-    of both at once, and ``E u = e``. None also for any other problem, a plan of another
-    shape and one that is not finite: :func:`in_U_N` then checks it in full.
+    of both at once, and each stage's balance ``E u(j) = e + D w(j)``. None also for any
+    other problem, a plan of another shape and one that is not finite: :func:`in_U_N`
+    then checks it in full.
     """
     bounds, linear = ocp.plan_bounds, ocp.linear
     U = np.asarray(u, dtype=float)
@@ -299,8 +302,10 @@ def _within_feasibility_tol(ocp: EconomicOCP, x: np.ndarray, u) -> Optional[np.n
     X.cumsum(axis=0, out=X)
     if not np.maximum(bounds[0] - plan, plan - bounds[1]).max() <= FEASIBILITY_TOL:
         return None     # False for NaN, inf
-    if ocp.E.shape[0] and not np.abs(U @ ocp.E.T - ocp.e).max() <= FEASIBILITY_TOL:
-        return None
+    if ocp.E.shape[0]:
+        rhs = balance_rhs_sequence(ocp, w, U.shape[0])
+        if not np.abs(U @ ocp.E.T - rhs).max() <= FEASIBILITY_TOL:
+            return None
     return X[-1]
 
 
@@ -322,7 +327,8 @@ def plan_violation(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w: np.ndarray
     tolerance grows along the prediction.
     """
     states = predict(ocp, x, u, w)
-    worst = max(input_sequence_violation(ocp, u), state_sequence_violation(ocp, states[1:]))
+    worst = max(input_sequence_violation(ocp, u, w),
+                state_sequence_violation(ocp, states[1:]))
     if x_f is not None:
         worst = max(worst, terminal_distance(ocp, states[-1], x_f) - tau)
     return worst
@@ -522,7 +528,7 @@ class PolicyGuidedMPC:
             self._forget()
         distance = terminal_distance(ocp, x0_N, x_f_used)
         slack = distance - self.terminal.tau
-        return Decision(u=applied_input(ocp, u_plan[0]), level=level, status=status,
+        return Decision(u=applied_input(ocp, u_plan[0], w[0]), level=level, status=status,
                         solve_s=solve_s, plan_u=u_plan, plan_x=x_plan, x_f=x_f_used,
                         x_f_next=self.x_f, terminal_distance=distance,
                         terminal_slack=slack if slack > FEASIBILITY_TOL else 0.0)
@@ -551,7 +557,7 @@ def _policy_or_safe(ocp: EconomicOCP, policy: Policy, safe_input, x: np.ndarray,
     return np.asarray(safe_input(x, w_k), dtype=float), SAFE
 
 
-def applied_input(ocp: EconomicOCP, u: np.ndarray) -> np.ndarray:
+def applied_input(ocp: EconomicOCP, u: np.ndarray, w_k: np.ndarray) -> np.ndarray:
     """
     Return a solved input without its round-off, as it is applied.
 
@@ -561,7 +567,7 @@ def applied_input(ocp: EconomicOCP, u: np.ndarray) -> np.ndarray:
     input of ``U`` is that near (not expected of a plan within ``FEASIBILITY_TOL`` of
     ``U_N``), the input clipped to its bounds, which the final check then replaces.
     """
-    exact = exact_input(ocp, u)
+    exact = exact_input(ocp, u, w_k)
     if exact is not None:
         return exact
     return np.clip(np.asarray(u, dtype=float), ocp.u_lb, ocp.u_ub)
@@ -605,7 +611,7 @@ def _admissible(ocp: EconomicOCP, x: np.ndarray, u: np.ndarray, w_k: np.ndarray)
     if x.shape != (ocp.n_x,) or not np.all(np.isfinite(x)):
         return False
     x_next = np.asarray(ocp.f(x, u, w_k), dtype=float)
-    return bool(np.all(np.isfinite(x_next)) and input_violation(ocp, u) <= FEASIBILITY_TOL
+    return bool(np.all(np.isfinite(x_next)) and input_violation(ocp, u, w_k) <= FEASIBILITY_TOL
                 and state_violation(ocp, x_next) <= FEASIBILITY_TOL)
 
 
@@ -646,7 +652,7 @@ class StandardMPC:
         x = np.asarray(x, float)
         plan, status, solve_s = _try_solve(self.solver, x, w[:self.ocp.N], None, None)
         if plan is not None and _plan_usable(self.ocp, x, plan, w):
-            return Decision(u=applied_input(self.ocp, plan.u[0]), level=SOLVED,
+            return Decision(u=applied_input(self.ocp, plan.u[0], w[0]), level=SOLVED,
                             status=status, solve_s=solve_s, plan_u=plan.u, plan_x=plan.x)
         u, level = _policy_or_safe(self.ocp, self.fallback, self.safe_input, x, w[0])
         return Decision(u=u, level=level, status=status, solve_s=solve_s)

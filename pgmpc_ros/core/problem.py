@@ -27,6 +27,11 @@ constraints (:func:`state_violation`, :func:`input_violation`,
 :func:`state_sequence_violation`, :func:`input_sequence_violation`), whether an input is in
 ``U`` to float precision (:func:`is_exact_input`) and the package's one way of putting an
 input that is round-off away from ``U`` into it (:func:`exact_input`).
+
+The balance of step ``k`` is ``E u = e + D w(k)`` (:func:`balance_rhs`): time-varying
+data such as a site's demand enter it through ``D``; with ``D = 0`` (the default) it is the
+constant ``E u = e``. Every check of an input for a given step therefore takes that step's
+data ``w(k)``.
 """
 
 from dataclasses import dataclass, field, replace
@@ -51,7 +56,7 @@ def _frozen_array(values, name: str, size: Optional[int] = None) -> np.ndarray:
 
 class ScalarData(NamedTuple):
     """
-    The bounds and ``E u = e`` of a problem as Python floats.
+    The bounds and the rows of ``E`` of a problem as Python floats.
 
     The per-step checks of one state or one input (2 and 5 numbers in the energy example)
     run on these in plain Python: a numpy call costs a microsecond or more even on a
@@ -63,8 +68,9 @@ class ScalarData(NamedTuple):
         The bounds.
     E : tuple of tuple
         Per row of ``E``, its non-zero entries as ``(column, coefficient)`` pairs.
-    e : tuple of float
-        The right-hand side.
+
+    The balance's right-hand side depends on the step (:func:`balance_rhs`), so it is no
+    part of this data: each check takes it as an argument.
 
     """
 
@@ -73,13 +79,12 @@ class ScalarData(NamedTuple):
     u_lb: tuple
     u_ub: tuple
     E: tuple
-    e: tuple
 
 
-def _scalar_data(x_lb, x_ub, u_lb, u_ub, E: np.ndarray, e) -> ScalarData:
+def _scalar_data(x_lb, x_ub, u_lb, u_ub, E: np.ndarray) -> ScalarData:
     rows = tuple(tuple((j, float(c)) for j, c in enumerate(row) if c != 0.0) for row in E)
     return ScalarData(tuple(x_lb.tolist()), tuple(x_ub.tolist()), tuple(u_lb.tolist()),
-                      tuple(u_ub.tolist()), rows, tuple(e.tolist()))
+                      tuple(u_ub.tolist()), rows)
 
 
 def _least_norm_map(E: np.ndarray) -> Optional[np.ndarray]:
@@ -162,9 +167,11 @@ class EconomicOCP:
     x_lb, x_ub : numpy.ndarray
         State constraint set ``X = {x : x_lb <= x <= x_ub}``.
     u_lb, u_ub : numpy.ndarray
-        Input constraint set bounds; with ``E u = e`` they define ``U``.
+        Input constraint set bounds; with the balance ``E u = e + D w(k)`` they define the
+        input set ``U(k)`` of step ``k``.
     E, e : numpy.ndarray
-        Input equality constraints ``E u = e`` (may have zero rows).
+        Input equality constraints ``E u = e + D w(k)`` (may have zero rows): ``E`` of
+        shape ``(n_e, n_u)``, ``e`` of ``n_e`` entries.
     gamma : float
         Discount factor in ``(0, 1]``.
     N : int
@@ -175,8 +182,12 @@ class EconomicOCP:
         Set when ``f`` is affine and ``l`` linear; enables the convex backends.
     state_names, input_names : tuple of str
         Labels for reports and messages.
+    D : numpy.ndarray, optional
+        The balance's data map, shape ``(n_e, n_w)`` (:func:`balance_rhs`); None gives
+        zeros, the constant balance ``E u = e``.
 
-    Derived from these (not fields): ``scalar`` (:class:`ScalarData`), ``least_norm``
+    Derived from these (not fields): ``scalar`` (:class:`ScalarData`),
+    ``varying_balance`` (``D`` has a non-zero entry), ``least_norm``
     (``E^T (E E^T)^-1``, None without rows or with dependent rows), ``terminal_index``
     (``terminal_idx`` as an index array) and ``plan_bounds`` (the pair ``(lower, upper)``
     of ``(u_lb, x_lb)`` and ``(u_ub, x_ub)``, one row of a plan's input and next state, or
@@ -201,6 +212,7 @@ class EconomicOCP:
     linear: Optional[LinearStructure] = None
     state_names: tuple = field(default=())
     input_names: tuple = field(default=())
+    D: Optional[np.ndarray] = None
 
     def __post_init__(self):
         if not isinstance(self.N, (int, np.integer)) or self.N < 1:
@@ -215,12 +227,21 @@ class EconomicOCP:
         E.setflags(write=False)
         object.__setattr__(self, 'E', E)
         object.__setattr__(self, 'e', _frozen_array(self.e, 'e', E.shape[0]))
+        D = np.zeros((0, 0)) if self.D is None else np.array(self.D, float)
+        if not np.any(D):   # also the zeros a replace() with new E or n_w carries along
+            D = np.zeros((E.shape[0], self.n_w))
+        if D.shape != (E.shape[0], self.n_w):
+            raise ValueError(f'D must have shape {(E.shape[0], self.n_w)}, got {D.shape}')
+        D.setflags(write=False)
+        object.__setattr__(self, 'D', D)
+        # not a field: whether the balance depends on the step data at all
+        object.__setattr__(self, 'varying_balance', bool(np.any(D != 0.0)))
         object.__setattr__(self, 'terminal_idx', tuple(int(i) for i in self.terminal_idx))
         object.__setattr__(self, 'gamma', float(self.gamma))
         object.__setattr__(self, 'N', int(self.N))
         # not a field: derived from the fields above, rebuilt by dataclasses.replace
         object.__setattr__(self, 'scalar', _scalar_data(self.x_lb, self.x_ub, self.u_lb,
-                                                        self.u_ub, E, self.e))
+                                                        self.u_ub, E))
         object.__setattr__(self, 'least_norm', _least_norm_map(E))
         index = np.array(self.terminal_idx, dtype=np.intp)
         index.setflags(write=False)
@@ -318,23 +339,66 @@ def bounds_excess(values: Sequence[float], lb: Sequence[float], ub: Sequence[flo
     return worst
 
 
-def balance_excess(data: ScalarData, u: Sequence[float]) -> float:
-    """Return ``max |E u - e|`` of finite Python floats (0 without rows)."""
+def balance_rhs(ocp: EconomicOCP, w_k) -> np.ndarray:
+    r"""
+    Return the right-hand side of the balance of the step with data ``w_k``.
+
+    .. math::
+
+        E u(k) = e + D w(k)
+
+    Without a data map (``D = 0``) this is ``ocp.e`` itself, whatever ``w_k`` holds.
+
+    Parameters
+    ----------
+    ocp : EconomicOCP
+        Gives ``e`` and ``D``.
+    w_k : numpy.ndarray
+        The step's data ``w(k)``, ``n_w`` numbers.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``e + D w(k)``, ``n_e`` numbers (read-only when it is ``ocp.e``).
+
+    """
+    if not ocp.varying_balance:
+        return ocp.e
+    return ocp.e + ocp.D @ np.asarray(w_k, dtype=float).reshape(ocp.n_w)
+
+
+def balance_rhs_sequence(ocp: EconomicOCP, w: np.ndarray, n: int) -> np.ndarray:
+    """Return :func:`balance_rhs` of the first ``n`` rows of ``w``, shape ``(n, n_e)``."""
+    if not ocp.varying_balance:
+        return np.broadcast_to(ocp.e, (n, ocp.e.shape[0]))
+    W = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)[:n]
+    if W.shape[0] != n:
+        raise ValueError(f'{n} rows of step data needed, got {W.shape[0]}')
+    return ocp.e + W @ ocp.D.T
+
+
+def balance_excess(data: ScalarData, u: Sequence[float], e: Sequence[float]) -> float:
+    """Return ``max |E u - e|`` of finite Python floats, ``e`` the step's right-hand side."""
     worst = 0.0
-    for row, target in zip(data.E, data.e):
+    for row, target in zip(data.E, e):
         miss = abs(sum([c * u[j] for j, c in row]) - target)
         if miss > worst:
             worst = miss
     return worst
 
 
-def input_violation(ocp: EconomicOCP, u: np.ndarray) -> float:
-    """Return the largest violation of ``u_lb <= u <= u_ub`` and ``E u = e`` (inf: not finite)."""
+def input_violation(ocp: EconomicOCP, u: np.ndarray, w_k: np.ndarray) -> float:
+    """
+    Return the largest violation of ``u_lb <= u <= u_ub`` and ``E u = e + D w_k``.
+
+    inf when ``u`` is not ``n_u`` finite numbers; ``w_k`` is the step's data.
+    """
     values = finite_floats(u, ocp.n_u)
     if values is None:
         return float('inf')
     data = ocp.scalar
-    return max(bounds_excess(values, data.u_lb, data.u_ub), balance_excess(data, values))
+    return max(bounds_excess(values, data.u_lb, data.u_ub),
+               balance_excess(data, values, balance_rhs(ocp, w_k).tolist()))
 
 
 def state_violation(ocp: EconomicOCP, x: np.ndarray) -> float:
@@ -345,12 +409,13 @@ def state_violation(ocp: EconomicOCP, x: np.ndarray) -> float:
     return bounds_excess(values, ocp.scalar.x_lb, ocp.scalar.x_ub)
 
 
-def input_sequence_violation(ocp: EconomicOCP, inputs: np.ndarray) -> float:
+def input_sequence_violation(ocp: EconomicOCP, inputs: np.ndarray, w: np.ndarray) -> float:
     """
     Return the largest :func:`input_violation` over the rows of ``inputs`` (0 if none).
 
-    One vectorised pass, for a plan or a trajectory of shape ``(n, n_u)``; inf when a row
-    is not finite or the shape is wrong.
+    One vectorised pass, for a plan or a trajectory of shape ``(n, n_u)``, row ``j`` of
+    ``w`` the data of input ``j`` (more rows are ignored); inf when a row is not finite or
+    the shape is wrong.
     """
     U = np.asarray(inputs, dtype=float)
     if U.size == 0:
@@ -359,7 +424,8 @@ def input_sequence_violation(ocp: EconomicOCP, inputs: np.ndarray) -> float:
         return float('inf')
     worst = max(0.0, float(np.maximum(ocp.u_lb - U, U - ocp.u_ub).max()))
     if ocp.E.shape[0]:
-        worst = max(worst, float(np.abs(U @ ocp.E.T - ocp.e).max()))
+        rhs = balance_rhs_sequence(ocp, w, U.shape[0])
+        worst = max(worst, float(np.abs(U @ ocp.E.T - rhs).max()))
     return worst
 
 
@@ -378,50 +444,52 @@ def state_sequence_violation(ocp: EconomicOCP, states: np.ndarray) -> float:
     return max(0.0, float(np.maximum(ocp.x_lb - X, X - ocp.x_ub).max()))
 
 
-def balance_residual(ocp: EconomicOCP, u: np.ndarray) -> float:
+def balance_residual(ocp: EconomicOCP, u: np.ndarray, w_k: np.ndarray) -> float:
     r"""
-    Return ``max |E u - e|`` relative to its round-off scale (inf when not finite).
+    Return ``max |E u - e(k)|`` relative to its round-off scale (inf when not finite).
 
     .. math::
 
         r(u) = \frac{\max_i |E_i u - e_i|}{\max(1, \max_i |e_i|, \max_i |E_i| |u|)}
 
-    where ``|E_i| |u|`` is the sum of the absolute products of row ``i``: the size of the
-    terms the float sum ``E_i u`` adds up. 0 without rows.
+    where ``e = e + D w_k`` is the step's right-hand side (:func:`balance_rhs`) and
+    ``|E_i| |u|`` the sum of the absolute products of row ``i``: the size of the terms the
+    float sum ``E_i u`` adds up. 0 without rows.
     """
     values = finite_floats(u, ocp.n_u)
     if values is None:
         return float('inf')
-    return _balance_residual(ocp.scalar, values)
+    return _balance_residual(ocp.scalar, values, balance_rhs(ocp, w_k).tolist())
 
 
-def _balance_residual(data: ScalarData, values: Sequence[float]) -> float:
+def _balance_residual(data: ScalarData, values: Sequence[float], e: Sequence[float]) -> float:
     """Return :func:`balance_residual` of finite floats: the products of each row once."""
     if not data.E:
         return 0.0
-    worst, scale = 0.0, max(1.0, max(map(abs, data.e)))
-    for row, target in zip(data.E, data.e):
+    worst, scale = 0.0, max(1.0, max(map(abs, e)))
+    for row, target in zip(data.E, e):
         terms = [c * values[j] for j, c in row]
         worst = max(worst, abs(sum(terms) - target))
         scale = max(scale, sum(map(abs, terms)))
     return worst / scale
 
 
-def is_exact_input(ocp: EconomicOCP, u: np.ndarray) -> bool:
+def is_exact_input(ocp: EconomicOCP, u: np.ndarray, w_k: np.ndarray) -> bool:
     """
-    Return whether ``u`` is in ``U`` to float precision.
+    Return whether ``u`` is in ``U(k)`` to float precision, ``w_k`` the step's data.
 
     That is: ``n_u`` finite numbers, ``u_lb <= u <= u_ub`` exactly and
     :func:`balance_residual` at most :data:`BALANCE_RTOL`.
     """
     values = finite_floats(u, ocp.n_u)
-    return values is not None and exact_values(ocp.scalar, values)
+    return values is not None and exact_values(ocp.scalar, values,
+                                               balance_rhs(ocp, w_k).tolist())
 
 
-def exact_values(data: ScalarData, values: Sequence[float]) -> bool:
-    """Return :func:`is_exact_input` for a list of ``n_u`` finite floats."""
+def exact_values(data: ScalarData, values: Sequence[float], e: Sequence[float]) -> bool:
+    """Return :func:`is_exact_input` for ``n_u`` finite floats, ``e`` the step's balance."""
     return (bounds_excess(values, data.u_lb, data.u_ub) == 0.0
-            and _balance_residual(data, values) <= BALANCE_RTOL)
+            and _balance_residual(data, values, e) <= BALANCE_RTOL)
 
 
 def pivot_columns(E: np.ndarray) -> Tuple[int, ...]:
@@ -451,11 +519,12 @@ def pivot_columns(E: np.ndarray) -> Tuple[int, ...]:
     return tuple(cols)
 
 
-def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
+def exact_input(ocp: EconomicOCP, u: Sequence[float], w_k: np.ndarray) -> Optional[np.ndarray]:
     r"""
-    Return an input near ``u`` that is in ``U`` to float precision, or None.
+    Return an input near ``u`` that is in ``U(k)`` to float precision, or None.
 
-    The one way the package restores ``u_lb <= u <= u_ub`` and ``E u = e``: the result
+    The one way the package restores ``u_lb <= u <= u_ub`` and the step's balance
+    ``E u = e`` (here ``e`` stands for :func:`balance_rhs` of ``w_k``): the result
     has :func:`is_exact_input`. It is meant for inputs that are round-off away from ``U``
     (a solver's first input, a blend of two inputs in ``U``); the caller judges how far the
     result moved. Three stages, each only when the one before left a residual:
@@ -480,6 +549,8 @@ def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
         Gives the bounds and ``E u = e``.
     u : sequence of float
         The input, ``n_u`` numbers.
+    w_k : numpy.ndarray
+        The data ``w(k)`` of the step the input is for.
 
     Returns
     -------
@@ -500,26 +571,31 @@ def exact_input(ocp: EconomicOCP, u: Sequence[float]) -> Optional[np.ndarray]:
     u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
     if not ocp.E.shape[0]:
         return u
-    residual = ocp.E @ u - ocp.e
+    e = balance_rhs(ocp, w_k)
+    residual = ocp.E @ u - e
     if ocp.least_norm is not None:
         u = u - ocp.least_norm @ residual
     else:   # nearly dependent rows: a direct solve, or numpy's error for dependent ones
         u = u - ocp.E.T @ np.linalg.solve(ocp.E @ ocp.E.T, residual)
     u = np.minimum(np.maximum(u, ocp.u_lb), ocp.u_ub)
     values = u.tolist()
-    if all(map(math.isfinite, values)) and exact_values(ocp.scalar, values):
+    e_values = e.tolist()
+    if all(map(math.isfinite, values)) and exact_values(ocp.scalar, values, e_values):
         return u
-    u = _pivot_repair(ocp, u)
-    return u if u is not None and is_exact_input(ocp, u) else None
+    u = _pivot_repair(ocp, u, e)
+    if u is None:
+        return None
+    values = finite_floats(u, ocp.n_u)
+    return u if values is not None and exact_values(ocp.scalar, values, e_values) else None
 
 
-def _pivot_repair(ocp: EconomicOCP, u: np.ndarray) -> Optional[np.ndarray]:
+def _pivot_repair(ocp: EconomicOCP, u: np.ndarray, e: np.ndarray) -> Optional[np.ndarray]:
     """Return :func:`exact_input`'s stages 2 and 3 on a clipped ``u`` (None: no free input)."""
     u = u.copy()
     pivots = list(pivot_columns(ocp.E))
     others = [j for j in range(ocp.n_u) if j not in pivots]
     for _ in range(2):
-        u[pivots] = np.linalg.solve(ocp.E[:, pivots], ocp.e - ocp.E[:, others] @ u[others])
+        u[pivots] = np.linalg.solve(ocp.E[:, pivots], e - ocp.E[:, others] @ u[others])
         if np.all(u[pivots] >= ocp.u_lb[pivots]) and np.all(u[pivots] <= ocp.u_ub[pivots]):
             break
         u[pivots] = np.clip(u[pivots], ocp.u_lb[pivots], ocp.u_ub[pivots])
@@ -527,7 +603,7 @@ def _pivot_repair(ocp: EconomicOCP, u: np.ndarray) -> Optional[np.ndarray]:
                 and np.any(ocp.E[:, j] != 0.0)]
         if not free:
             return None
-        residual = ocp.e - ocp.E @ u
+        residual = e - ocp.E @ u
         delta, *_ = np.linalg.lstsq(ocp.E[:, free], residual, rcond=None)
         u[free] = np.clip(u[free] + delta, ocp.u_lb[free], ocp.u_ub[free])
     return u

@@ -28,9 +28,11 @@ the single place, just before publishing, that decides what is sent. For the sta
 the step data ``w(k)`` and the controller's command ``u`` it returns a command ``u_out``
 and a :class:`SafetyReport`. When ``report.safe``, ``u_out``
 
-* is in ``U`` to float precision (:func:`~pgmpc_ros.core.problem.is_exact_input`):
-  ``u_lb <= u_out <= u_ub`` exactly and ``|E u_out - e|`` at most
-  :data:`~pgmpc_ros.core.problem.BALANCE_RTOL` relative to its round-off scale;
+* is in ``U(k)`` to float precision (:func:`~pgmpc_ros.core.problem.is_exact_input`):
+  ``u_lb <= u_out <= u_ub`` exactly and ``|E u_out - e(k)|`` at most
+  :data:`~pgmpc_ros.core.problem.BALANCE_RTOL` relative to its round-off scale, where
+  ``e(k) = e + D w(k)`` is the step's balance
+  (:func:`~pgmpc_ros.core.problem.balance_rhs`);
 * has its next state within the state bounds up to ``x_tol`` for the model ``ocp.f`` and
   for every extra model the filter was given (for example the battery with the lowest
   plausible efficiency), where
@@ -48,7 +50,7 @@ The rules, in the order they are applied:
    ``x_tol`` is returned unchanged (bit for bit; the filter never moves such a command).
 2. **repaired**: any other finite command of the right size is restored into ``U`` by
    :func:`~pgmpc_ros.core.problem.exact_input`, the package's one restoration of the
-   bounds and ``E u = e`` (least-norm correction; where a bound stops it, the pivot
+   bounds and ``E u = e(k)`` (least-norm correction; where a bound stops it, the pivot
    inputs, for the energy example the grid input ``u1 = E_ref - u4 - u5``). The repair
    is accepted when it moves no entry by more than ``tol`` (:data:`REPAIR_TOL`: solver
    round-off, not a new command) and the next states are within ``x_tol``.
@@ -86,8 +88,8 @@ from typing import Callable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from pgmpc_ros.core.problem import (balance_excess, bounds_excess, EconomicOCP, exact_input,
-                                    exact_values, finite_floats, input_violation,
+from pgmpc_ros.core.problem import (balance_excess, balance_rhs, bounds_excess, EconomicOCP,
+                                    exact_input, exact_values, finite_floats, input_violation,
                                     is_exact_input, state_violation)
 
 #: Largest change a repair may make to a command: solver round-off, not a new command.
@@ -343,7 +345,7 @@ class SafetyFilter:
     Parameters
     ----------
     ocp : EconomicOCP
-        Gives ``U`` (bounds and ``E u = e``), ``f`` and ``X``.
+        Gives ``U(k)`` (bounds and ``E u = e + D w(k)``), ``f`` and ``X``.
     models : sequence of callable
         More dynamics ``f(x, u, w)`` the next state must stay in bounds for (e.g. the model
         with the lowest plausible efficiency); ``ocp.f`` is always checked.
@@ -413,16 +415,17 @@ class SafetyFilter:
         ocp = self.ocp
         try:
             values, x_values = finite_floats(u, ocp.n_u), finite_floats(x, ocp.n_x)
+            w_k = np.asarray(w_k, dtype=float).reshape(-1)
+            rhs = balance_rhs(ocp, w_k).tolist()
         except (TypeError, ValueError):
             return None
-        if values is None or x_values is None or not exact_values(ocp.scalar, values):
+        if values is None or x_values is None or not exact_values(ocp.scalar, values, rhs):
             return None
         u_out = np.array(values)
-        violation = self._next_violation(np.array(x_values), u_out,
-                                         np.asarray(w_k, dtype=float).reshape(-1))
+        violation = self._next_violation(np.array(x_values), u_out, w_k)
         if violation > self.tol and violation > self.next_state_tol(x_values):
             return None
-        return u_out, SafetyReport('passed', True, '', balance_excess(ocp.scalar, values),
+        return u_out, SafetyReport('passed', True, '', balance_excess(ocp.scalar, values, rhs),
                                    violation, 0.0)
 
     def _full_check(self, x, u, w_k, fallback_u) -> Tuple[np.ndarray, SafetyReport]:
@@ -444,8 +447,8 @@ class SafetyFilter:
         if finite_floats(arr, ocp.n_u) is None:
             return self._fallback(step, arr, f'command is not finite: {_fmt(arr)}',
                                   float('inf'), float('nan'))
-        given_violation = input_violation(ocp, arr)
-        repaired = self._restored(arr)
+        given_violation = input_violation(ocp, arr, step.w_k)
+        repaired = self._restored(arr, step.w_k)
         change = float('inf') if repaired is None else _change(arr, repaired)
         if repaired is None or change > self.tol:
             return self._fallback(step, arr, f'command violates the input constraints by '
@@ -461,17 +464,17 @@ class SafetyFilter:
             return blended
         return self._fallback(step, arr, reason, given_violation, violation)
 
-    def _restored(self, u: np.ndarray) -> Optional[np.ndarray]:
-        """Return ``u`` itself when it is in ``U`` to float precision, else :func:`exact_input`."""
-        if is_exact_input(self.ocp, u):
+    def _restored(self, u: np.ndarray, w_k: np.ndarray) -> Optional[np.ndarray]:
+        """Return ``u`` when it is in ``U(k)`` to float precision, else :func:`exact_input`."""
+        if is_exact_input(self.ocp, u, w_k):
             return u.copy()     # already in U: the check must not move a controller's input
-        return exact_input(self.ocp, u)
+        return exact_input(self.ocp, u, w_k)
 
     def _restored_if_safe(self, step: _Step, u: Optional[np.ndarray]) -> Optional[np.ndarray]:
         """Return ``u`` restored (within ``tol``) when its next state is within ``x_tol``."""
         if u is None or u.shape != (self.ocp.n_u,) or not np.all(np.isfinite(u)):
             return None
-        restored = self._restored(u)
+        restored = self._restored(u, step.w_k)
         if restored is None or float(np.max(np.abs(restored - u))) > self.tol:
             return None
         if step.x is not None and self._next_violation(step.x, restored, step.w_k) > step.x_tol:
@@ -503,7 +506,7 @@ class SafetyFilter:
         lo, hi, best = 0.0, 1.0, fb
         for _ in range(BLEND_STEPS):
             mid = 0.5 * (lo + hi)
-            cand = self._restored(fb + mid * (u - fb))
+            cand = self._restored(fb + mid * (u - fb), step.w_k)
             if cand is not None and self._next_violation(step.x, cand, step.w_k) <= target:
                 lo, best = mid, cand
             else:
@@ -522,7 +525,7 @@ class SafetyFilter:
                     f'{reason}; fallback {index} used', input_violation, state_violation,
                     _change(given, checked), 0.0, index)
         last = step.fallbacks[-1] if step.fallbacks else None
-        out = None if last is None else self._restored(np.nan_to_num(last))
+        out = None if last is None else self._restored(np.nan_to_num(last), step.w_k)
         if out is None:
             out = np.clip(np.nan_to_num(last if last is not None else np.zeros(self.ocp.n_u)),
                           self.ocp.u_lb, self.ocp.u_ub)

@@ -133,8 +133,9 @@ def market_period(series: PriceSeries, site: SiteConfig, start: Optional[datetim
     if last <= first:
         raise ScenarioError(f'{series.source}: the period has no step with a full window of '
                             f'N + 1 = {site.N + 1} prices')
+    demand = None if series.demand is None else series.demand[first:last + site.N]
     part = PriceSeries(series.instant(first), series.dt_s,
-                       series.prices[first:last + site.N], source=series.source)
+                       series.prices[first:last + site.N], demand, source=series.source)
     return Period(site_scenario(site, part, steps=last - first,
                                 history=series.prices[:first]), series.source)
 
@@ -192,10 +193,16 @@ def production_solver(ocp: EconomicOCP) -> ClarabelSolver:
     return ClarabelSolver(ocp, None)
 
 
-def grid_only_costs(params: EnergyParams, prices: np.ndarray) -> np.ndarray:
-    """Return the stage costs ``p(k) (u1 + u2 + u3)`` of meeting demand from the grid alone."""
-    u = grid_only_input(params)
-    return np.asarray(prices, float) * float(u[0] + u[1] + u[2])
+def grid_only_costs(params: EnergyParams, w: np.ndarray) -> np.ndarray:
+    """
+    Return the stage costs ``p(k) (u1 + u2 + u3)`` of meeting demand from the grid alone.
+
+    ``w`` holds the step data, rows ``(p(k),)`` or ``(p(k), e(k))``: each step imports its
+    own demand (:func:`~pgmpc_ros.energy.model.grid_only_input`).
+    """
+    w = np.asarray(w, float).reshape(len(w), -1)
+    imports = np.array([float(np.sum(grid_only_input(params, w_k)[:3])) for w_k in w])
+    return w[:, 0] * imports
 
 
 def capture(grid_only: float, cost: float, optimum: float) -> float:
@@ -271,10 +278,10 @@ def month_slices(months: Sequence[str]) -> Dict[str, slice]:
     return slices
 
 
-def period_figures(label: str, ocp: EconomicOCP, part: slice, grid: np.ndarray,
+def period_figures(label: str, ocp: EconomicOCP, w: np.ndarray, part: slice, grid: np.ndarray,
                    optimum: ClosedLoopResult,
                    runs: Dict[str, ClosedLoopResult]) -> PeriodFigures:
-    """Return the figures of the steps ``part`` of the period."""
+    """Return the figures of the steps ``part`` of the period (``w``: its step data)."""
     grid_cost = float(grid[part].sum())
     best = float(optimum.stage_costs[part].sum())
     states = slice(part.start, part.stop + 1)   # the states x(k..k_end) of the month
@@ -283,7 +290,8 @@ def period_figures(label: str, ocp: EconomicOCP, part: slice, grid: np.ndarray,
         cost = float(run.stage_costs[part].sum())
         figures[name] = ControllerFigures(
             cost=cost, savings=grid_cost - cost, capture=capture(grid_cost, cost, best),
-            max_violation=trajectory_violation(ocp, run.states[states], run.inputs[part]))
+            max_violation=trajectory_violation(ocp, run.states[states], run.inputs[part],
+                                               w[part]))
     return PeriodFigures(label=label, steps=part.stop - part.start, grid_only=grid_cost,
                          optimum=best, controllers=figures)
 
@@ -311,11 +319,12 @@ def backtest(period: Period, names: Sequence[str] = BACKTEST_CONTROLLERS,
     runs = {name: closed_loop(name, period, progress) for name in names}
     optimum = perfect_foresight_optimum(period)
     s = period.scenario
-    grid = grid_only_costs(s.params, period.prices)
+    grid = grid_only_costs(s.params, s.w[:s.steps])
     labels = period.months()
-    months = tuple(period_figures(label, s.ocp, part, grid, optimum, runs)
+    w = s.w
+    months = tuple(period_figures(label, s.ocp, w, part, grid, optimum, runs)
                    for label, part in month_slices(labels).items())
-    total = period_figures('total', s.ocp, slice(0, s.steps), grid, optimum, runs)
+    total = period_figures('total', s.ocp, w, slice(0, s.steps), grid, optimum, runs)
     return BacktestReport(months=months, total=total, runs=runs, optimum=optimum,
                           grid_only=grid, month_of_step=labels)
 

@@ -22,7 +22,12 @@ augmenting time component), input ``u = (u1, ..., u5)``:
 * ``l(x, u) = p(k) (u1 + u2 + u3)``;
 * ``u1 + u4 + u5 = E_ref``, ``0 <= x1 <= 2400``, ``0 <= x2 <= 33600``, ``0 <= u_i <= 100``.
 
-The per-step data ``w(k)`` is the price ``p(k)`` (``n_w = 1``).
+The per-step data ``w(k)`` is the price ``p(k)`` (``n_w = 1``) and the demand balance is
+``u1 + u4 + u5 = E_ref``. With a time-varying demand ``e(k)`` (energy per step, a price
+file's ``demand`` column) the step data are ``w(k) = (p(k), e(k))`` (``n_w = 2``) and the
+balance is ``u1 + u4 + u5 = e(k)``: ``e = 0`` and ``D = (0, 1)`` in the core's
+``E u = e + D w(k)``, the cost map ``G`` with a zero row for the demand
+(:func:`energy_ocp` with ``demand=True``; :func:`step_demand`).
 
 Prices may be negative (real day-ahead markets have hundreds of such hours a year). The
 stage cost is then no longer non-negative, as the paper assumes, but it is bounded below on
@@ -116,19 +121,26 @@ INPUT_NAMES = ('u1', 'u2', 'u3', 'u4', 'u5')
 IMPORTS = 3
 
 
-def energy_linear_structure(params: EnergyParams) -> LinearStructure:
-    """Return ``A``, ``B`` and ``G`` of the energy example (``l = p (u1 + u2 + u3)``)."""
+def energy_linear_structure(params: EnergyParams, demand: bool = False) -> LinearStructure:
+    """
+    Return ``A``, ``B`` and ``G`` of the energy example (``l = p (u1 + u2 + u3)``).
+
+    With ``demand`` the step data are ``(p(k), e(k))`` and ``G`` has a zero second row: the
+    demand costs nothing by itself.
+    """
     A = np.eye(N_X)
     B = np.array([
         [0.0, params.eta1, 0.0, -1.0 / params.eta1, 0.0],
         [0.0, 0.0, params.eta2, 0.0, -1.0 / params.eta2],
     ])
     G = np.array([[1.0, 1.0, 1.0, 0.0, 0.0]])
+    if demand:
+        G = np.vstack([G, np.zeros((1, N_U))])
     return LinearStructure(A=A, B=B, G=G)
 
 
 def energy_ocp(params: EnergyParams = EnergyParams(), N: int = 48,
-               gamma: float = 1.0) -> EconomicOCP:
+               gamma: float = 1.0, demand: bool = False) -> EconomicOCP:
     """
     Build the energy example as an :class:`EconomicOCP`.
 
@@ -140,6 +152,9 @@ def energy_ocp(params: EnergyParams = EnergyParams(), N: int = 48,
         Prediction horizon.
     gamma : float
         Discount factor.
+    demand : bool
+        The step data carry the demand: ``w(k) = (p(k), e(k))`` and the balance is
+        ``u1 + u4 + u5 = e(k)``; else ``w(k) = (p(k),)`` and ``u1 + u4 + u5 = E_ref``.
 
     Returns
     -------
@@ -147,7 +162,7 @@ def energy_ocp(params: EnergyParams = EnergyParams(), N: int = 48,
         The problem, with its linear structure set.
 
     """
-    structure = energy_linear_structure(params)
+    structure = energy_linear_structure(params, demand)
     eta1, eta2 = params.eta1, params.eta2
 
     def f(x, u, w):
@@ -157,13 +172,24 @@ def energy_ocp(params: EnergyParams = EnergyParams(), N: int = 48,
     def l(x, u, w):  # noqa: E743 (the paper names the stage cost l)
         return w[0] * (u[0] + u[1] + u[2])
 
+    balance = {'n_w': N_W + 1, 'e': np.zeros(1), 'D': np.array([[0.0, 1.0]])} if demand else {
+        'n_w': N_W, 'e': np.array([params.e_ref])}
     return EconomicOCP(
-        n_x=N_X, n_u=N_U, n_w=N_W, f=f, l=l,
+        n_x=N_X, n_u=N_U, f=f, l=l,
         x_lb=np.zeros(N_X), x_ub=params.x_max,
         u_lb=np.zeros(N_U), u_ub=np.full(N_U, params.u_max),
-        E=np.array([[1.0, 0.0, 0.0, 1.0, 1.0]]), e=np.array([params.e_ref]),
+        E=np.array([[1.0, 0.0, 0.0, 1.0, 1.0]]),
         gamma=gamma, N=N, terminal_idx=(0, 1), linear=structure,
-        state_names=STATE_NAMES, input_names=INPUT_NAMES)
+        state_names=STATE_NAMES, input_names=INPUT_NAMES, **balance)
+
+
+def step_demand(params: EnergyParams, w_k) -> float:
+    """
+    Return the demand ``e(k)`` of the step with data ``w_k``.
+
+    ``w_k = (p(k), e(k))`` carries it; ``w_k = (p(k),)`` does not, and ``E_ref`` holds.
+    """
+    return float(w_k[1]) if len(w_k) > N_W else params.e_ref
 
 
 @dataclass(frozen=True)
@@ -185,14 +211,20 @@ class RulePolicy:
     params: EnergyParams = EnergyParams()
 
     def __call__(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """Return ``pi(x)`` for the battery state ``x`` and the step data ``w = (p(k),)``."""
+        """
+        Return ``pi(x)`` for the battery state ``x`` and the step data ``w``.
+
+        ``w = (p(k),)``, or ``(p(k), e(k))`` with the step's demand in place of ``E_ref``
+        (:func:`step_demand`).
+        """
         p = self.params
         x2 = float(x[1])
+        demand = step_demand(p, w)
         if float(w[0]) < p.p_bar:
             u3 = min(p.u3_bar, max(0.0, (p.x2_max - x2) / p.eta2))
-            return np.array([p.e_ref, 0.0, u3, 0.0, 0.0])
-        u5 = min(p.e_ref, max(0.0, p.eta2 * x2))
-        return np.array([p.e_ref - u5, 0.0, 0.0, 0.0, u5])
+            return np.array([demand, 0.0, u3, 0.0, 0.0])
+        u5 = min(demand, max(0.0, p.eta2 * x2))
+        return np.array([demand - u5, 0.0, 0.0, 0.0, u5])
 
 
 def cost_shift(params: EnergyParams, p_min: float) -> float:
@@ -225,6 +257,11 @@ def cost_shift(params: EnergyParams, p_min: float) -> float:
     return max(0.0, -float(p_min)) * IMPORTS * params.u_max
 
 
-def grid_only_input(params: EnergyParams) -> np.ndarray:
-    """Return the safe command that meets demand from the grid alone: ``(E_ref, 0, 0, 0, 0)``."""
-    return np.array([params.e_ref, 0.0, 0.0, 0.0, 0.0])
+def grid_only_input(params: EnergyParams, w_k=(0.0,)) -> np.ndarray:
+    """
+    Return the safe command that meets demand from the grid alone: ``(e(k), 0, 0, 0, 0)``.
+
+    ``e(k)`` is the step's demand (:func:`step_demand`): ``E_ref`` for step data without
+    one, so a caller with step data ``(p(k),)`` may leave ``w_k`` out.
+    """
+    return np.array([step_demand(params, w_k), 0.0, 0.0, 0.0, 0.0])

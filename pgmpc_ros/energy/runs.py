@@ -65,7 +65,7 @@ def energy_controller(name: str, ocp: EconomicOCP, params: EnergyParams,
     policy = policy or RulePolicy(params)
 
     def safe_input(x, w_k):
-        return grid_only_input(params)
+        return grid_only_input(params, w_k)
     if name == 'pgmpc':
         solver = make_solver(ocp, terminal, backend, time_limit)
         return PolicyGuidedMPC(ocp, policy, solver, terminal, safe_input=safe_input)

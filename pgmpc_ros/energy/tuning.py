@@ -205,7 +205,8 @@ def tune(period: Period, engine: Engine = in_process,
                                            [r for r in rhos if r not in known]), engine, done)
     chosen = best(sorted([*by_rho, *known.values()], key=lambda r: r.cell.rho))
     optimum = perfect_foresight_optimum(period).total_cost
-    grid = float(grid_only_costs(period.scenario.params, period.prices).sum())
+    s = period.scenario
+    grid = float(grid_only_costs(s.params, s.w[:s.steps]).sum())
     return TuneResult(guide=guide, tau=tau, rho=chosen.cell.rho, cost=chosen.cost,
                       grid_only=grid, optimum=optimum,
                       cells=(*policy, *by_tau, *by_rho))

@@ -16,16 +16,17 @@
 The plant's check of a received command (no math here: the core's constraint functions).
 
 A command is acceptable when it has ``n_u`` finite entries, lies within the input bounds,
-meets the demand balance ``E u = e`` and keeps the next state within its bounds, each
-within a tolerance. :func:`check_command` returns the reason a command fails, so the
-caller can count and log it.
+meets the step's demand balance ``E u = e + D w(k)`` and keeps the next state within
+its bounds, each within a tolerance. :func:`check_command` returns the reason a command
+fails, so the caller can count and log it.
 """
 
 import math
 
 import numpy as np
 
-from pgmpc_ros.core.problem import balance_excess, bounds_excess, EconomicOCP, state_violation
+from pgmpc_ros.core.problem import (balance_excess, balance_rhs, bounds_excess, EconomicOCP,
+                                    state_violation)
 
 #: Kinds of rejection, in the order they are checked (``names``: the command's names are
 #: not ``u1..u5`` in some order, found when the message is read).
@@ -78,7 +79,8 @@ class CommandCheck:
         bounds = bounds_excess(values, ocp.scalar.u_lb, ocp.scalar.u_ub)
         if bounds > self.tol:
             return 'bounds', f'command is outside the input bounds by {bounds:.3g}'
-        balance = max(bounds, balance_excess(ocp.scalar, values))   # = input_violation
+        rhs = balance_rhs(ocp, w_k).tolist()    # the balance of this step: e + D w(k)
+        balance = max(bounds, balance_excess(ocp.scalar, values, rhs))   # = input_violation
         if balance > self.tol:
             return 'balance', f'command misses the demand balance by {balance:.3g}'
         beyond = state_violation(ocp, ocp.f(x, u, w_k))

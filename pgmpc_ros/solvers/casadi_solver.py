@@ -85,11 +85,18 @@ def _tile(column: np.ndarray, n: int) -> casadi.DM:
     return casadi.repmat(casadi.DM(np.asarray(column, dtype=float)), 1, n)
 
 
-def _middle_input(ocp: EconomicOCP) -> np.ndarray:
-    """Return the middle of the input bounds put in ``U`` (the middle itself if it cannot be)."""
+def _middle_inputs(ocp: EconomicOCP, w: np.ndarray) -> np.ndarray:
+    """
+    Return the middle of the input bounds put in each stage's ``U(k)``, one row per row of ``w``.
+
+    A stage whose ``U(k)`` the middle cannot be put in keeps the middle itself.
+    """
     middle = 0.5 * (ocp.u_lb + ocp.u_ub)
-    exact = exact_input(ocp, middle)
-    return middle if exact is None else exact
+    rows = []
+    for w_k in w:
+        exact = exact_input(ocp, middle, w_k)
+        rows.append(middle if exact is None else exact)
+    return np.array(rows)
 
 
 def region_kind(terminal: Optional[TerminalIngredients]) -> str:
@@ -182,7 +189,11 @@ class CasadiSolver:
         opti.subject_to(opti.bounded(_tile(ocp.u_lb, N), U, _tile(ocp.u_ub, N)))
         opti.subject_to(opti.bounded(_tile(ocp.x_lb, N), X[:, 1:], _tile(ocp.x_ub, N)))
         if ocp.E.shape[0]:
-            opti.subject_to(casadi.mtimes(casadi.DM(ocp.E), U) == _tile(ocp.e, N))
+            # each stage's balance E u(k) = e + D w(k) (balance_rhs); D w only where D != 0
+            rhs = _tile(ocp.e, N)
+            if ocp.varying_balance:
+                rhs = rhs + casadi.mtimes(casadi.DM(ocp.D), W)
+            opti.subject_to(casadi.mtimes(casadi.DM(ocp.E), U) == rhs)
         problem = {'opti': opti, 'X': X, 'U': U, 'x0': x0, 'W': W}
         if self.terminal is not None:
             idx = list(ocp.terminal_idx)
@@ -235,9 +246,9 @@ class CasadiSolver:
         elif self._last_u is not None:
             u = np.vstack([self._last_u[1:], self._last_u[-1:]])
         else:
-            u = np.tile(_middle_input(ocp), (ocp.N, 1))
+            u = _middle_inputs(ocp, w[:ocp.N])
         if not np.all(np.isfinite(u)):
-            u = np.tile(_middle_input(ocp), (ocp.N, 1))
+            u = _middle_inputs(ocp, w[:ocp.N])
         xs = np.empty((ocp.N + 1, ocp.n_x))
         xs[0] = x
         for k in range(ocp.N):
@@ -318,7 +329,7 @@ class CasadiSolver:
         for k in range(ocp.N):
             x_next = np.asarray(ocp.f(xs[k], u[k], w[k]), dtype=float).reshape(-1)
             worst = max(worst, float(np.max(np.abs(xs[k + 1] - x_next))),
-                        input_violation(ocp, u[k]), state_violation(ocp, xs[k + 1]))
+                        input_violation(ocp, u[k], w[k]), state_violation(ocp, xs[k + 1]))
         if self.terminal is not None:
             idx = list(ocp.terminal_idx)
             dist = float(np.linalg.norm(xs[ocp.N, idx] - np.asarray(x_f, dtype=float)[idx]))

@@ -152,6 +152,11 @@ class InputElimination:
         Input components eliminated through ``E u = e``.
     E_rest, e_rest : numpy.ndarray
         Equalities that could not be eliminated, in terms of ``v`` (``E_rest v = e_rest``).
+    K_u, K_rest : numpy.ndarray
+        How the step data move ``u_c`` and ``e_rest`` when the balance is
+        ``E u = e + D w(k)``: at step ``k`` they are ``u_c + K_u w(k)`` and
+        ``e_rest + K_rest w(k)`` (zero with ``D = 0``). Shapes ``(n_u, n_w)`` and
+        ``(len(e_rest), n_w)``.
 
     """
 
@@ -161,20 +166,25 @@ class InputElimination:
     pivots: tuple
     E_rest: np.ndarray
     e_rest: np.ndarray
+    K_u: np.ndarray
+    K_rest: np.ndarray
 
 
 def eliminate_inputs(ocp: EconomicOCP) -> InputElimination:
     """
     Eliminate ``E u = e`` through pivot columns where ``E`` allows it.
 
-    Gauss-Jordan elimination on ``[E | e]``; each row's pivot is the column that keeps the
+    Gauss-Jordan elimination on ``[E | e | D]``; each row's pivot is the column that keeps the
     reduced problem sparsest: one that does not enter the dynamics (zero column of ``B``),
     then the fewest non-zeros in ``E``, then the largest entry. If ``E`` has dependent rows
     that are consistent they are dropped; an inconsistent ``E u = e`` is kept as equality
     rows so that the solver reports it infeasible.
     """
     n_u = ocp.n_u
-    M = np.hstack([np.array(ocp.E, float), np.array(ocp.e, float)[:, None]])
+    # the columns of D go through the same row operations as e: e + D w(k) is reduced
+    # as e and D are, and the columns of E and e see exactly the operations they saw alone
+    M = np.hstack([np.array(ocp.E, float), np.array(ocp.e, float)[:, None],
+                   np.array(ocp.D, float)])
     B = ocp.linear.B
     in_dynamics = np.any(B != 0.0, axis=0)
     pivots, rest = [], []
@@ -183,7 +193,7 @@ def eliminate_inputs(ocp: EconomicOCP) -> InputElimination:
         row = M[r, :n_u]
         cand = [j for j in range(n_u) if abs(row[j]) > _PIVOT_TOL * scale]
         if not cand:
-            if abs(M[r, n_u]) > _PIVOT_TOL * scale:
+            if np.any(np.abs(M[r, n_u:]) > _PIVOT_TOL * scale):
                 rest.append(r)          # 0 = e_r != 0: kept, the solver reports infeasible
             continue
         j = min(cand, key=lambda c: (bool(in_dynamics[c]),
@@ -198,38 +208,62 @@ def eliminate_inputs(ocp: EconomicOCP) -> InputElimination:
     free = tuple(j for j in range(n_u) if j not in pivot_cols)
     T = np.zeros((n_u, len(free)))
     u_c = np.zeros(n_u)
+    K_u = np.zeros((n_u, ocp.n_w))
     for col, j in enumerate(free):
         T[j, col] = 1.0
     for r, j in pivots:
         T[j] = -M[r, list(free)]
         u_c[j] = M[r, n_u]
+        K_u[j] = M[r, n_u + 1:]
     E_rest = M[rest][:, list(free)] if rest else np.zeros((0, len(free)))
     e_rest = M[rest, n_u] if rest else np.zeros(0)
+    K_rest = M[rest, n_u + 1:] if rest else np.zeros((0, ocp.n_w))
     return InputElimination(T=T, u_c=u_c, free=free, pivots=tuple(pivot_cols),
-                            E_rest=E_rest, e_rest=e_rest)
+                            E_rest=E_rest, e_rest=e_rest, K_u=K_u, K_rest=K_rest)
+
+
+def stage_offsets(elim: InputElimination, w: np.ndarray) -> np.ndarray:
+    r"""
+    Return ``u_c(k)`` of each stage, one row per row of ``w``: the inputs at ``v = 0``.
+
+    .. math::
+
+        u(k) = u_c(k) + T v(k), \qquad u_c(k) = u_c + K_u w(k),
+
+    so that ``E u(k) = e + D w(k)`` for every ``v(k)``.
+    """
+    return elim.u_c[None, :] + np.asarray(w, dtype=float) @ elim.K_u.T
 
 
 def input_rows(ocp: EconomicOCP, elim: InputElimination):
     """
-    Return ``(G, h)``: ``G v <= h`` is ``u_lb <= u_c + T v <= u_ub`` without redundant rows.
+    Return ``(G, h, S)``: ``G v <= h`` is ``u_lb <= u_c + T v <= u_ub`` without redundant rows.
 
-    Infinite bounds give no row. A row is redundant when the other rows (and the
-    equalities that could not be eliminated) already imply it: ``max g_i v`` over them,
-    a small LP solved once at build time, is at most ``h_i``. Rows are dropped one at a
-    time, each checked against the rows still kept. In the example ``u1 <= 100``
-    (``u4 + u5 >= -60``), ``u4 <= 100`` and ``u5 <= 100`` go: ``u1 >= 0`` (``u4 + u5 <= 40``)
-    and ``u4, u5 >= 0`` imply them. 7 rows per step remain of 10.
+    ``S`` (one row per row of ``G``, ``n_u`` columns) holds the sign of the input each row
+    bounds, so that a stage whose offset is ``u_c + K_u w(k)`` (:func:`stage_offsets`) has the
+    right-hand side ``h - S K_u w(k)``. Infinite bounds give no row. A row is redundant when
+    the other rows (and the equalities that could not be eliminated) already imply it: ``max
+    g_i v`` over them, a small LP solved once at build time, is at most ``h_i``. Rows are
+    dropped one at a time, each checked against the rows still kept. In the example ``u1 <=
+    100`` (``u4 + u5 >= -60``), ``u4 <= 100`` and ``u5 <= 100`` go: ``u1 >= 0`` (``u4 + u5 <=
+    40``) and ``u4, u5 >= 0`` imply them. 7 rows per step remain of 10. When the balance
+    depends on the step data (``ocp.varying_balance``) no row is dropped: what the others imply
+    then changes from step to step.
     """
     from scipy.optimize import linprog
-    rows, rhs = [], []
+    rows, rhs, signs = [], [], []
     for i in range(ocp.n_u):
         for sign, bound in ((1.0, ocp.u_ub[i]), (-1.0, ocp.u_lb[i])):
             if np.isfinite(bound):
                 rows.append(sign * elim.T[i])
                 rhs.append(sign * (bound - elim.u_c[i]))
+                signs.append(sign * np.eye(ocp.n_u)[i])
     G = np.array(rows).reshape(-1, elim.T.shape[1])
     h = np.array(rhs)
+    S = np.array(signs).reshape(-1, ocp.n_u)
     keep = list(range(G.shape[0]))
+    if ocp.varying_balance:
+        return G, h, S
     eq = ({'A_eq': elim.E_rest, 'b_eq': elim.e_rest} if elim.E_rest.shape[0] else {})
     for i in range(G.shape[0]):
         others = [j for j in keep if j != i]
@@ -239,7 +273,20 @@ def input_rows(ocp: EconomicOCP, elim: InputElimination):
                          method='highs', **eq)
         if result.status == 0 and -result.fun <= h[i] + 1e-12 * max(1.0, abs(h[i])):
             keep.remove(i)
-    return G[keep], h[keep]
+    return G[keep], h[keep], S[keep]
+
+
+def offset_cost(ocp: EconomicOCP, disc: np.ndarray, w: np.ndarray, offsets: np.ndarray,
+                G_uc: np.ndarray) -> float:
+    """
+    Return ``sum_k gamma^k w(k)^T G u_c(k)``: the cost of the offsets, not in the program.
+
+    ``G_uc`` is ``G u_c``, used as it is when the balance is constant (``offsets`` then has
+    one row).
+    """
+    if not ocp.varying_balance:
+        return float(disc @ (w @ G_uc))
+    return float(disc @ np.sum((w @ ocp.linear.G) * offsets, axis=1))
 
 
 def variable_scaling(ocp: EconomicOCP, elim: InputElimination):
@@ -369,6 +416,8 @@ class ClarabelSolver:
         self._GT = ocp.linear.G @ elim.T
         self._G_uc = ocp.linear.G @ elim.u_c
         self._b_rows = list(range(n_x))
+        if ocp.varying_balance:     # the balance rows of every stage follow w as well
+            self._b_rows = list(range(self._bound_span.start + N * self._h_u.shape[0]))
         if self.terminal is not None:
             # x_f in the first cone, tau, and x_f in the second cone (hard only).
             last = self._tau_row + (0 if self._soft else self._n_t)
@@ -415,7 +464,7 @@ class ClarabelSolver:
             n_eq += N * elim.E_rest.shape[0]
         cones.append(clarabel.ZeroConeT(n_eq))
         # Input and state bounds: non-negative cone.
-        G_u, h_u = input_rows(ocp, elim)
+        G_u, h_u, S_u = input_rows(ocp, elim)
         sel = [np.isfinite(ocp.x_ub), np.isfinite(ocp.x_lb)]
         G_x = np.vstack([np.eye(n_x)[sel[0]], -np.eye(n_x)[sel[1]]])
         h_x = np.concatenate([ocp.x_ub[sel[0]], -ocp.x_lb[sel[1]]])
@@ -429,6 +478,9 @@ class ClarabelSolver:
         # The bound rows of the inputs, then of the states, in step order (warm starts):
         # one span, and the blocks in it.
         self._bound_span = slice(n_eq, rows)
+        # the rows whose right-hand side follows the step data when the balance does
+        self._b_dyn, self._n_rest, self._h_u = b_parts[0].copy(), elim.E_rest.shape[0], h_u
+        self._u_shift = S_u @ elim.K_u      # h(k) = h_u - S K_u w(k)
         self._bound_blocks = (slice(0, N * G_u.shape[0]), slice(N * G_u.shape[0], rows - n_eq))
         return blocks, b_parts, cones
 
@@ -526,7 +578,11 @@ class ClarabelSolver:
         q, b = self._q, self._b
         # q(v(k)) = gamma^k T^T G^T w(k), the cost of u(k) = u_c + T v(k) less a constant.
         q[:self._x_off] = (self._disc[:, None] * (w @ self._GT)).ravel()
-        b[:n_x] = self._B_uc + self._Ax0 @ x
+        if ocp.varying_balance:
+            self._set_balance_rows(w)
+        else:
+            b[:n_x] = self._B_uc
+        b[:n_x] += self._Ax0 @ x
         if self.terminal is not None:
             if x_f is None:
                 raise ValueError('PG-MPC solve needs x_f')
@@ -564,17 +620,31 @@ class ClarabelSolver:
             return failed_plan(status, N, n_x, ocp.n_u, elapsed)
         z = z * self._D
         v = z[:self._x_off].reshape(N, n_v)
-        u = elim.u_c[None, :] + v @ elim.T.T
+        offsets = stage_offsets(elim, w) if ocp.varying_balance else elim.u_c[None, :]
+        u = offsets + v @ elim.T.T
         xs = np.vstack([x[None, :], z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)])
         with np.errstate(over='ignore', invalid='ignore'):   # checked just below
             objective = (float(solution.obj_val) * cost_scale
-                         + float(self._disc @ (w @ self._G_uc)))
+                         + offset_cost(ocp, self._disc, w, offsets, self._G_uc))
         if not np.isfinite(objective):      # prices near the float range: no finite cost
             self._previous = None
             return failed_plan('numerical_error', N, n_x, ocp.n_u, elapsed)
         slack = max(0.0, float(z[self._s_col])) if self._soft else 0.0
         return Plan(ok=True, status=status, u=u, x=xs, objective=objective, solve_s=elapsed,
                     terminal_slack=slack)
+
+    def _set_balance_rows(self, w: np.ndarray) -> None:
+        """Set ``b`` of each stage's dynamics, leftover equality and input rows from ``w``."""
+        ocp, elim, b = self.ocp, self.elim, self._b
+        N, n_x = ocp.N, ocp.n_x
+        shift = w @ elim.K_u.T      # u_c(k) - u_c
+        b[:N * n_x] = self._b_dyn + (shift @ ocp.linear.B.T).ravel()
+        n_rest = N * self._n_rest
+        if n_rest:
+            b[N * n_x:N * n_x + n_rest] = np.tile(elim.e_rest, N) + (w @ elim.K_rest.T).ravel()
+        start = self._bound_span.start
+        n_h = N * self._h_u.shape[0]
+        b[start:start + n_h] = np.tile(self._h_u, N) - (w @ self._u_shift.T).ravel()
 
     def _bound_solution(self, solution, weights: Optional[np.ndarray]) -> tuple:
         """Return ``(s, z)`` of each block of bound rows, unscaled: ``s / r`` and ``z r``."""

@@ -16,8 +16,9 @@
 Convex horizon solver: a cvxpy problem built once (DPP), solved with Clarabel.
 
 This is the readable reference formulation. Only parameter values change per step: the
-initial state, the discounted cost weights ``gamma^k G^T w(k)``, ``x_f``, ``tau``, ``rho``
-and, for a soft terminal constraint (``slack_penalty > 0``), the penalty. It needs
+initial state, the discounted cost weights ``gamma^k G^T w(k)``, ``x_f``, ``tau``, ``rho``,
+for a balance that depends on the step data the right-hand sides ``e + D w(k)`` and, for a
+soft terminal constraint (``slack_penalty > 0``), the penalty. It needs
 :attr:`EconomicOCP.linear`.
 
 The soft terminal constraint is ``|x(N) - x_f| <= tau + s`` with ``s >= 0`` and
@@ -32,7 +33,7 @@ from typing import Optional
 import cvxpy as cp
 import numpy as np
 
-from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
+from pgmpc_ros.core.problem import balance_rhs_sequence, EconomicOCP, TerminalIngredients
 from pgmpc_ros.core.solver import failed_plan, Plan
 
 _OK = (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
@@ -86,12 +87,17 @@ class CvxpySolver:
         self._u = cp.Variable((N, n_u), name='u')
         self._x = cp.Variable((N + 1, n_x), name='x')
         self._s = None
+        self._e = None
         cons = [self._x[0] == self._x0,
                 self._x[1:] == self._x[:-1] @ A.T + self._u @ B.T,
                 self._u >= ocp.u_lb[None, :], self._u <= ocp.u_ub[None, :],
                 self._x[1:] >= ocp.x_lb[None, :], self._x[1:] <= ocp.x_ub[None, :]]
         if ocp.E.shape[0]:
-            cons.append(self._u @ ocp.E.T == np.tile(ocp.e, (N, 1)))
+            if ocp.varying_balance:     # E u(k) = e + D w(k): a parameter per stage
+                self._e = cp.Parameter((N, ocp.E.shape[0]), name='e')
+                cons.append(self._u @ ocp.E.T == self._e)
+            else:
+                cons.append(self._u @ ocp.E.T == np.tile(ocp.e, (N, 1)))
         objective = cp.sum(cp.multiply(self._q, self._u))
         if terminal is not None:
             idx = list(ocp.terminal_idx)
@@ -137,6 +143,8 @@ class CvxpySolver:
         ocp = self.ocp
         self._x0.value = np.asarray(x, dtype=float)
         self._q.value = discounted_weights(ocp, w)
+        if self._e is not None:
+            self._e.value = np.array(balance_rhs_sequence(ocp, w, ocp.N))
         if self.terminal is not None:
             if x_f is None:
                 raise ValueError('PG-MPC solve needs x_f')

@@ -19,7 +19,9 @@ The problem is the one :class:`~pgmpc_ros.solvers.clarabel_solver.ClarabelSolver
 (paper, eq. (pgmpc)), with the same input elimination ``u = u_c + T v``
 (:func:`~pgmpc_ros.solvers.clarabel_solver.eliminate_inputs`), written as a linear program
 that is built once and, per step, only changed in the costs of ``v`` (prices) and in row
-bounds (``x`` in the first dynamics rows, ``x_f`` in the cut rows). HiGHS keeps its basis
+bounds (``x`` in the first dynamics rows, ``x_f`` in the cut rows and, when the balance
+``E u = e + D w(k)`` depends on the step data, the rows of every stage that hold ``u_c(k)``:
+dynamics, leftover equalities and pivot-input bounds). HiGHS keeps its basis
 between solves, so each step is a dual simplex started from the previous optimal basis.
 
 * The free inputs ``v`` and the states ``x(1..N)`` are columns; their bounds are column
@@ -52,7 +54,7 @@ import numpy as np
 from pgmpc_ros.core.pgmpc import FEASIBILITY_TOL
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.core.solver import failed_plan, Plan
-from pgmpc_ros.solvers.clarabel_solver import eliminate_inputs
+from pgmpc_ros.solvers.clarabel_solver import eliminate_inputs, offset_cost, stage_offsets
 from scipy import sparse
 
 _INF = highspy.kHighsInf
@@ -246,6 +248,11 @@ class HighsSolver:
         self._upper = np.concatenate([lp.row_upper_, col_upper])
         n_plan = A.shape[0]
         self._row_lower, self._row_upper = self._lower[:n_plan], self._upper[:n_plan]
+        # the horizon rows as built for u_c: a varying balance shifts them per step
+        self._n_horizon = N * (n_x + elim.E_rest.shape[0] + len(self._piv))
+        self._base_lower = self._row_lower[:self._n_horizon].copy()
+        self._base_upper = self._row_upper[:self._n_horizon].copy()
+        self._horizon_rows_index = np.arange(self._n_horizon, dtype=np.int32)
         self._col_lower, self._col_upper = self._lower[n_plan:], self._upper[n_plan:]
         self._v_cols = np.arange(self._x_off, dtype=np.int32)
         self._x0_rows = np.arange(n_x, dtype=np.int32)
@@ -292,6 +299,7 @@ class HighsSolver:
         # u_lb <= u_c + T v <= u_ub for the eliminated inputs: one ranged row each
         piv = [j for j in elim.pivots
                if np.isfinite(ocp.u_lb[j]) or np.isfinite(ocp.u_ub[j])]
+        self._piv = piv
         if piv:
             rows.append(row_block(sparse.kron(eye_N, elim.T[piv]),
                                   sparse.csr_matrix((N * len(piv), N * n_x))))
@@ -415,7 +423,10 @@ class HighsSolver:
             self.warm_solves += 1
         costs = (self._disc_col * (w @ self._GT)).ravel()
         h.changeColsCost(len(self._v_cols), self._v_cols, costs)
-        b0 = self._B_uc + ocp.linear.A @ x
+        if ocp.varying_balance:
+            b0 = self._set_balance_bounds(w) + ocp.linear.A @ x
+        else:
+            b0 = self._B_uc + ocp.linear.A @ x
         self._row_lower[:n_x] = self._row_upper[:n_x] = b0
         if centre is None:
             h.changeRowsBounds(n_x, self._x0_rows, b0, b0)
@@ -435,6 +446,26 @@ class HighsSolver:
         lower[:n_x] = upper[:n_x] = b0
         np.negative(self._directions @ centre, out=lower[n_x:])
         self._h.changeRowsBounds(len(lower), self._step_rows, lower, upper)
+
+    def _set_balance_bounds(self, w: np.ndarray) -> np.ndarray:
+        """
+        Set the bounds of each stage's rows that hold ``u_c(k) = u_c + K_u w(k)``.
+
+        Returns ``B u_c(0)``, the part of the first dynamics rows that is not ``A x(0)``.
+        """
+        ocp, elim = self.ocp, self.elim
+        n_x = ocp.n_x
+        shift = w @ elim.K_u.T      # u_c(k) - u_c
+        dyn = (shift @ ocp.linear.B.T).ravel()
+        rest = (w @ elim.K_rest.T).ravel()
+        piv = shift[:, self._piv].ravel()
+        change = np.concatenate([dyn, rest, -piv])
+        lower = self._base_lower + change
+        upper = self._base_upper + change      # infinite bounds stay infinite
+        self._row_lower[:self._n_horizon] = lower
+        self._row_upper[:self._n_horizon] = upper
+        self._h.changeRowsBounds(self._n_horizon, self._horizon_rows_index, lower, upper)
+        return self._B_uc + dyn[:n_x]
 
     def _solve_with_cuts(self, centre: Optional[np.ndarray], start: float):
         """
@@ -522,11 +553,13 @@ class HighsSolver:
         h = self._h
         z = self._z
         v = z[:self._x_off].reshape(N, self._n_v)
-        u = elim.u_c[None, :] + v @ elim.T.T
+        offsets = stage_offsets(elim, w) if ocp.varying_balance else elim.u_c[None, :]
+        u = offsets + v @ elim.T.T
         xs = np.empty((N + 1, n_x))
         xs[0] = x
         xs[1:] = z[self._x_off:self._x_off + N * n_x].reshape(N, n_x)
-        objective = float(h.getObjectiveValue()) + float(self._disc @ (w @ self._G_uc))
+        objective = float(h.getObjectiveValue()) + offset_cost(ocp, self._disc, w, offsets,
+                                                               self._G_uc)
         if self.terminal is not None:
             objective += ocp.gamma ** N * self.terminal.rho * t_gap
         if not math.isfinite(objective):        # z is finite: _bound_miss checked it

@@ -97,7 +97,7 @@ def assert_admissible(x, u, w_k):
     """Assert the command keeps U and its next state X (and passes the final check as is)."""
     COUNTS['commands checked'] += 1
     assert u.shape == (OCP.n_u,) and np.all(np.isfinite(u))
-    assert input_violation(OCP, u) <= 1e-6
+    assert input_violation(OCP, u, w_k) <= 1e-6
     assert state_violation(OCP, OCP.f(x, u, w_k)) <= 1e-6
     _, report = safe_command(OCP, x, u, w_k, GRID)
     assert report.action in ('passed', 'repaired'), report

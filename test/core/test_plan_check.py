@@ -130,7 +130,7 @@ def test_the_first_state_and_the_inputs_keep_feasibility_tol():
 
 def test_the_one_pass_common_case_predicts_as_predict_does():
     plan_u = controller(0.0).step(X0, W[:N + 1]).plan_u
-    last = _within_feasibility_tol(OCP, X0, plan_u)
+    last = _within_feasibility_tol(OCP, X0, plan_u, W)
     assert last is not None
     assert np.array_equal(last, predict(OCP, X0, plan_u, W)[-1])     # the same bits
     # beyond FEASIBILITY_TOL (here the first state, 2e-6 below empty) it leaves the plan
@@ -138,5 +138,5 @@ def test_the_one_pass_common_case_predicts_as_predict_does():
     u = np.tile(grid_only_input(PARAMS), (N, 1))
     u[0, 3] = 2e-6 * PARAMS.eta1
     u[0, 0] -= u[0, 3]
-    assert _within_feasibility_tol(OCP, np.array([0.0, 6720.0]), u) is None
+    assert _within_feasibility_tol(OCP, np.array([0.0, 6720.0]), u, W) is None
     assert not in_U_N(OCP, np.array([0.0, 6720.0]), u, W, None, None)

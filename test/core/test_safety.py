@@ -67,7 +67,7 @@ def _assert_admissible(ocp, x, u, models=()):
     COUNTS['commands checked'] += 1
     ok = (u.shape == (ocp.n_u,) and np.all(np.isfinite(u))
           and np.all(u >= ocp.u_lb) and np.all(u <= ocp.u_ub)
-          and balance_residual(ocp, u) <= BALANCE_RTOL
+          and balance_residual(ocp, u, np.zeros(ocp.n_w)) <= BALANCE_RTOL
           and next_state_violation(ocp, np.asarray(x, float), u, np.zeros(ocp.n_w),
                                    models) <= STATE_TOL)
     COUNTS['commands violating a constraint'] += int(not ok)
@@ -149,7 +149,7 @@ def test_no_safe_fallback_is_reported_unsafe():
     out, report = safe_command(OCP, x, [np.inf] * 5, [1.0], [[0.0, 0.0, 0.0, 0.0, 40.0]])
     assert report.action == 'unsafe' and not report.safe
     assert 'no fallback' in report.reason
-    assert input_violation(OCP, out) <= 1e-12   # still in U, but the caller must not publish
+    assert input_violation(OCP, out, [1.0]) <= 1e-12   # in U, but the caller must not publish
     _, bad_state = safe_command(OCP, [np.nan, 1.0], GRID, [1.0], GRID)
     assert bad_state.action == 'unsafe' and not bad_state.safe
 
@@ -177,7 +177,7 @@ def test_garbage_on_a_problem_with_two_balances(x, u):
     safe = np.array([1.0, 0.0, 1.5, 0.0])      # f(x, safe) = x
     out, report = safe_command(ocp, [x], u[:4], [0.0], safe)
     COUNTS['garbage commands tried'] += 1
-    assert report.safe and is_exact_input(ocp, out)
+    assert report.safe and is_exact_input(ocp, out, [0.0])
     _assert_admissible(ocp, [x], out)
 
 
@@ -251,11 +251,11 @@ def _numpy_reference(ocp, u, x):
 def test_plain_python_checks_equal_their_numpy_expressions(u_list, x_list):
     u, x = np.array(u_list), np.array(x_list)
     u_viol, x_viol, residual = _numpy_reference(OCP, u, x)
-    assert input_violation(OCP, u) == pytest.approx(u_viol, rel=1e-12, abs=1e-9)
+    assert input_violation(OCP, u, [1.0]) == pytest.approx(u_viol, rel=1e-12, abs=1e-9)
     assert state_violation(OCP, x) == pytest.approx(x_viol, rel=1e-12, abs=1e-12)
-    assert balance_residual(OCP, u) == pytest.approx(residual, rel=1e-9, abs=1e-15)
+    assert balance_residual(OCP, u, [1.0]) == pytest.approx(residual, rel=1e-9, abs=1e-15)
     exact = bool(np.all(u >= OCP.u_lb) and np.all(u <= OCP.u_ub) and residual <= BALANCE_RTOL)
-    assert is_exact_input(OCP, u) == exact or abs(residual - BALANCE_RTOL) < 1e-15
+    assert is_exact_input(OCP, u, [1.0]) == exact or abs(residual - BALANCE_RTOL) < 1e-15
 
 
 def test_scalar_data_follows_replace():
@@ -263,9 +263,9 @@ def test_scalar_data_follows_replace():
     other = replace(OCP, u_ub=np.full(5, 7.0), E=np.array([[0.0, 2.0, 0.0, 0.0, 1.0]]),
                     e=np.array([3.0]))
     assert other.scalar.u_ub == (7.0,) * 5
-    assert other.scalar.E == (((1, 2.0), (4, 1.0)),) and other.scalar.e == (3.0,)
+    assert other.scalar.E == (((1, 2.0), (4, 1.0)),)
     assert OCP.scalar.E == (((0, 1.0), (3, 1.0), (4, 1.0)),)
-    assert input_violation(other, np.array([0.0, 1.0, 0.0, 0.0, 1.0])) == 0.0
+    assert input_violation(other, np.array([0.0, 1.0, 0.0, 0.0, 1.0]), [1.0]) == 0.0
 
 
 @settings(max_examples=300, deadline=None)
@@ -310,11 +310,12 @@ def test_violations_of_many_rows_are_the_rows_checked_one_by_one(u_rows, x_rows)
         E=OCP.E, e=OCP.e, gamma=1.0, N=1, terminal_idx=(0,))
     U = np.array(u_rows, dtype=float).reshape(-1, 5)
     X = np.array(x_rows, dtype=float).reshape(-1, 3)
-    assert input_sequence_violation(ocp, U) == _rows_reference(ocp, U, ocp.u_lb, ocp.u_ub,
-                                                               ocp.E, ocp.e)
+    W = np.ones((U.shape[0], 1))
+    assert input_sequence_violation(ocp, U, W) == _rows_reference(ocp, U, ocp.u_lb, ocp.u_ub,
+                                                                  ocp.E, ocp.e)
     assert state_sequence_violation(ocp, X) == _rows_reference(ocp, X, ocp.x_lb, ocp.x_ub)
     if U.size:
-        assert input_sequence_violation(ocp, U[:, :4]) == float('inf')     # wrong shape
+        assert input_sequence_violation(ocp, U[:, :4], W) == float('inf')     # wrong shape
 
 
 def test_a_state_already_outside_may_not_be_pushed_further_out():

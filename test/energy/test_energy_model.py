@@ -25,6 +25,8 @@ import pytest
 
 PARAMS = EnergyParams()
 OCP = energy_ocp(PARAMS)
+#: Step data of one step: the balance of the example does not depend on it (``D = 0``).
+W1 = np.array([1.0])
 
 
 def test_dynamics_and_cost_follow_the_paper():
@@ -64,32 +66,32 @@ def test_policy_satisfies_assumption_2(x1, x2, p):
     """pi(x) in U and f(x, pi(x)) in X for every x in X (paper, Assumption 2)."""
     x, w = np.array([x1, x2]), np.array([p])
     u = RulePolicy(PARAMS)(x, w)
-    assert input_violation(OCP, u) <= 1e-9
+    assert input_violation(OCP, u, w) <= 1e-9
     assert state_violation(OCP, OCP.f(x, u, w)) <= 1e-9
 
 
 def test_grid_only_input_is_admissible_everywhere():
     u = grid_only_input(PARAMS)
-    assert input_violation(OCP, u) == 0.0
+    assert input_violation(OCP, u, W1) == 0.0
     for x in ([0.0, 0.0], [2400.0, 33600.0]):
         assert state_violation(OCP, OCP.f(np.array(x), u, np.array([1.0]))) == 0.0
 
 
 def test_exact_input_removes_round_off_only():
     u = np.array([10.0 + 1e-9, 0.0, -1e-10, 10.0, 20.0 - 1e-9])
-    exact = exact_input(OCP, u)
-    assert is_exact_input(OCP, exact) and input_violation(OCP, exact) < 1e-12
+    exact = exact_input(OCP, u, W1)
+    assert is_exact_input(OCP, exact, W1) and input_violation(OCP, exact, W1) < 1e-12
     assert exact == pytest.approx(u, abs=1e-8)
 
 
 def test_exact_input_meets_the_balance_with_the_grid_input_at_its_bound():
     """The least-norm step would take u1 below 0: the batteries' inputs take the rest."""
     u = np.array([0.0, 0.0, 0.0, 20.0, 20.0 + 1e-7])
-    exact = exact_input(OCP, u)
-    assert is_exact_input(OCP, exact) and exact[0] == 0.0
+    exact = exact_input(OCP, u, W1)
+    assert is_exact_input(OCP, exact, W1) and exact[0] == 0.0
     assert float(np.max(np.abs(exact - u))) < 1e-7
-    assert exact_input(OCP, [np.nan, 0.0, 0.0, 20.0, 20.0]) is None
-    assert exact_input(OCP, [40.0, 0.0, 0.0, 0.0]) is None
+    assert exact_input(OCP, [np.nan, 0.0, 0.0, 20.0, 20.0], W1) is None
+    assert exact_input(OCP, [40.0, 0.0, 0.0, 0.0], W1) is None
 
 
 def _least_norm_reference(ocp, u):
@@ -111,13 +113,13 @@ def test_exact_input_is_the_least_norm_correction_where_the_bounds_allow(u, rows
         expected = _least_norm_reference(ocp, u)
     except np.linalg.LinAlgError:
         with pytest.raises(np.linalg.LinAlgError):    # dependent rows: numpy says why
-            exact_input(ocp, u)
+            exact_input(ocp, u, W1)
         return
     if np.linalg.cond(E @ E.T) > 1e8:
         return    # nearly dependent rows: two ways of solving may differ by much
-    exact = exact_input(ocp, u)
-    assert exact is None or is_exact_input(ocp, exact)
-    if balance_residual(ocp, expected) <= 1e-3 * BALANCE_RTOL:
+    exact = exact_input(ocp, u, W1)
+    assert exact is None or is_exact_input(ocp, exact, W1)
+    if balance_residual(ocp, expected, W1) <= 1e-3 * BALANCE_RTOL:
         np.testing.assert_allclose(exact, expected, rtol=1e-9, atol=1e-9)
 
 
@@ -125,10 +127,10 @@ def test_exact_input_of_the_energy_example_is_always_found():
     rng = np.random.default_rng(3)
     for _ in range(200):
         u = rng.uniform(-5.0, 105.0, 5)
-        exact = exact_input(OCP, u)
-        assert is_exact_input(OCP, exact)
+        exact = exact_input(OCP, u, W1)
+        assert is_exact_input(OCP, exact, W1)
         expected = _least_norm_reference(OCP, u)
-        if balance_residual(OCP, expected) <= 1e-3 * BALANCE_RTOL:
+        if balance_residual(OCP, expected, W1) <= 1e-3 * BALANCE_RTOL:
             np.testing.assert_allclose(exact, expected, rtol=0, atol=1e-12)
         else:   # a bound stopped the correction: the bounded inputs stay where it left them
             assert exact[1] == expected[1] and exact[2] == expected[2]

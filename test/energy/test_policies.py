@@ -75,7 +75,7 @@ def test_assumption_2_for_every_threshold(x1, x2, seen, price, q):
         policy.observe(p)
     x = np.array([x1, x2])
     u = policy(x, np.array([price]))
-    assert input_violation(OCP, u) <= 1e-9
+    assert input_violation(OCP, u, np.array([price])) <= 1e-9
     assert state_violation(OCP, OCP.f(x, u, np.array([price]))) <= 1e-9
 
 
