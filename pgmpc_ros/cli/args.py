@@ -270,6 +270,20 @@ def scenario_from_args(ns: argparse.Namespace) -> Scenario:
     return site_scenario(site, series, steps)
 
 
+def without_demand(scenario: Scenario, path: Optional[str], what: str) -> Scenario:
+    """
+    Return ``scenario`` when it has no demand column, else raise :class:`ScenarioError`.
+
+    For the commands whose own model or plant keeps the constant demand ``e_ref``: the
+    one-line error names the price file ``path`` and the command ``what``.
+    """
+    if scenario.demand is not None:
+        raise ScenarioError(f'{path}: a demand column is not supported by '
+                            f'{what} (pgmpc_compare, pgmpc_backtest, pgmpc_tune and '
+                            'pgmpc_sweep take it)')
+    return scenario
+
+
 def prices_from_arg(path: Optional[str]) -> np.ndarray:
     """
     Return the prices of ``--prices CSV`` on 30-minute steps, or the embedded profile (None).

@@ -52,7 +52,7 @@ import numpy as np
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
                                 add_x0_argument, json_line, make_parser, parse_names,
-                                scenario_from_args, usage_error)
+                                scenario_from_args, usage_error, without_demand)
 from pgmpc_ros.cli.compare import summary
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import trajectory_violation
@@ -377,7 +377,7 @@ def main(args=None) -> int:
     """Run ``pgmpc_demo``; return the exit status."""
     try:
         ns = build_parser().parse_args(args)
-        scenario = scenario_from_args(ns)
+        scenario = without_demand(scenario_from_args(ns), ns.prices, 'the ROS nodes')
         baselines = parse_baselines(ns.baselines)
         if ns.bag is not None and Path(ns.bag).exists():
             raise DemoError(f'bag directory already exists: {ns.bag}')

@@ -33,7 +33,7 @@ from typing import List
 from pgmpc_ros.cli.args import (add_backend_argument, add_controllers_argument,
                                 add_json_argument, add_prices_argument, add_steps_argument,
                                 json_line, make_parser, parse_names, scenario_from_args,
-                                usage_error)
+                                usage_error, without_demand)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.energy.mismatch import (config_dict, format_mismatch_table,
                                        MISMATCH_CONTROLLERS, mismatch_table, MismatchConfig)
@@ -92,7 +92,7 @@ def main(args=None) -> int:
         ns = build_parser().parse_args(args)
         config = config_from_args(ns)
         names = parse_controllers(ns.controllers)
-        scenario = scenario_from_args(ns)
+        scenario = without_demand(scenario_from_args(ns), ns.prices, 'pgmpc_mismatch')
     except ScenarioError as exc:
         return usage_error('pgmpc_mismatch', exc)
     with progress_bar(2 * len(names) * scenario.steps, 'mismatch', quiet=ns.quiet) as bar:

@@ -35,7 +35,8 @@ import numpy as np
 
 from pgmpc_ros.cli.args import (add_horizon_argument, add_json_argument, add_prices_argument,
                                 add_steps_argument, add_terminal_arguments, add_x0_argument,
-                                json_line, make_parser, scenario_from_args, usage_error)
+                                json_line, make_parser, scenario_from_args, usage_error,
+                                without_demand)
 from pgmpc_ros.cli.progress import add_quiet_argument, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, simulate
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
@@ -121,7 +122,7 @@ def main(args=None) -> int:
     """Run ``pgmpc_nonlinear``; return the exit status."""
     try:
         ns = build_parser().parse_args(args)
-        sc = scenario_from_args(ns)
+        sc = without_demand(scenario_from_args(ns), ns.prices, 'pgmpc_nonlinear')
         start = time.perf_counter()
         results = run_nonlinear(sc.prices, sc.x0, sc.steps, sc.N, sc.terminal, ns.quiet,
                                 None if sc.forecast == 'perfect' else sc.forecaster())

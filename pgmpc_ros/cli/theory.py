@@ -16,7 +16,8 @@
 
 import sys
 
-from pgmpc_ros.cli.args import add_prices_argument, make_parser, scenario_from_args, usage_error
+from pgmpc_ros.cli.args import (add_prices_argument, make_parser, scenario_from_args,
+                                usage_error, without_demand)
 from pgmpc_ros.core.theory import (lipschitz_estimate, policy_approximation_error, tail_end,
                                    truncation_length)
 from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
@@ -39,7 +40,7 @@ def main(args=None) -> int:
         ns = parser.parse_args(args)
         if not (0.0 < ns.gamma < 1.0) or ns.pairs < 1 or ns.steps < 1 or ns.horizon < 1:
             raise ScenarioError('need 0 < gamma < 1, pairs >= 1, steps >= 1, horizon >= 1')
-        base = scenario_from_args(ns)
+        base = without_demand(scenario_from_args(ns), ns.prices, PROG)
     except ScenarioError as exc:
         return usage_error(PROG, exc)
     ocp = base.ocp

@@ -76,6 +76,10 @@ class Scenario:
     history : numpy.ndarray
         Realised prices before step 0, oldest first (the record a trailing guide policy
         starts from; empty: it starts with ``params.p_bar``, as the nodes do).
+    demand : numpy.ndarray or None
+        The demand ``e(k)`` of each step (energy per step, as many as ``prices``), or None:
+        ``params.e_ref`` holds. With a demand the step data are ``(p(k), e(k))`` and the
+        balance is ``u1 + u4 + u5 = e(k)``.
 
     """
 
@@ -92,6 +96,7 @@ class Scenario:
     tz: str = DEFAULT_TZ
     guide: GuideSettings = GuideSettings()
     history: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    demand: Optional[np.ndarray] = None
 
     def __post_init__(self):
         try:
@@ -111,6 +116,13 @@ class Scenario:
         object.__setattr__(self, 'prices', prices)
         object.__setattr__(self, 'history', history)
         object.__setattr__(self, 'x0', x0)
+        if self.demand is not None:
+            try:
+                demand = np.array(self.demand, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                raise ScenarioError('demand must be numbers') from None
+            demand.setflags(write=False)
+            object.__setattr__(self, 'demand', demand)
         object.__setattr__(self, 'forecast', forecast_mode(self.forecast))
         time_zone(self.tz)
         if not isinstance(self.start, datetime) or self.start.utcoffset() is None:
@@ -120,17 +132,17 @@ class Scenario:
     @property
     def ocp(self) -> EconomicOCP:
         """Return the energy problem with this scenario's horizon and discount."""
-        return energy_ocp(self.params, self.N, self.gamma)
+        return energy_ocp(self.params, self.N, self.gamma, demand=self.demand is not None)
 
     @property
     def w(self) -> np.ndarray:
-        """Return the step data of the run: rows ``(p(k),)``, shape ``(steps + N, 1)``."""
-        return self.prices[:self.steps + self.N].reshape(-1, 1)
+        """Return the step data of the run: rows ``(p(k),)`` or ``(p(k), e(k))``, ``steps + N``."""
+        return self.series.w[:self.steps + self.N]
 
     @property
     def series(self) -> PriceSeries:
-        """Return the prices as a :class:`~pgmpc_ros.energy.prices.PriceSeries` from ``start``."""
-        return PriceSeries(self.start, self.params.dt * 3600.0, self.prices)
+        """Return the prices (and demands) as a :class:`~pgmpc_ros.energy.prices.PriceSeries`."""
+        return PriceSeries(self.start, self.params.dt * 3600.0, self.prices, self.demand)
 
     def forecaster(self) -> Forecaster:
         """Return the :class:`~pgmpc_ros.energy.forecast.Forecaster` the controllers plan on."""
@@ -166,11 +178,26 @@ def validate(s: Scenario) -> None:
         raise ScenarioError('prices must be finite')
     if not isinstance(s.guide, GuideSettings):
         raise ScenarioError(f'guide must be GuideSettings, got {s.guide!r}')
+    if s.demand is not None:
+        _validate_demand(s)
     needed = s.steps + s.N
     if s.prices.size < needed:
         raise ScenarioError(
             f'price profile has {s.prices.size} rows but steps + N = {s.steps} + {s.N} '
             f'= {needed} are needed')
+
+
+def _validate_demand(s: Scenario) -> None:
+    """Raise :class:`ScenarioError` unless each ``e(k)`` lies in ``[0, u_max]``, one per price."""
+    if s.demand.shape != s.prices.shape:
+        raise ScenarioError(f'demand has {s.demand.size} steps, prices {s.prices.size}')
+    if not np.all(np.isfinite(s.demand)):
+        raise ScenarioError('demand must be finite')
+    bad = np.flatnonzero((s.demand < 0.0) | (s.demand > s.params.u_max))
+    if bad.size:
+        k = int(bad[0])
+        raise ScenarioError(f'demand {float(s.demand[k])!r} of step {k} is outside '
+                            f'[0, u_max = {s.params.u_max:g}]: the grid alone must meet it')
 
 
 def make_terminal(tau: float, rho: float) -> TerminalIngredients:

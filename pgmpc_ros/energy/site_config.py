@@ -352,14 +352,12 @@ def site_scenario(site: SiteConfig, series: PriceSeries, steps: Optional[int] = 
     if series.dt_s != site.dt_s:
         raise ScenarioError(f'the price series has steps of {series.dt_s:g} s, the site '
                             f'{site.dt_s:g} s')
-    if series.demand is not None:
-        raise ScenarioError(f'{series.source}: a demand column is not supported yet by the '
-                            'closed loops (e(k) in E u = e(k) needs the core)')
     return Scenario(prices=series.prices, x0=np.array(site.x0 if x0 is None else x0),
                     steps=series.steps - site.N if steps is None else steps, N=site.N,
                     gamma=site.gamma, terminal=site.terminal, params=site.params,
                     start=series.start, forecast=site.forecast, tz=site.tz,
-                    guide=site_guide(site), history=() if history is None else history)
+                    guide=site_guide(site), history=() if history is None else history,
+                    demand=series.demand)
 
 
 def site_guide(site: SiteConfig) -> GuideSettings:

@@ -171,6 +171,10 @@ class PlantSimNode(Node):
         try:
             self.params = energy_params(values, self.dt_s)
             series = price_series(values, self.dt_s)
+            if series.demand is not None:
+                # the forecast topic and the controller carry (N + 1) prices, one per row
+                raise NodeConfigError(f'{values["price_csv"]}: a demand column is not '
+                                      'supported by the nodes (the CLIs take it)')
             needed = self.steps + self.horizon - 1
             if series.steps < needed:
                 raise NodeConfigError(

@@ -1,0 +1,75 @@
+# Copyright 2026 pgmpc_ros authors
+#
+# Licensed under the Apache License, Version 2.0 (the "License");
+# you may not use this file except in compliance with the License.
+# You may obtain a copy of the License at
+#
+#     http://www.apache.org/licenses/LICENSE-2.0
+#
+# Unless required by applicable law or agreed to in writing, software
+# distributed under the License is distributed on an "AS IS" BASIS,
+# WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND, either express or implied.
+# See the License for the specific language governing permissions and
+# limitations under the License.
+
+"""``pgmpc_compare`` and ``pgmpc_backtest`` on a price file with a ``demand`` column."""
+
+import json
+
+import numpy as np
+from pgmpc_ros.cli import backtest, compare
+import pytest
+
+STEPS = 3 * 48
+
+
+@pytest.fixture
+def demand_file(tmp_path):
+    """Return a half-hour file of timestamp, price and demand, and its prices and demands."""
+    rng = np.random.default_rng(5)
+    hours = np.arange(STEPS) / 2.0
+    prices = 1.5 + np.sin(2.0 * np.pi * (hours - 8.0) / 24.0) + 0.3 * rng.standard_normal(STEPS)
+    demand = rng.uniform(10.0, 90.0, STEPS)
+    rows = [f'2023-03-{1 + k // 48:02d}T{(k % 48) // 2:02d}:{30 * (k % 2):02d}:00Z,'
+            f'{float(prices[k])!r},{float(demand[k])!r}' for k in range(STEPS)]
+    path = tmp_path / 'demand.csv'
+    path.write_text('timestamp,price,demand\n' + '\n'.join(rows) + '\n')
+    return path, prices, demand
+
+
+@pytest.mark.parametrize('forecast', ['perfect', 'day-ahead'])
+def test_compare_on_a_demand_file_keeps_every_step_balance(demand_file, capsys, forecast):
+    path, _, _ = demand_file
+    rc = compare.main(['--prices', str(path), '--horizon', '12', '--forecast', forecast,
+                       '--json'])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    record = json.loads(out.strip().splitlines()[-1])
+    assert set(record) == {'optimum', 'pgmpc', 'mpc', 'policy'}
+    # the violation is taken against each step's own demand e(k), not e_ref
+    assert all(r['max_violation'] <= 1e-6 for r in record.values())
+    assert all(record['optimum']['cost'] <= r['cost'] + 1e-6 for r in record.values())
+
+
+def test_backtest_on_a_demand_file_pays_each_step_demand_from_the_grid(demand_file, capsys):
+    path, prices, demand = demand_file
+    rc = backtest.main(['--prices', str(path), '--json', '--quiet'])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    total = json.loads(out.strip().splitlines()[-1])['total']
+    steps = STEPS - 48      # the default horizon N = 48 ends the period N steps early
+    assert total['grid_only'] == pytest.approx(float(np.sum(prices[:steps] * demand[:steps])))
+    for name in ('pgmpc', 'mpc', 'policy'):
+        assert total[name]['max_violation'] <= 1e-6
+        assert total['optimum'] <= total[name]['cost'] + 1e-6
+
+
+@pytest.mark.parametrize('command', ['demo', 'mismatch', 'nonlinear'])
+def test_commands_with_their_own_plant_refuse_a_demand_column(demand_file, capsys, command):
+    """Their plant or model keeps e_ref: one line naming the file, exit status 2."""
+    import importlib
+    path, _, _ = demand_file
+    rc = importlib.import_module(f'pgmpc_ros.cli.{command}').main(['--prices', str(path)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and f'{path}: a demand column is not supported' in err[0]
