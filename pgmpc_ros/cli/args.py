@@ -422,7 +422,8 @@ def add_prices_argument(parser, required: bool = False) -> None:
     """
     parser.add_argument('--prices', metavar='CSV', required=required,
                         help="price CSV: a 'price' column per step, or a 'timestamp' column "
-                             '(ISO 8601 with a UTC offset) and a price column (default: '
+                             '(ISO 8601 with a UTC offset) and a price column; an optional '
+                             "'demand' column (energy per step) replaces e_ref (default: "
                              "--params-file's price_csv, else the embedded profile)")
     parser.add_argument('--price-column', metavar='NAME',
                         help='price column (default: the only numeric one)')

@@ -77,7 +77,7 @@ def is_paper_setting(scenario: Scenario) -> bool:
     return (scenario.steps == paper.steps and scenario.N == paper.N
             and scenario.gamma == paper.gamma and scenario.terminal == paper.terminal
             and scenario.params == paper.params and scenario.forecast == paper.forecast
-            and scenario.guide == paper.guide
+            and scenario.guide == paper.guide and scenario.demand is None
             and np.array_equal(scenario.x0, paper.x0)
             and np.array_equal(scenario.prices, paper.prices))
 

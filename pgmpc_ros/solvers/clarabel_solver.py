@@ -27,7 +27,10 @@ factorisation. What it does differently from the reference formulation, and why:
   then holds to round-off by construction. This is the formulation, not a restoration:
   the controllers apply a plan's first input through
   :func:`~pgmpc_ros.core.problem.exact_input`, the package's one restoration of the
-  bounds and ``E u = e``, which removes the solver's round-off on the bounds.
+  bounds and ``E u = e``, which removes the solver's round-off on the bounds. When the
+  balance of stage ``k`` is ``E u = e + D w(k)`` the offset is per stage,
+  ``u_c(k) = u_c + K_u w(k)`` (:func:`stage_offsets`), and each step sets the right-hand
+  sides that hold it (dynamics, leftover equalities, input bounds) from the horizon's ``w``.
 * **Redundant rows dropped.** Input bound rows that the other input constraints imply are
   dropped (``u1 <= 100``, ``u4 <= 100``, ``u5 <= 100``; :func:`input_rows`), and so are
   infinite bounds: 7 rows per step of 10.
@@ -242,13 +245,13 @@ def input_rows(ocp: EconomicOCP, elim: InputElimination):
     ``S`` (one row per row of ``G``, ``n_u`` columns) holds the sign of the input each row
     bounds, so that a stage whose offset is ``u_c + K_u w(k)`` (:func:`stage_offsets`) has the
     right-hand side ``h - S K_u w(k)``. Infinite bounds give no row. A row is redundant when
-    the other rows (and the equalities that could not be eliminated) already imply it: ``max
-    g_i v`` over them, a small LP solved once at build time, is at most ``h_i``. Rows are
-    dropped one at a time, each checked against the rows still kept. In the example ``u1 <=
-    100`` (``u4 + u5 >= -60``), ``u4 <= 100`` and ``u5 <= 100`` go: ``u1 >= 0`` (``u4 + u5 <=
-    40``) and ``u4, u5 >= 0`` imply them. 7 rows per step remain of 10. When the balance
-    depends on the step data (``ocp.varying_balance``) no row is dropped: what the others imply
-    then changes from step to step.
+    the other rows (and the equalities that could not be eliminated) already imply it:
+    ``max g_i v`` over them, a small LP solved once at build time, is at most ``h_i``. Rows
+    are dropped one at a time, each checked against the rows still kept. In the example
+    ``u1 <= 100`` (``u4 + u5 >= -60``), ``u4 <= 100`` and ``u5 <= 100`` go: ``u1 >= 0``
+    (``u4 + u5 <= 40``) and ``u4, u5 >= 0`` imply them. 7 rows per step remain of 10. When
+    the balance depends on the step data (``ocp.varying_balance``) no row is dropped: what
+    the others imply then changes from step to step.
     """
     from scipy.optimize import linprog
     rows, rhs, signs = [], [], []

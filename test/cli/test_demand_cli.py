@@ -73,3 +73,16 @@ def test_commands_with_their_own_plant_refuse_a_demand_column(demand_file, capsy
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
     assert len(err) == 1 and f'{path}: a demand column is not supported' in err[0]
+
+
+def test_tune_on_a_demand_file_writes_a_file_the_backtest_takes(demand_file, capsys, tmp_path):
+    from pgmpc_ros.cli import tune
+    path, _, _ = demand_file
+    out = tmp_path / 'tuned.yaml'
+    rc = tune.main(['--prices', str(path), '-o', str(out), '--quiet'])
+    assert rc == 0, capsys.readouterr().err
+    rc = backtest.main(['--prices', str(path), '--params-file', str(out), '--json', '--quiet'])
+    text, err = capsys.readouterr()
+    assert rc == 0, err
+    total = json.loads(text.strip().splitlines()[-1])['total']
+    assert all(total[name]['max_violation'] <= 1e-6 for name in ('pgmpc', 'mpc', 'policy'))
