@@ -270,6 +270,20 @@ def scenario_from_args(ns: argparse.Namespace) -> Scenario:
     return site_scenario(site, series, steps)
 
 
+def without_demand(scenario: Scenario, path: Optional[str], what: str) -> Scenario:
+    """
+    Return ``scenario`` when it has no demand column, else raise :class:`ScenarioError`.
+
+    For the commands whose own model or plant keeps the constant demand ``e_ref``: the
+    one-line error names the price file ``path`` and the command ``what``.
+    """
+    if scenario.demand is not None:
+        raise ScenarioError(f'{path}: a demand column is not supported by '
+                            f'{what} (pgmpc_compare, pgmpc_backtest, pgmpc_tune and '
+                            'pgmpc_sweep take it)')
+    return scenario
+
+
 def prices_from_arg(path: Optional[str]) -> np.ndarray:
     """
     Return the prices of ``--prices CSV`` on 30-minute steps, or the embedded profile (None).
@@ -408,7 +422,8 @@ def add_prices_argument(parser, required: bool = False) -> None:
     """
     parser.add_argument('--prices', metavar='CSV', required=required,
                         help="price CSV: a 'price' column per step, or a 'timestamp' column "
-                             '(ISO 8601 with a UTC offset) and a price column (default: '
+                             '(ISO 8601 with a UTC offset) and a price column; an optional '
+                             "'demand' column (energy per step) replaces e_ref (default: "
                              "--params-file's price_csv, else the embedded profile)")
     parser.add_argument('--price-column', metavar='NAME',
                         help='price column (default: the only numeric one)')

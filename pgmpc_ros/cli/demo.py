@@ -52,7 +52,7 @@ import numpy as np
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
                                 add_x0_argument, json_line, make_parser, parse_names,
-                                scenario_from_args, usage_error)
+                                scenario_from_args, usage_error, without_demand)
 from pgmpc_ros.cli.compare import summary
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import trajectory_violation
@@ -198,7 +198,8 @@ def run_demo(scenario: Scenario, bag_dir=None, controller: str = 'pgmpc',
     return {
         'controller': controller,
         'cost': result.total_cost,
-        'max_violation': trajectory_violation(scenario.ocp, result.states, result.inputs),
+        'max_violation': trajectory_violation(scenario.ocp, result.states, result.inputs,
+                                              scenario.w),
         'solve_ms_p50': float(np.median(solve_s) * 1e3) if solve_s.size else None,
         'wall_s': timing.wall_s,
         'cpu_s': timing.cpu_s,
@@ -376,7 +377,7 @@ def main(args=None) -> int:
     """Run ``pgmpc_demo``; return the exit status."""
     try:
         ns = build_parser().parse_args(args)
-        scenario = scenario_from_args(ns)
+        scenario = without_demand(scenario_from_args(ns), ns.prices, 'the ROS nodes')
         baselines = parse_baselines(ns.baselines)
         if ns.bag is not None and Path(ns.bag).exists():
             raise DemoError(f'bag directory already exists: {ns.bag}')
