@@ -70,8 +70,9 @@ steps without it), and for ``rho = L`` with ``d = 0``.
 ``python -m pgmpc_ros.cli.theory`` prints the sampled ``L`` on the default scenario::
 
     gamma=0.97 pairs=400 seed=0 steps 0..124 K=796 end=920
+    guide: fixed p_bar=2 (the paper's rule)
     L_sampled=1.886455 (lower bound on L; at step 40, x1=[6.6, 33597.9], x2=[0.0, 33555.6])
-    analytic bound for the rule policy: L <= 1.909081
+    analytic bound for the guide: L <= 1.909081
     d(tau=1680, rho=1.5) from L_sampled = 649.244
 
 So the paper's ``rho = 1.5`` is below ``L`` for this policy and scenario: with its
@@ -84,7 +85,7 @@ the episode, as ``pgmpc_sweep --lipschitz auto`` uses it) the analytic bound is 
 
 from dataclasses import dataclass
 import math
-from typing import Optional, Sequence, Tuple
+from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -366,8 +367,9 @@ class LipschitzEstimate:
 def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs: int = 200,
                        seed: int = 0, margin: float = 0.0, k_max: Optional[int] = None,
                        end: Optional[int] = None, radius: Optional[float] = None,
-                       refine: bool = True) -> LipschitzEstimate:
-    """
+                       refine: bool = True, policy_at: Optional[Callable[[int], Policy]] = None
+                       ) -> LipschitzEstimate:
+    r"""
     Estimate ``L`` in ``|J_pi(x1) - J_pi(x2)| <= L |x1 - x2|`` by sampling pairs in ``X``.
 
     Both states of a pair belong to the same step ``k`` (their time components coincide,
@@ -381,6 +383,16 @@ def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs:
     ``refine`` the steepest pair is then evaluated again at up to 200 steps spread over
     ``0..k_max`` (the slope of a pair depends on the prices it meets). The result is a
     lower bound on the true ``L``.
+
+    A guide whose rule changes from step to step is fixed within one control step ``k``
+    (rollout, centre update and candidate all use the policy ``pi_k`` in force at ``k``),
+    so step ``k``'s cost-decrease inequality uses ``J_{pi_k}`` over the whole tail; with
+    ``policy_at`` the pair of step ``k`` is evaluated with ``pi_k = policy_at(k)``:
+
+    .. math::
+
+        L = \max_{0 \le k \le k_{\max}} \sup_{x_1 \ne x_2 \in X}
+            \frac{|J_{\pi_k}((x_1, k)) - J_{\pi_k}((x_2, k))|}{|x_1 - x_2|}.
 
     Parameters
     ----------
@@ -404,6 +416,8 @@ def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs:
         Neighbour distance; default 5% of the diagonal of ``X`` over ``terminal_idx``.
     refine : bool
         Re-evaluate the steepest pair at other steps (see above).
+    policy_at : callable, optional
+        ``policy_at(k)``: the policy in force at step ``k``; default ``policy``.
 
     Returns
     -------
@@ -413,12 +427,7 @@ def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs:
     """
     w = np.asarray(w, dtype=float).reshape(-1, ocp.n_w)
     rows = w.shape[0]
-    if n_pairs < 1:
-        raise ValueError(f'n_pairs must be >= 1, got {n_pairs}')
-    if margin < 0.0:
-        raise ValueError(f'margin must be >= 0, got {margin}')
-    if not (np.all(np.isfinite(ocp.x_lb)) and np.all(np.isfinite(ocp.x_ub))):
-        raise ValueError('sampling needs a bounded state box X')
+    _check_sampling(ocp, n_pairs, margin)
     k_max = rows - 1 if k_max is None else min(int(k_max), rows - 1)
     if end is None:
         K = truncation_length(ocp.gamma)
@@ -426,19 +435,11 @@ def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs:
     idx = list(ocp.terminal_idx)
     if radius is None:
         radius = 0.05 * float(np.linalg.norm((ocp.x_ub - ocp.x_lb)[idx]))
-    rng = np.random.default_rng(seed)
-    best = (0.0, 0, ocp.x_lb.copy(), ocp.x_lb.copy())
-    for i in range(n_pairs):
-        k = int(rng.integers(0, k_max + 1))
-        x1, x2 = _sample_pair(ocp, rng, i % 3, radius)
-        dist = terminal_distance(ocp, x1, x2)
-        if dist <= 1e-9:
-            continue
-        slope = _slope(ocp, policy, x1, x2, w, k, end, dist)
-        if slope > best[0]:
-            best = (slope, k, x1, x2)
+    policy_at = policy_at or (lambda k: policy)
+    best = _steepest_pair(ocp, policy_at, w, np.random.default_rng(seed), n_pairs, radius,
+                          k_max, end)
     if refine and best[0] > 0.0:
-        best = _refine(ocp, policy, best, w, k_max, end)
+        best = _refine(ocp, policy_at, best, w, k_max, end)
     return LipschitzEstimate(L_sampled=float(best[0]), margin=float(margin),
                              n_pairs=int(n_pairs), seed=int(seed), worst_step=best[1],
                              worst_x1=_frozen(best[2]), worst_x2=_frozen(best[3]))
@@ -473,19 +474,46 @@ def _sample_pair(ocp: EconomicOCP, rng: np.random.Generator, kind: int,
     return x1, x2
 
 
+def _check_sampling(ocp: EconomicOCP, n_pairs: int, margin: float) -> None:
+    """Raise ``ValueError`` unless :func:`lipschitz_estimate` can sample with these inputs."""
+    if n_pairs < 1:
+        raise ValueError(f'n_pairs must be >= 1, got {n_pairs}')
+    if margin < 0.0:
+        raise ValueError(f'margin must be >= 0, got {margin}')
+    if not (np.all(np.isfinite(ocp.x_lb)) and np.all(np.isfinite(ocp.x_ub))):
+        raise ValueError('sampling needs a bounded state box X')
+
+
+def _steepest_pair(ocp: EconomicOCP, policy_at: Callable[[int], Policy], w: np.ndarray,
+                   rng: np.random.Generator, n_pairs: int, radius: float, k_max: int,
+                   end: int) -> tuple:
+    """Return (slope, step, x1, x2) of the steepest of ``n_pairs`` sampled pairs."""
+    best = (0.0, 0, ocp.x_lb.copy(), ocp.x_lb.copy())
+    for i in range(n_pairs):
+        k = int(rng.integers(0, k_max + 1))
+        x1, x2 = _sample_pair(ocp, rng, i % 3, radius)
+        dist = terminal_distance(ocp, x1, x2)
+        if dist <= 1e-9:
+            continue
+        slope = _slope(ocp, policy_at(k), x1, x2, w, k, end, dist)
+        if slope > best[0]:
+            best = (slope, k, x1, x2)
+    return best
+
+
 def _slope(ocp: EconomicOCP, policy: Policy, x1: np.ndarray, x2: np.ndarray, w: np.ndarray,
            k: int, end: int, dist: float) -> float:
     """Return ``|J_pi((x1, k)) - J_pi((x2, k))| / dist``."""
     return abs(J_pi_at(ocp, policy, x1, w, k, end) - J_pi_at(ocp, policy, x2, w, k, end)) / dist
 
 
-def _refine(ocp: EconomicOCP, policy: Policy, best: tuple, w: np.ndarray, k_max: int,
-            end: int) -> tuple:
+def _refine(ocp: EconomicOCP, policy_at: Callable[[int], Policy], best: tuple, w: np.ndarray,
+            k_max: int, end: int) -> tuple:
     """Return ``best`` (slope, step, x1, x2) after trying its pair at up to 200 steps."""
     _, _, x1, x2 = best
     dist = terminal_distance(ocp, x1, x2)
     for k in np.unique(np.linspace(0, k_max, min(k_max + 1, 200)).round().astype(int)):
-        slope = _slope(ocp, policy, x1, x2, w, int(k), end, dist)
+        slope = _slope(ocp, policy_at(int(k)), x1, x2, w, int(k), end, dist)
         if slope > best[0]:
             best = (slope, int(k), x1, x2)
     return best

@@ -25,6 +25,7 @@ inequality must hold at every step and the transient bound for every ``T``, with
 ``CHECK_RTOL`` (1e-6) of the run's cost scale. Negative controls show the checks can fail.
 """
 
+import dataclasses
 import functools
 
 from hypothesis import given, HealthCheck, settings, strategies as st
@@ -154,6 +155,31 @@ def test_sampled_L_is_below_the_analytic_bound_and_reproducible(estimate):
                 - theory.J_pi_at(OCP, POLICY, b, W, k, END)) / 10.0
     assert slope == pytest.approx(PARAMS.eta2 * W[k, 0], rel=1e-9)
     assert slope <= rule_policy_lipschitz_bound(PARAMS, W[:END, 0], GAMMA) + 1e-9
+
+
+def test_policy_at_evaluates_each_step_with_the_policy_in_force_there():
+    # a threshold that moves from step to step: the rule of an odd step always charges,
+    # that of an even step always discharges; step k uses the threshold of k only
+    thresholds = [10.0 if k % 2 else -10.0 for k in range(41)]
+    rules = [RulePolicy(dataclasses.replace(PARAMS, p_bar=t)) for t in thresholds]
+    est = theory.lipschitz_estimate(OCP, POLICY, W, n_pairs=30, seed=2, k_max=40, end=400,
+                                    policy_at=rules.__getitem__)
+    k, x1, x2 = est.worst_step, est.worst_x1, est.worst_x2
+    slope = abs(theory.J_pi_at(OCP, rules[k], x1, W, k, 400)
+                - theory.J_pi_at(OCP, rules[k], x2, W, k, 400)) / np.linalg.norm(x1 - x2)
+    assert slope == pytest.approx(est.L_sampled)
+    fixed = theory.lipschitz_estimate(OCP, POLICY, W, n_pairs=30, seed=2, k_max=40, end=400)
+    assert est.L_sampled != pytest.approx(fixed.L_sampled)
+    same = theory.lipschitz_estimate(OCP, POLICY, W, n_pairs=30, seed=2, k_max=40, end=400,
+                                     policy_at=lambda k: POLICY)
+    assert (same.L_sampled, same.worst_step) == (fixed.L_sampled, fixed.worst_step)
+    np.testing.assert_array_equal(same.worst_x1, fixed.worst_x1)
+    # each step's slope stays below that step's analytic bound B(k)
+    for k in range(41):
+        bound = rule_policy_lipschitz_bound(PARAMS, W[k:400, 0], GAMMA, 0, thresholds[k:])
+        assert abs(theory.J_pi_at(OCP, rules[k], x1, W, k, 400)
+                   - theory.J_pi_at(OCP, rules[k], x2, W, k, 400)) \
+            <= bound * np.linalg.norm(x1 - x2) + 1e-9
 
 
 @pytest.mark.parametrize('setting, backend', [
