@@ -12,7 +12,25 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``python -m pgmpc_ros.cli.theory``: the sampled ``L`` of ``J_pi`` on a scenario's prices."""
+r"""
+``python -m pgmpc_ros.cli.theory``: the sampled ``L`` of ``J_pi`` on a scenario's prices.
+
+The guide is the scenario's (``p_bar_mode`` of ``--params-file``). The fixed rule is one
+policy for every step. The trailing-quantile rule fixes its threshold ``p_bar(k)`` within
+control step ``k``, so step ``k``'s cost-decrease inequality uses ``J_pi`` of the rule with
+``p_bar(k)`` over the whole tail, and
+
+.. math::
+
+    L = \max_{0 \le k \le k_{\max}} L_k, \qquad
+    L_k \le B(k) = \max_{j \ge 0} \gamma^j c_{\bar p(k)}(p(k + j)),
+
+with ``L_k`` the Lipschitz constant of that ``J_pi`` at step ``k`` (sampled by
+:func:`~pgmpc_ros.core.theory.lipschitz_estimate` with ``policy_at``) and ``B(k)`` the
+analytic bound of :func:`~pgmpc_ros.energy.lipschitz.rule_policy_lipschitz_bound` with the
+threshold of step ``k``. The thresholds are those of the closed loop's own guide policy fed
+each step's realised price (:func:`~pgmpc_ros.energy.runs.guide_by_step`).
+"""
 
 import sys
 
@@ -21,10 +39,22 @@ from pgmpc_ros.cli.args import (add_prices_argument, make_parser, scenario_from_
 from pgmpc_ros.core.theory import (lipschitz_estimate, policy_approximation_error, tail_end,
                                    truncation_length)
 from pgmpc_ros.energy.lipschitz import rule_policy_lipschitz_bound
-from pgmpc_ros.energy.model import cost_shift, RulePolicy
+from pgmpc_ros.energy.model import cost_shift
+from pgmpc_ros.energy.runs import guide_by_step, guide_threshold
 from pgmpc_ros.energy.scenario import ScenarioError
 
 PROG = 'python -m pgmpc_ros.cli.theory'
+
+
+def guide_line(scenario, thresholds, worst_step: int) -> str:
+    """Return the line that names the guide and the thresholds ``p_bar(k)`` it used."""
+    g = scenario.guide
+    if g.mode == 'fixed':
+        return f"guide: fixed p_bar={thresholds[0]:g} (the paper's rule)"
+    return (f'guide: {g.mode} (window={g.window}, quantile={g.quantile:g}, '
+            f'{len(scenario.history)} history prices): p_bar(k) in '
+            f'[{min(thresholds):g}, {max(thresholds):g}] over steps 0..{len(thresholds) - 1},'
+            f' p_bar({worst_step})={thresholds[worst_step]:g}')
 
 
 def main(args=None) -> int:
@@ -43,20 +73,20 @@ def main(args=None) -> int:
         base = without_demand(scenario_from_args(ns), ns.prices, PROG)
     except ScenarioError as exc:
         return usage_error(PROG, exc)
-    ocp = base.ocp
     w = base.prices.reshape(-1, 1)
-    policy = RulePolicy(base.params)
     end = tail_end(w.shape[0], ns.steps, ns.horizon, ns.gamma)
-    est = lipschitz_estimate(ocp, policy, w, n_pairs=ns.pairs, seed=ns.seed,
-                             k_max=ns.steps + ns.horizon, end=end)
-    bound = rule_policy_lipschitz_bound(base.params, w[:end, 0], ns.gamma,
-                                        ns.steps + ns.horizon)
-    K = truncation_length(ns.gamma)
+    k_max = min(ns.steps + ns.horizon, w.shape[0] - 1)
+    guides = guide_by_step(base, k_max)
+    thresholds = [guide_threshold(pi) for pi in guides]
+    est = lipschitz_estimate(base.ocp, guides[0], w, n_pairs=ns.pairs, seed=ns.seed,
+                             k_max=k_max, end=end, policy_at=guides.__getitem__)
+    bound = rule_policy_lipschitz_bound(base.params, w[:end, 0], ns.gamma, k_max, thresholds)
     print(f'gamma={ns.gamma} pairs={ns.pairs} seed={ns.seed} steps 0..{ns.steps + ns.horizon}'
-          f' K={K} end={end}')
+          f' K={truncation_length(ns.gamma)} end={end}')
+    print(guide_line(base, thresholds, est.worst_step))
     print(f'L_sampled={est.L_sampled:.6f} (lower bound on L; at step {est.worst_step}, '
           f'x1={est.worst_x1.round(1).tolist()}, x2={est.worst_x2.round(1).tolist()})')
-    print(f'analytic bound for the rule policy: L <= {bound:.6f}')
+    print(f'analytic bound for the guide: L <= {bound:.6f}')
     print(f'd(tau={base.terminal.tau:g}, rho={base.terminal.rho:g}) from L_sampled = '
           f'{policy_approximation_error(est, base.terminal):.3f}')
     print(f'cost shift c = {cost_shift(base.params, float(w[:end, 0].min())):g} '

@@ -20,8 +20,9 @@ import numpy as np
 
 
 def rule_policy_lipschitz_bound(params, prices: Sequence[float], gamma: float = 1.0,
-                                k_max: Optional[int] = None) -> float:
-    """
+                                k_max: Optional[int] = None,
+                                thresholds: Optional[Sequence[float]] = None) -> float:
+    r"""
     Return an upper bound on ``L`` of ``J_pi`` for the energy example's rule policy.
 
     ``L <= max_{k <= k_max} B(k)`` with ``B(k) = max_{j >= 0} gamma^j c(p(k + j))``,
@@ -35,6 +36,17 @@ def rule_policy_lipschitz_bound(params, prices: Sequence[float], gamma: float = 
     absolute value, whatever the signs of the prices (hence ``|p|``: a negative price makes a
     charging step's cost gap positive). It holds for every truncation of the sum too.
 
+    The proof takes the threshold as fixed over the rollout only, so it holds for each step
+    ``k`` of a guide whose threshold ``p_bar(k)`` is fixed within a control step and moves
+    between steps (:class:`~pgmpc_ros.energy.policies.TrailingQuantilePolicy`): with
+    ``thresholds``, ``B(k)`` uses the threshold in force at ``k``,
+
+    .. math::
+
+        B(k) = \max_{j \ge 0} \gamma^j c_{\bar p(k)}(p(k + j)), \qquad
+        c_{\bar p}(p) = \begin{cases} |p| / \eta_2 & p < \bar p \\
+                                        \eta_2 |p| & p \ge \bar p. \end{cases}
+
     Parameters
     ----------
     params : EnergyParams
@@ -45,20 +57,47 @@ def rule_policy_lipschitz_bound(params, prices: Sequence[float], gamma: float = 
         Discount factor.
     k_max : int, optional
         Largest step of a state the bound must cover; default: every step.
+    thresholds : sequence of float, optional
+        ``p_bar(k)`` in force at each step ``k = 0..k_max``; default ``params.p_bar`` at
+        every step.
 
     Returns
     -------
     float
         The bound.
 
+    Raises
+    ------
+    ValueError
+        ``thresholds`` shorter than the steps ``0..k_max`` the bound covers.
+
     """
     p = np.asarray(prices, dtype=float).reshape(-1)
     if not p.size:
         return 0.0
-    c = np.abs(np.where(p < params.p_bar, p / params.eta2, params.eta2 * p))
+    k_max = p.size - 1 if k_max is None else min(int(k_max), p.size - 1)
+    if thresholds is not None:
+        return float(np.max(_per_step_bounds(params, p, gamma, k_max, thresholds)))
+    c = _price_weights(params, p, params.p_bar)
     B = np.empty_like(c)
     B[-1] = c[-1]
     for k in range(c.size - 2, -1, -1):
         B[k] = max(c[k], gamma * B[k + 1])
-    k_max = c.size - 1 if k_max is None else min(int(k_max), c.size - 1)
     return float(np.max(B[:k_max + 1]))
+
+
+def _price_weights(params, prices: np.ndarray, p_bar: float) -> np.ndarray:
+    """Return ``c(p)`` of :func:`rule_policy_lipschitz_bound` for the threshold ``p_bar``."""
+    return np.abs(np.where(prices < p_bar, prices / params.eta2, params.eta2 * prices))
+
+
+def _per_step_bounds(params, prices: np.ndarray, gamma: float, k_max: int,
+                     thresholds: Sequence[float]) -> np.ndarray:
+    """Return ``B(k)``, ``k = 0..k_max``, each with its own threshold ``p_bar(k)``."""
+    p_bar = np.asarray(thresholds, dtype=float).reshape(-1)
+    if p_bar.size < k_max + 1:
+        raise ValueError(f'thresholds has {p_bar.size} steps, the bound covers {k_max + 1}')
+    discount = gamma ** np.arange(prices.size)
+    n = prices.size
+    return np.array([np.max(discount[:n - k] * _price_weights(params, prices[k:], p_bar[k]))
+                     for k in range(k_max + 1)])

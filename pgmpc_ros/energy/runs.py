@@ -19,14 +19,15 @@ Names: ``optimum`` (full-horizon program), ``pgmpc``, ``mpc`` (standard economic
 ``policy`` (the rule-based guiding policy).
 """
 
-from typing import Callable, Dict, Optional, Sequence
+import copy
+from typing import Callable, Dict, List, Optional, Sequence
 
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, full_horizon_optimum, simulate
 from pgmpc_ros.core.pgmpc import PolicyController, PolicyGuidedMPC, StandardMPC
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.energy.forecast import OnForecast
 from pgmpc_ros.energy.model import EnergyParams, grid_only_input, RulePolicy
-from pgmpc_ros.energy.policies import make_policy, ObservingController
+from pgmpc_ros.energy.policies import make_policy, observe_price, ObservingController
 from pgmpc_ros.energy.scenario import Scenario
 from pgmpc_ros.solvers.factory import make_solver, optimum_solver
 
@@ -107,6 +108,49 @@ def scenario_policy(scenario: Scenario):
     """
     g = scenario.guide
     return make_policy(scenario.params, g.mode, g.window, g.quantile, scenario.history)
+
+
+def guide_by_step(scenario: Scenario, k_max: int) -> List[Callable]:
+    r"""
+    Return the guide policy in force at each step ``k = 0..k_max`` of ``scenario``.
+
+    The policy of :func:`scenario_policy`, told the realised prices ``p(0), ..., p(k)`` as
+    the closed loop tells it (:func:`~pgmpc_ros.energy.policies.observe_price` before each
+    step), copied at each step: entry ``k`` is the rule ``pi_k`` that step ``k``'s rollout,
+    centre update and candidate use. For the trailing guide its threshold is
+
+    .. math::
+
+        \bar p(k) = Q_q\{p(j) : k - W < j \le k\}
+
+    over the scenario's ``history`` followed by ``p(0..k)``; for the fixed guide every
+    entry is the paper's rule.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Gives the guide, its price record and the realised prices.
+    k_max : int
+        Last step, ``< scenario.prices.size``.
+
+    Returns
+    -------
+    list
+        ``k_max + 1`` policies.
+
+    """
+    policy = scenario_policy(scenario)
+    by_step = []
+    for k in range(k_max + 1):
+        observe_price(policy, scenario.prices[k:k + 1])
+        by_step.append(copy.deepcopy(policy))
+    return by_step
+
+
+def guide_threshold(policy) -> float:
+    """Return the threshold ``p_bar`` a rule guide (fixed or trailing) uses at its step."""
+    p_bar = getattr(policy, 'p_bar', None)
+    return float(policy.params.p_bar if p_bar is None else p_bar)
 
 
 def guided_controller(name: str, scenario: Scenario, backend: str = 'production'):
