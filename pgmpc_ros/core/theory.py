@@ -69,18 +69,19 @@ steps without it), and for ``rho = L`` with ``d = 0``.
 
 ``python -m pgmpc_ros.cli.theory`` prints the sampled ``L`` on the default scenario::
 
-    gamma=0.97 pairs=400 seed=0 steps 0..124 K=796 end=920
+    gamma=0.97 pairs=400 seed=0 steps 0..148 K=796 end=944
     guide: fixed p_bar=2 (the paper's rule)
-    L_sampled=1.886455 (lower bound on L; at step 40, x1=[6.6, 33597.9], x2=[0.0, 33555.6])
-    analytic bound for the guide: L <= 1.909081
-    d(tau=1680, rho=1.5) from L_sampled = 649.244
+    L_sampled=2.367239 (lower bound on L; at step 144, x1=[1021.4, 67.8], x2=[1012.4, 51.0])
+    analytic bound for the guide: L <= 2.768869
+    d(tau=1680, rho=1.5) from L_sampled = 1456.962
 
 So the paper's ``rho = 1.5`` is below ``L`` for this policy and scenario: with its
 ``tau = 1680``, ``d > 0`` and the guarantees hold up to the ``gamma^N d`` terms;
-``rho >= 1.91`` (or ``tau = 0``) makes ``d = 0``. These figures are for this setting:
+``rho >= 2.77`` (or ``tau = 0``) makes ``d = 0``. These figures are for this setting:
 ``gamma = 0.97``, whose weights make ``J_pi`` a sum over about 800 steps, from the steps
-``0..124``. Over the whole 24-day episode with ``gamma = 1`` (``J_pi`` over the rest of
-the episode, as ``pgmpc_sweep --lipschitz auto`` uses it) the analytic bound is 3.32.
+``0..148`` (100 steps and the horizon ``N = 48``). Over the whole 24-day episode with
+``gamma = 1`` (``J_pi`` over the rest of the episode, as ``pgmpc_sweep --lipschitz auto``
+uses it) the analytic bound is 3.32.
 """
 
 from dataclasses import dataclass
@@ -385,14 +386,16 @@ def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs:
     lower bound on the true ``L``.
 
     A guide whose rule changes from step to step is fixed within one control step ``k``
-    (rollout, centre update and candidate all use the policy ``pi_k`` in force at ``k``),
-    so step ``k``'s cost-decrease inequality uses ``J_{pi_k}`` over the whole tail; with
-    ``policy_at`` the pair of step ``k`` is evaluated with ``pi_k = policy_at(k)``:
+    (rollout, centre update and candidate all use the policy in force at ``k``), so the
+    cost-decrease inequality of the solve at step ``k`` compares ``J_pi`` of that policy at
+    ``x0(N)`` and ``x_f``, states of step ``k + N``. With ``policy_at`` the pair of step
+    ``j`` is evaluated with ``pi_j = policy_at(j)``, the policy whose ``J_pi`` the states
+    of step ``j`` enter (the caller maps ``j`` to the solve step ``j - N``):
 
     .. math::
 
-        L = \max_{0 \le k \le k_{\max}} \sup_{x_1 \ne x_2 \in X}
-            \frac{|J_{\pi_k}((x_1, k)) - J_{\pi_k}((x_2, k))|}{|x_1 - x_2|}.
+        L = \max_{0 \le j \le k_{\max}} \sup_{x_1 \ne x_2 \in X}
+            \frac{|J_{\pi_j}((x_1, j)) - J_{\pi_j}((x_2, j))|}{|x_1 - x_2|}.
 
     Parameters
     ----------
@@ -417,7 +420,8 @@ def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs:
     refine : bool
         Re-evaluate the steepest pair at other steps (see above).
     policy_at : callable, optional
-        ``policy_at(k)``: the policy in force at step ``k``; default ``policy``.
+        ``policy_at(j)``: the policy whose ``J_pi`` the states of step ``j`` enter;
+        default ``policy``.
 
     Returns
     -------

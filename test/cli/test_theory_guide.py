@@ -62,9 +62,14 @@ def run_theory(capsys, prices, params_file, scale='0.001', period=()):
 
 
 def trailing_thresholds(prices, k_max):
-    """Return p_bar(k) = q-quantile of p(max(0, k - W + 1)..k), written out here."""
+    """
+    Return, for the states of each step j, p_bar(j - N) (p_bar(0) for j < N), written out.
+
+    p_bar(k) = q-quantile of p(max(0, k - W + 1)..k); the states of step j are the terminal
+    states of the solve at step k = j - N, whose threshold is p_bar(k).
+    """
     return [float(np.quantile(prices[max(0, k - WINDOW + 1):k + 1], QUANTILE))
-            for k in range(k_max + 1)]
+            for k in (max(0, j - HORIZON) for j in range(k_max + 1))]
 
 
 def direct_bound(params, prices, thresholds, end):
@@ -98,7 +103,7 @@ def test_trailing_guide_figures_are_those_of_each_steps_threshold(capsys, params
     k_max = STEPS + HORIZON
     end = tail_end(prices.size, STEPS, HORIZON, GAMMA)
     p_bar = trailing_thresholds(prices, k_max)
-    assert min(p_bar) < 0.0 < max(p_bar) < 2.0
+    assert min(p_bar) < 0.0 and max(p_bar) < 2.0
     params = EnergyParams()
     assert trailing['bound'] == pytest.approx(direct_bound(params, prices, p_bar, end),
                                               abs=1e-6)
@@ -110,7 +115,8 @@ def test_trailing_guide_figures_are_those_of_each_steps_threshold(capsys, params
                              k_max=k_max, end=end, policy_at=rules.__getitem__)
     assert trailing['L'] == pytest.approx(est.L_sampled, abs=1e-6)
     assert trailing['step'] == est.worst_step
-    assert f'p_bar({est.worst_step})={p_bar[est.worst_step]:g}' in out
+    solve_step = max(0, est.worst_step - HORIZON)
+    assert f'with p_bar({solve_step})={p_bar[est.worst_step]:g}' in out
 
 
 def negative_prices(tmp_path):
@@ -152,3 +158,14 @@ def test_bad_guide_in_the_params_file_is_one_line_and_exit_2(capsys, params_file
         assert theory.main(argv) == 2
         err = capsys.readouterr().err
         assert len(err.strip().splitlines()) == 1 and message in err, err
+
+
+def test_the_horizon_comes_from_the_params_file_unless_given(capsys, tmp_path):
+    path = tmp_path / 'site.yaml'
+    path.write_text(FIXED + '    horizon: 12\n')
+    argv = ['--prices', str(EXCERPT), '--price-scale', '0.001', *PERIOD, '--pairs', '3',
+            '--steps', '10', '--params-file', str(path)]
+    assert theory.main(argv) == 0
+    assert 'steps 0..22 ' in capsys.readouterr().out
+    assert theory.main(argv + ['--horizon', '6']) == 0
+    assert 'steps 0..16 ' in capsys.readouterr().out
