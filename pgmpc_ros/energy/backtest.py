@@ -30,6 +30,21 @@ the share of the optimum's savings a controller achieves; it stays meaningful wh
 negative. A month's share of the optimum is the optimum of the period cut at the month's
 ends, so a single month can show a capture above 1 (the optimum moved savings across the
 cut); the total cannot exceed 1 by more than the solver tolerance.
+
+What limits the capture on real prices is the guide's storage level over days, not the
+forecast. Measured with day-ahead forecasts, tuned by ``pgmpc_tune`` on the earlier
+months, on the shipped excerpt (tuned 2023-Q1, run on 2023-Q2) and on the 18-month file
+(2022-H2, 2023-H1): PG-MPC captures 79.6 % and 75.1 %; with perfect forecasts 80.4 % on
+the excerpt. The large battery holds about 17 days of demand, and the optimum fills it
+ahead of dear weeks that no price published yet reveals: with the optimum's own state
+``N`` steps ahead as the centre PG-MPC reaches 97.8 % on the excerpt. Within the trailing-quantile
+family the best settings chosen on the test months themselves (hindsight) give 87.8 % and
+81.8 %; those long windows (four weeks) lose on both tuning periods, whose prices fell, so
+no causal tuning picks them. Longer trailing windows in the grid, a threshold that falls
+with the state of charge, a quantile over the past and the planning window's prices, and
+horizons of 72 or 96 steps each moved the held-out total by -4.3 to +0.7 points. Fixing
+the optimum's end state to PG-MPC's, or capping its large battery at PG-MPC's highest
+level, explains 0.4 to 7.5 points of the gap.
 """
 
 from dataclasses import dataclass
