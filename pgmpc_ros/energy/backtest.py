@@ -37,14 +37,14 @@ months, on the shipped excerpt (tuned 2023-Q1, run on 2023-Q2) and on the 18-mon
 (2022-H2, 2023-H1): PG-MPC captures 79.6 % and 75.1 %; with perfect forecasts 80.4 % on
 the excerpt. The large battery holds about 17 days of demand, and the optimum fills it
 ahead of dear weeks that no price published yet reveals: with the optimum's own state
-``N`` steps ahead as the centre PG-MPC reaches 97.8 % on the excerpt. Within the trailing-quantile
-family the best settings chosen on the test months themselves (hindsight) give 87.8 % and
-81.8 %; those long windows (four weeks) lose on both tuning periods, whose prices fell, so
-no causal tuning picks them. Longer trailing windows in the grid, a threshold that falls
-with the state of charge, a quantile over the past and the planning window's prices, and
-horizons of 72 or 96 steps each moved the held-out total by -4.3 to +0.7 points. Fixing
-the optimum's end state to PG-MPC's, or capping its large battery at PG-MPC's highest
-level, explains 0.4 to 7.5 points of the gap.
+``N`` steps ahead as the centre PG-MPC reaches 97.8 % on the excerpt. Within the
+trailing-quantile family the best settings chosen on the test months themselves
+(hindsight) give 87.8 % and 81.8 %; those long windows (four weeks) lose on both tuning
+periods, whose prices fell, so no causal tuning picks them. Longer trailing windows in the
+grid, a threshold that falls with the state of charge, a quantile over the past and the
+planning window's prices, and horizons of 72 or 96 steps each moved the held-out total by
+-4.3 to +0.7 points. Fixing the optimum's end state to PG-MPC's, or capping its large
+battery at PG-MPC's highest level, explains 0.4 to 7.5 points of the gap.
 """
 
 from dataclasses import dataclass
