@@ -23,13 +23,16 @@ example); ``step_of_stamp`` inverts it.
 Layouts (``sensor_msgs/JointState`` is used as a stamped, named float64 vector):
 
 * state ``x(k)``: ``name = ['x1', 'x2']``, ``position = [x1, x2]``;
-* price forecast at step ``k``: ``name = []``, ``position = [p(k), ..., p(k+N)]``;
+* price forecast at step ``k``: ``name = []``, ``position = [p(k), ..., p(k+N)]``; with a
+  time-varying demand (a price file's ``demand`` column) ``effort = [e(k), ..., e(k+N)]``,
+  the energy demanded in each step, else ``effort = []`` (a forecast without demand carries
+  the prices only); :func:`forecast_data` reads both as the step data ``w``;
 * command ``u(k)``: ``name = ['u1', ..., 'u5']``, ``position = [u1, ..., u5]``;
 * centre ``x_f(k)``: like the state;
 * plan at step ``k``: ``std_msgs/Float64MultiArray`` with two dims ``rows`` and ``cols``,
   rows ``j = 0..N`` of ``[x1, x2, u1, ..., u5]`` (no input on the last row: NaN);
-* policy query: ``name = ['x1', 'x2', 'p']``, ``position = [x1, x2, p]``, stamp = step of
-  the query;
+* policy query: ``name = ['x1', 'x2', 'p']``, ``position = [x1, x2, p]`` (with demand
+  ``name = ['x1', 'x2', 'p', 'e']``, :func:`query_names`), stamp = step of the query;
 * policy answer: ``name = ['u1', ..., 'u5']``, stamp copied from the query.
 
 Every named vector is read by name (:func:`by_name`, the one reader of names, used by the
@@ -76,6 +79,8 @@ GLOBAL_TOPICS = (CLOCK, DIAGNOSTICS)
 
 STATE_NAMES = ['x1', 'x2']
 INPUT_NAMES = ['u1', 'u2', 'u3', 'u4', 'u5']
+#: The step data ``w(k)``: the price, then (with a time-varying demand) the demand.
+STEP_DATA_NAMES = ['p', 'e']
 #: A policy query: the state, then the step data (the price).
 QUERY_NAMES = STATE_NAMES + ['p']
 
@@ -89,6 +94,11 @@ VECTOR_NAMES = {
     POLICY_QUERY: QUERY_NAMES,
     POLICY_ANSWER: INPUT_NAMES,
 }
+
+
+def query_names(n_w: int) -> list:
+    """Return the names of a policy query with ``n_w`` numbers of step data (1: ``p``)."""
+    return STATE_NAMES + STEP_DATA_NAMES[:n_w]
 
 
 def node_topic(topic: str) -> str:
@@ -166,3 +176,52 @@ def by_name(names: Sequence[str], values: np.ndarray, expected: Sequence[str],
     if names == list(expected):
         return values
     return values[[names.index(n) for n in expected]]
+
+
+class DemandMismatch(ValueError):
+    """
+    A forecast's demand (``effort``) is not what the reader expects (see :func:`forecast_data`).
+
+    Carries the message's ``stamp`` once the reader sets it.
+    """
+
+    stamp: Optional[Tuple[int, int]] = None
+
+
+def forecast_data(position: np.ndarray, effort: np.ndarray, demand: bool) -> np.ndarray:
+    """
+    Return a forecast's step data ``w(k..k+N)``, row by row (``n_w = 1``, or 2 with demand).
+
+    Parameters
+    ----------
+    position : numpy.ndarray
+        The prices ``p(k..k+N)``.
+    effort : numpy.ndarray
+        The demands ``e(k..k+N)``, or empty.
+    demand : bool
+        Whether the reader plans with the demand (``w = (p, e)``).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``position`` as it is without demand, else ``[p(k), e(k), p(k+1), e(k+1), ...]``
+        (the values are not checked here: finiteness and length are the input check's).
+
+    Raises
+    ------
+    DemandMismatch
+        A demand where none is expected or none where one is, or not one demand per price.
+
+    """
+    if not demand:
+        if effort.size:
+            raise DemandMismatch(f'forecast carries {effort.size} demands (effort), but '
+                                 'the reader plans without demand (demand: false)')
+        return position
+    if not effort.size:
+        raise DemandMismatch('forecast carries no demand (effort is empty), but the reader '
+                             'plans with demand (demand: true)')
+    if effort.size != position.size:
+        raise DemandMismatch(f'forecast has {effort.size} demands (effort) for '
+                             f'{position.size} prices')
+    return np.column_stack([position, effort]).reshape(-1)

@@ -30,7 +30,9 @@ The nodes read every named vector they receive (state, command, policy query and
 by name with :func:`~pgmpc_ros.interface.by_name` (the bag readers read these and
 ``x_f``, which carries the state's names, with it too): a permutation of the names is
 put in the interface's order, unknown, missing or duplicate names are rejected with the
-reason. Only the forecast has no names (its ``name`` must be empty).
+reason. Only the forecast has no names (its ``name`` must be empty); it carries the prices
+in ``position`` and, with a time-varying demand, the demands in ``effort``
+(:func:`stamped_forecast`).
 
 A policy query carries an id in ``header.frame_id`` that its answer copies, so an answer
 can be matched to the query that asked (several queries may share a step's stamp).
@@ -43,7 +45,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from pgmpc_ros import interface
-from pgmpc_ros.interface import by_name, NameMismatch
+from pgmpc_ros.interface import by_name, DemandMismatch, NameMismatch
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -96,9 +98,13 @@ def state_msg(x: np.ndarray, stamp: Stamp) -> JointState:
     return vector_msg(x, stamp, interface.STATE_NAMES)
 
 
-def forecast_msg(prices: np.ndarray, stamp: Stamp) -> JointState:
-    """Return the price forecast message ``p(k..k+N)``."""
-    return vector_msg(prices, stamp)
+def forecast_msg(prices: np.ndarray, stamp: Stamp,
+                 demand: Optional[np.ndarray] = None) -> JointState:
+    """Return the forecast message ``p(k..k+N)``, with the demands ``e(k..k+N)`` if given."""
+    msg = vector_msg(prices, stamp)
+    if demand is not None:
+        msg.effort = doubles(demand)
+    return msg
 
 
 def command_msg(u: np.ndarray, stamp: Stamp) -> JointState:
@@ -112,7 +118,8 @@ class ReusedVector:
 
     rclpy converts a message when it is published, so the same object may be refilled for
     the next step: a call sets the stamp and ``position`` only, which is most of the
-    building cost of :func:`vector_msg` saved on each step of the closed loop.
+    building cost of :func:`vector_msg` saved on each step of the closed loop. ``effort``
+    (the forecast's demands) is set only when given, so a vector without it keeps it empty.
 
     Parameters
     ----------
@@ -126,11 +133,14 @@ class ReusedVector:
     def __init__(self, names: Sequence[str] = (), frame_id: str = ''):
         self._msg = vector_msg((), (0, 0), names, frame_id)
 
-    def __call__(self, values: Sequence[float], stamp: Stamp) -> JointState:
-        """Return the message with ``values`` and ``stamp``, as :func:`vector_msg` builds it."""
+    def __call__(self, values: Sequence[float], stamp: Stamp,
+                 effort: Optional[Sequence[float]] = None) -> JointState:
+        """Return the message with ``values`` (and ``effort``) and ``stamp``."""
         time = self._msg.header.stamp
         time.sec, time.nanosec = int(stamp[0]), int(stamp[1])
         self._msg.position = doubles(values)
+        if effort is not None:
+            self._msg.effort = doubles(effort)
         return self._msg
 
 
@@ -153,22 +163,29 @@ def vector_of(msg: JointState) -> np.ndarray:
 
 
 def query_msg(x: np.ndarray, w: np.ndarray, stamp: Stamp, query_id: str) -> JointState:
-    """Return a policy query ``position = [x..., w...]`` with its id in ``header.frame_id``."""
-    values = np.concatenate([np.asarray(x, float).reshape(-1), np.asarray(w, float).reshape(-1)])
-    return vector_msg(values, stamp, interface.QUERY_NAMES, frame_id=query_id)
-
-
-def query_of(msg: JointState, n_x: int) -> Tuple[np.ndarray, np.ndarray]:
     """
-    Return ``(x, w)`` of a policy query, read by name (:data:`interface.QUERY_NAMES`).
+    Return a policy query ``position = [x..., w...]`` with its id in ``header.frame_id``.
+
+    The names are :func:`~pgmpc_ros.interface.query_names` of the step data's size:
+    ``p``, or ``p, e`` with a demand.
+    """
+    w = np.asarray(w, float).reshape(-1)
+    values = np.concatenate([np.asarray(x, float).reshape(-1), w])
+    return vector_msg(values, stamp, interface.query_names(w.size), frame_id=query_id)
+
+
+def query_of(msg: JointState, n_x: int, n_w: int = 1) -> Tuple[np.ndarray, np.ndarray]:
+    """
+    Return ``(x, w)`` of a policy query, read by name (:func:`interface.query_names`).
 
     Raises
     ------
     ValueError
-        When the names are not a permutation of the interface's.
+        When the names are not a permutation of the interface's for ``n_w`` numbers of
+        step data (a query with a demand ``e`` to a reader without, or the reverse).
 
     """
-    values = by_name(msg.name, vector_of(msg), interface.QUERY_NAMES, 'policy query')
+    values = by_name(msg.name, vector_of(msg), interface.query_names(n_w), 'policy query')
     return values[:n_x], values[n_x:]
 
 
@@ -289,16 +306,62 @@ def stamped_vector(msg, names: Optional[Sequence[str]] = None,
         :class:`~pgmpc_ros.interface.NameMismatch` when the names do not match.
 
     """
-    if isinstance(msg, (bytes, bytearray, memoryview)):
-        try:
-            msg = deserialize_message(bytes(msg), JointState)
-        except Exception as exc:  # noqa: B902 - the binding raises plain Exceptions
-            reason = str(exc).split(', at /')[0].strip() or type(exc).__name__
-            raise ValueError(f'not a serialized JointState: {reason}') from None
+    msg = joint_state(msg)
     if names is None:
         return stamp_of(msg), vector_of(msg)
     try:
         return stamp_of(msg), by_name(msg.name, vector_of(msg), names, what)
     except NameMismatch as exc:
         exc.stamp = stamp_of(msg)       # the step the message was meant for
+        raise
+
+
+def joint_state(msg) -> JointState:
+    """
+    Return a ``JointState`` given as a message or serialized.
+
+    Raises
+    ------
+    ValueError
+        When the bytes are not a serialized ``JointState``.
+
+    """
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        try:
+            return deserialize_message(bytes(msg), JointState)
+        except Exception as exc:  # noqa: B902 - the binding raises plain Exceptions
+            reason = str(exc).split(', at /')[0].strip() or type(exc).__name__
+            raise ValueError(f'not a serialized JointState: {reason}') from None
+    return msg
+
+
+def stamped_forecast(msg, demand: bool) -> Tuple[Stamp, np.ndarray]:
+    """
+    Return ``(stamp, w)`` of a forecast: its step data row by row (see below).
+
+    Parameters
+    ----------
+    msg : sensor_msgs.msg.JointState or bytes
+        The forecast: no names, the prices in ``position``, the demands (if any) in
+        ``effort``.
+    demand : bool
+        Whether the reader plans with the demand: ``w = [p(k), e(k), p(k+1), ...]``, else
+        ``w = [p(k), p(k+1), ...]`` (:func:`~pgmpc_ros.interface.forecast_data`).
+
+    Raises
+    ------
+    ValueError
+        When the bytes are not a serialized ``JointState``;
+        :class:`~pgmpc_ros.interface.NameMismatch` when it has names;
+        :class:`~pgmpc_ros.interface.DemandMismatch` when its demand is not what the
+        reader expects. Both carry the message's ``stamp``.
+
+    """
+    msg = joint_state(msg)
+    stamp, position = stamped_vector(msg, [], 'forecast')
+    try:
+        return stamp, interface.forecast_data(position, np.array(msg.effort, dtype=float),
+                                              demand)
+    except DemandMismatch as exc:
+        exc.stamp = stamp
         raise

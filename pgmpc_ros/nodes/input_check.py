@@ -20,7 +20,8 @@ The controller's gate for received states and forecasts (the checks are the core
 last accepted state, the node's current step, the age limit in steps) and counts every
 rejection by kind (:data:`KINDS`), so that the node can report the counts in
 ``/diagnostics``. It also rejects a vector whose names are not the interface's
-(:meth:`InputGate.misnamed`) and a stamp further than ``stamp_tol_s`` from the step grid
+(:meth:`InputGate.misnamed`), a forecast whose demand is not the one the node plans with
+(:meth:`InputGate.wrong_demand`) and a stamp further than ``stamp_tol_s`` from the step grid
 (:meth:`InputGate.on_grid`): such a stamp names no step, and matched to the nearest one it
 would pair a state with a forecast of another time.
 """
@@ -38,7 +39,7 @@ from pgmpc_ros.core.safety import (check_forecast, check_stamp_ahead, check_stat
 KINDS = ('state_size', 'state_finite', 'state_bounds', 'state_stale', 'state_future',
          'state_backwards', 'state_names', 'state_grid', 'forecast_format',
          'forecast_finite', 'forecast_short', 'forecast_future', 'forecast_names',
-         'forecast_grid')
+         'forecast_grid', 'forecast_demand')
 #: The default ``stamp_tolerance``: seconds a stamp may lie off the step grid.
 STAMP_TOLERANCE_S = 1e-3
 
@@ -193,6 +194,10 @@ class InputGate:
     def misnamed(self, what: str, reason: str) -> Verdict:
         """Count a state or forecast whose names are not the interface's (``reason``)."""
         return self._count(Verdict(False, reason), (), f'{what}_names')
+
+    def wrong_demand(self, reason: str) -> Verdict:
+        """Count a forecast whose demand (``effort``) is not the one planned with (``reason``)."""
+        return self._count(Verdict(False, reason), (), 'forecast_demand')
 
     def unreadable(self, what: str, reason: str) -> Verdict:
         """Count a message whose bytes are no ``JointState`` (``what``: state or forecast)."""
