@@ -179,7 +179,7 @@ def validate(s: Scenario) -> None:
     if not isinstance(s.guide, GuideSettings):
         raise ScenarioError(f'guide must be GuideSettings, got {s.guide!r}')
     if s.demand is not None:
-        _validate_demand(s)
+        validate_demand(s.demand, s.prices, s.params)
     needed = s.steps + s.N
     if s.prices.size < needed:
         raise ScenarioError(
@@ -187,17 +187,17 @@ def validate(s: Scenario) -> None:
             f'= {needed} are needed')
 
 
-def _validate_demand(s: Scenario) -> None:
+def validate_demand(demand: np.ndarray, prices: np.ndarray, params: EnergyParams) -> None:
     """Raise :class:`ScenarioError` unless each ``e(k)`` lies in ``[0, u_max]``, one per price."""
-    if s.demand.shape != s.prices.shape:
-        raise ScenarioError(f'demand has {s.demand.size} steps, prices {s.prices.size}')
-    if not np.all(np.isfinite(s.demand)):
+    if demand.shape != prices.shape:
+        raise ScenarioError(f'demand has {demand.size} steps, prices {prices.size}')
+    if not np.all(np.isfinite(demand)):
         raise ScenarioError('demand must be finite')
-    bad = np.flatnonzero((s.demand < 0.0) | (s.demand > s.params.u_max))
+    bad = np.flatnonzero((demand < 0.0) | (demand > params.u_max))
     if bad.size:
         k = int(bad[0])
-        raise ScenarioError(f'demand {float(s.demand[k])!r} of step {k} is outside '
-                            f'[0, u_max = {s.params.u_max:g}]: the grid alone must meet it')
+        raise ScenarioError(f'demand {float(demand[k])!r} of step {k} is outside '
+                            f'[0, u_max = {params.u_max:g}]: the grid alone must meet it')
 
 
 def make_terminal(tau: float, rho: float) -> TerminalIngredients:

@@ -16,16 +16,18 @@
 ``plant_sim_node``: the energy example's plant on sim time.
 
 The plant owns time. At step ``k`` it publishes ``/clock = t(k)``, the state ``x(k)`` and
-the price forecast ``p(k..k+N)``, all stamped ``t(k) = t0 + k dt``: ``t0 = 0`` on a profile
-without timestamps, the UNIX time of the first step on a market price file, so that every
-stamp is the site's real time, as on a site whose nodes run on the wall clock. The forecast
-is what the controller may know (``forecast``: ``perfect``, or ``day_ahead``: the prices
-published by 13:00 local time, the rest repeating the last known day, see
-:mod:`pgmpc_ros.energy.forecast`); the plant pays the realised price. It then waits for the
-command stamped ``t(k)``; the command is checked (size, finite, bounds, demand balance,
-next state within bounds) and, if it fails, counted, logged and replaced by the grid-only
-command. The plant applies ``x(k+1) = f(x(k), u(k))``, adds ``l(x(k), u(k))`` to the cost
-and moves on.
+the forecast ``p(k..k+N)`` (with the demands ``e(k..k+N)`` in ``effort`` when ``price_csv``
+has a ``demand`` column, see :mod:`pgmpc_ros.interface`), all stamped ``t(k) = t0 + k dt``:
+``t0 = 0`` on a profile without timestamps, the UNIX time of the first step on a market
+price file, so that every stamp is the site's real time, as on a site whose nodes run on
+the wall clock. The forecast is what the controller may know (``forecast``: ``perfect``, or
+``day_ahead``: the prices published by 13:00 local time, the rest repeating the last known
+day, see :mod:`pgmpc_ros.energy.forecast`); the plant pays the realised price. It then
+waits for the command stamped ``t(k)``; the command is checked (size, finite, bounds, the
+step's demand balance ``u1 + u4 + u5 = e(k)``, or ``e_ref`` without a demand column, next
+state within bounds) and, if it fails, counted, logged and replaced by the grid-only
+command (which meets the step's demand). The plant applies ``x(k+1) = f(x(k), u(k))``, adds
+``l(x(k), u(k))`` to the cost and moves on.
 
 Lockstep (default): a step ends when its command arrives, or after ``command_timeout``
 seconds of wall time (a missed step: grid-only). Before the first command it waits for a
@@ -60,7 +62,8 @@ from pgmpc_ros.energy.forecast import DEFAULT_TZ, Forecaster
 from pgmpc_ros.energy.model import energy_ocp, grid_only_input
 from pgmpc_ros.energy.price_profile import default_prices, DEFAULT_X0
 from pgmpc_ros.energy.prices import EPOCH, load_price_series, parse_instant, PriceSeries
-from pgmpc_ros.energy.scenario import PAPER_HORIZON, PAPER_STEPS, ScenarioError
+from pgmpc_ros.energy.scenario import (PAPER_HORIZON, PAPER_STEPS, ScenarioError,
+                                       validate_demand)
 from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
@@ -87,7 +90,8 @@ SPECS = model_specs(PLANT_MODEL) + [
     ParamSpec('x0', [float(v) for v in DEFAULT_X0], 'initial battery energies [x1, x2]'),
     ParamSpec('price_csv', '', "price CSV: a 'price' column per step, or a 'timestamp' column "
               '(ISO 8601 with a UTC offset) and a price column, any interval mapped onto dt; '
-              "'' = the embedded profile"),
+              "an optional 'demand' column (energy per step, e(k) in place of e_ref, "
+              "published in the forecast's effort); '' = the embedded profile"),
     ParamSpec('price_column', '', "price column of price_csv; '' = the only numeric one"),
     ParamSpec('price_scale', 1.0, 'factor on the prices of price_csv (0.001: EUR/MWh to '
               'EUR/kWh)', -1e12, 1e12),
@@ -172,9 +176,10 @@ class PlantSimNode(Node):
             self.params = energy_params(values, self.dt_s)
             series = price_series(values, self.dt_s)
             if series.demand is not None:
-                # the forecast topic and the controller carry (N + 1) prices, one per row
-                raise NodeConfigError(f'{values["price_csv"]}: a demand column is not '
-                                      'supported by the nodes (the CLIs take it)')
+                try:
+                    validate_demand(series.demand, series.prices, self.params)
+                except ScenarioError as exc:
+                    raise NodeConfigError(f'{values["price_csv"]}: {exc}') from None
             needed = self.steps + self.horizon - 1
             if series.steps < needed:
                 raise NodeConfigError(
@@ -185,16 +190,18 @@ class PlantSimNode(Node):
         except (ValueError, ScenarioError) as exc:
             raise NodeConfigError(str(exc)) from None
         self.prices = series.prices
+        #: The realised step data: rows ``(p(k),)``, or ``(p(k), e(k))`` with a demand column.
+        self.w = series.w
+        self.demand = series.demand is not None
         #: UNIX time of step 0 in whole seconds (0: a profile without timestamps).
         self.origin_s = int(series.epoch_s(0))
-        self.ocp = energy_ocp(self.params, N=max(1, self.horizon - 1))
+        self.ocp = energy_ocp(self.params, N=max(1, self.horizon - 1), demand=self.demand)
         x0 = np.array(values['x0'], dtype=float)
         if (x0.shape != (self.ocp.n_x,) or not np.all(np.isfinite(x0))
                 or state_violation(self.ocp, x0) > 0.0):
             raise NodeConfigError(f'x0 must be {self.ocp.n_x} finite energies within the '
                                   f'battery bounds, got {list(values["x0"])}')
         self.check = CommandCheck(self.ocp, values['command_tolerance'])
-        self.grid_only = grid_only_input(self.params)
 
         self._states: List[np.ndarray] = [x0]
         self._inputs: List[np.ndarray] = []
@@ -275,8 +282,9 @@ class PlantSimNode(Node):
         self._clock_pub.publish(self._clock_msg(stamp))
         self._state_pub.publish(self._state_msg(self._states[-1], stamp))
         if not self.done:
-            window = self.forecaster.window(self.k)[:, 0]
-            self._forecast_pub.publish(self._forecast_msg(window, stamp))
+            window = self.forecaster.window(self.k)
+            demand = window[:, 1] if self.demand else None
+            self._forecast_pub.publish(self._forecast_msg(window[:, 0], stamp, demand))
         self._step_started = time.monotonic()
 
     def _on_command(self, msg) -> None:
@@ -300,7 +308,7 @@ class PlantSimNode(Node):
         if misnamed:
             kind, reason = 'names', misnamed
         else:
-            kind, reason = self.check(self._states[-1], u, self.prices[self.k:self.k + 1])
+            kind, reason = self.check(self._states[-1], u, self.w[self.k])
         if kind:
             self.rejected[kind] += 1
             keep = not self.lockstep and self._pending is not None
@@ -347,7 +355,7 @@ class PlantSimNode(Node):
 
     def _advance(self, u: np.ndarray) -> None:
         """Apply ``u`` at the current step, account its cost and publish the next step."""
-        x, w_k = self._states[-1], self.prices[self.k:self.k + 1]
+        x, w_k = self._states[-1], self.w[self.k]
         u = np.array(u, dtype=float)
         self._inputs.append(u)
         cost = float(self.ocp.l(x, u, w_k))
@@ -369,6 +377,11 @@ class PlantSimNode(Node):
             self.finished.set_result(self.k)
             return
         self._publish_step()
+
+    @property
+    def grid_only(self) -> np.ndarray:
+        """Return the grid-only command of the current step (it meets the step's demand)."""
+        return grid_only_input(self.params, self.w[min(self.k, self.w.shape[0] - 1)])
 
     def _summary(self) -> tuple:
         """

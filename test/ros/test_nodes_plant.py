@@ -186,12 +186,14 @@ def test_plant_main_bad_parameter_is_one_line_and_exit_2(ros_isolated, capfd, tm
         assert len(err) == 1 and err[0].startswith('plant_sim_node: error:'), err
 
 
-def test_plant_refuses_a_price_file_with_a_demand_column(ros_isolated, capfd, tmp_path):
+def test_plant_refuses_a_demand_the_grid_alone_cannot_meet(ros_isolated, capfd, tmp_path):
     path = tmp_path / 'demand.csv'
     path.write_text('timestamp,price,demand\n' + ''.join(
-        f'2023-03-01T{k // 2:02d}:{30 * (k % 2):02d}:00Z,1.5,{30.0 + k}\n' for k in range(48)))
+        f'2023-03-01T{k // 2:02d}:{30 * (k % 2):02d}:00Z,1.5,{30.0 + 100.0 * (k == 5)}\n'
+        for k in range(48)))
     status = plant_sim_node.main(['plant_sim_node', '--ros-args', '-p', f'price_csv:={path}',
                                   '-p', 'steps:=4', '-p', 'horizon:=4'])
     err = capfd.readouterr().err.strip().splitlines()
     assert status == 2
-    assert len(err) == 1 and 'demand column is not supported' in err[0] and str(path) in err[0]
+    assert len(err) == 1 and str(path) in err[0]
+    assert 'demand 130.0 of step 5 is outside [0, u_max = 100]' in err[0]
