@@ -21,7 +21,7 @@
     x2_max: 33600.0
     u_max: 100.0
     x0: [1200.0, 6720.0]     # = core.price_profile.DEFAULT_X0
-    price_csv: ''             # '' = the embedded default profile; or a 'timestamp' file
+    price_csv: ''             # '' = the embedded profile; or a 'timestamp' file (+ 'demand')
     price_column: ''          # '' = the only numeric column besides timestamp and demand
     price_scale: 1.0          # 0.001: EUR/MWh to EUR/kWh
     price_start: ''           # ISO 8601 with offset; '' = the file's first row
@@ -60,6 +60,7 @@
     solver_time_limit: 0.0    # seconds per solve; 0 = none
     horizon: 48               # N (read-only)
     gamma: 1.0
+    demand: false             # true: plan with the forecast's demand e(k) (price_csv 'demand')
     tau: 1680.0               # runtime: >= 0
     rho: 1.5                  # runtime: > 0
     terminal_slack_penalty: 0.0  # 0 = hard |x(N) - x_f| <= tau (paper); > 0 = soft
@@ -89,6 +90,7 @@
     mode: guide               # guide | control
     policy_class: pgmpc_ros.energy.model:RulePolicy
     state_tolerance: 1.0      # control mode: kWh outside the bounds a state is still used
+    demand: false             # true: step data (p, e), queries x1, x2, p, e (as pgmpc_node)
     site_id: none             # hardware_id of the /diagnostics statuses ('none': no id)
 
 /**/bag_player_node:

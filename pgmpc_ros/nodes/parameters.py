@@ -110,6 +110,14 @@ STATE_TOLERANCE_SPEC = ParamSpec(
     '(states_outside); further out it is rejected', 0.0, 1e9)
 
 
+#: ``demand`` of the nodes that plan or answer on the forecast (pgmpc_node, policy_node).
+DEMAND_SPEC = ParamSpec(
+    'demand', False,
+    "plan with the demands e(k..k+N) in the forecast's effort (the plant's price_csv has a "
+    "'demand' column): w(k) = (p(k), e(k)), u1 + u4 + u5 = e(k); false: e_ref. A forecast "
+    'or query of the other form is rejected with the reason')
+
+
 #: The guide policy's threshold (:mod:`pgmpc_ros.energy.policies`): the rule policy's
 #: ``p_bar`` (``fixed``) or a quantile of the last ``p_bar_window`` prices.
 GUIDE_SPECS = [

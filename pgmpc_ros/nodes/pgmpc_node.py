@@ -63,6 +63,14 @@ arrive on a helper node ``<name>_policy_client`` spun by a thread of its own (se
 ``policy_source: topic`` the policy node's own ``p_bar_mode`` decides (it hears the same
 forecasts, see :mod:`pgmpc_ros.nodes.policy_node`).
 
+``demand: true`` plans with a time-varying demand: the forecast carries ``e(k..k+N)`` in
+``effort`` (a plant on a price file with a ``demand`` column), the step data are
+``w(k) = (p(k), e(k))`` and each stage's balance is ``u1 + u4 + u5 = e(k)``
+(:func:`~pgmpc_ros.energy.model.energy_ocp` with ``demand=True``); the grid-only fallback
+meets the step's own demand. A forecast with a demand where none is planned with, or
+without one where it is, or with another number of demands than of prices, is rejected
+with the reason (``rejected_forecast_demand``).
+
 ``tau`` and ``rho`` may be changed at runtime (validated, then applied with
 ``PolicyGuidedMPC.set_terminal``); everything else is read-only, ``use_sim_time`` too (the
 stamps are checked against this node's clock). ``policy_class`` must name a class whose
@@ -160,7 +168,7 @@ from pgmpc_ros.nodes.diagnostics import NodeStatus, SITE_ID_SPEC
 from pgmpc_ros.nodes.input_check import InputGate, KINDS, STAMP_TOLERANCE_S
 from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import LOST_CAUSES, StepLedger, StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, GUIDE_SPECS,
+from pgmpc_ros.nodes.parameters import (declare, DEMAND_SPEC, energy_params, GUIDE_SPECS,
                                         load_policy_class, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL, STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.spinning import BackgroundSpinner
@@ -194,6 +202,7 @@ SPECS = model_specs(POLICY_MODEL) + GUIDE_SPECS + [
               0.0, 1e4),
     ParamSpec('horizon', PAPER_HORIZON, 'prediction horizon N (steps)', 1, 10_000),
     ParamSpec('gamma', PAPER_GAMMA, 'discount factor in (0, 1]', 1e-9, 1.0),
+    DEMAND_SPEC,
     ParamSpec('tau', PAPER_TAU, 'radius of the terminal region X_f, >= 0 (runtime)',
               0.0, 1e9, read_only=False),
     ParamSpec('rho', PAPER_RHO, 'weight of the terminal cost V_f, > 0 (runtime; up to 1e4: '
@@ -283,6 +292,7 @@ class StatusCounters:
     rejected_forecast_future: int
     rejected_forecast_names: int
     rejected_forecast_grid: int
+    rejected_forecast_demand: int
 
     def as_dict(self) -> Dict[str, object]:
         """Return ``{key: value}`` in field order."""
@@ -323,7 +333,6 @@ class ControllerSetup:
     controller : the core controller (``reset()``, ``step(x, w) -> Decision``).
     policy : the guide policy; one with a price record (``p_bar_mode: trailing_quantile``)
         hears each step's price before the controller steps (:func:`observe_price`).
-    safe_input : the grid-only input, the fallback of ``safe_command``.
     safety_models : the dynamics with ``eta2 -+ eta2_margin`` every command is checked with.
 
     """
@@ -334,9 +343,12 @@ class ControllerSetup:
     ocp: object
     terminal: TerminalIngredients
     controller: object
-    safe_input: np.ndarray
     safety_models: tuple
     policy: object = None
+
+    def safe_input(self, w_k: np.ndarray) -> np.ndarray:
+        """Return the grid-only input of the step data ``w_k``, the fallback of the check."""
+        return grid_only_input(self.params, w_k)
 
     def check(self, x: np.ndarray, decision: Decision, w_k: np.ndarray) -> tuple:
         """
@@ -345,7 +357,7 @@ class ControllerSetup:
         ``restart``: the controller must start afresh, because nothing safe was found or
         the command was blended or replaced (the plan behind the centre was not applied).
         """
-        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input,
+        u, report = safe_command(self.ocp, x, decision.u, w_k, self.safe_input(w_k),
                                  self.safety_models)
         restart = not report.safe or (report.action in ('blended', 'fallback')
                                       and decision.level < POLICY)
@@ -382,7 +394,7 @@ def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
     try:
         dt_s = float(values['control_period'])
         params = energy_params(values, dt_s)
-        ocp = energy_ocp(params, values['horizon'], values['gamma'])
+        ocp = energy_ocp(params, values['horizon'], values['gamma'], bool(values['demand']))
         terminal = TerminalIngredients(values['tau'], values['rho'],
                                        values['terminal_slack_penalty'])
     except ValueError as exc:
@@ -407,7 +419,6 @@ def controller_setup(values: dict, topic_policy=None) -> ControllerSetup:
     except ValueError as exc:
         raise NodeConfigError(str(exc)) from None
     return ControllerSetup(name, dt_s, params, ocp, terminal, controller,
-                           grid_only_input(params),
                            pessimistic_models(params, float(values['eta2_margin']), ocp.N),
                            policy)
 
@@ -693,17 +704,24 @@ class PgmpcNode(LifecycleNode):
         """
         Return ``(stamp, values)`` of a raw state or forecast, read by name; else reject it.
 
-        Unreadable bytes, names other than the interface's and a stamp off the step grid
-        by more than ``stamp_tolerance`` are rejected with the reason. The stamp returned
-        is the step's own (on the grid): the pair is matched, and the command stamped, by
-        step.
+        Unreadable bytes, names other than the interface's, a forecast whose demand is not
+        the one planned with (``demand``) and a stamp off the step grid by more than
+        ``stamp_tolerance`` are rejected with the reason. The stamp returned is the step's
+        own (on the grid): the pair is matched, and the command stamped, by step. A
+        forecast's values are its step data row by row (:func:`conv.stamped_forecast`).
         """
-        names = interface.STATE_NAMES if what == 'state' else []
         try:
-            stamp, values = conv.stamped_vector(msg, names, what)
+            if what == 'state':
+                stamp, values = conv.stamped_vector(msg, interface.STATE_NAMES, what)
+            else:
+                stamp, values = conv.stamped_forecast(msg, self.ocp.n_w > 1)
         except conv.NameMismatch as exc:
             self._reject(what, self.gate.misnamed(what, str(exc)).reason,
                          self._step(exc.stamp))
+            self._mark_bad_forecast(what, exc.stamp)
+            return None
+        except conv.DemandMismatch as exc:
+            self._reject(what, self.gate.wrong_demand(str(exc)).reason, self._step(exc.stamp))
             self._mark_bad_forecast(what, exc.stamp)
             return None
         except ValueError as exc:
@@ -826,7 +844,7 @@ class PgmpcNode(LifecycleNode):
             first = f'{type(exc).__name__}: {exc}'.splitlines()[0]
             self.get_logger().error(f'controller failed ({first}); using the safe command',
                                     throttle_duration_sec=5.0)
-            decision = Decision(u=self.safe_input, level=SAFE, status='controller_error',
+            decision = Decision(u=self.safe_input(w[0]), level=SAFE, status='controller_error',
                                 solve_s=0.0)
         self._last_step = self.gate.acted_step = k
         late = self._unanswered_queries() - unanswered
@@ -876,7 +894,7 @@ class PgmpcNode(LifecycleNode):
             decision = Decision(u=np.asarray(candidate[0], dtype=float), level=CANDIDATE,
                                 status='', solve_s=0.0)
         else:
-            decision = Decision(u=self.safe_input, level=SAFE, status='', solve_s=0.0)
+            decision = Decision(u=self.safe_input(w_k), level=SAFE, status='', solve_s=0.0)
         self.without_forecast += 1
         self._reset_controller()
         self._last_step = self.gate.acted_step = k

@@ -47,6 +47,11 @@ come, and answers a query stamped with step ``k`` with the threshold ``p_bar(k)`
 ``p(k)`` and before ``p(k + 1)``, as the core closed loop evaluates it
 (:class:`~pgmpc_ros.energy.policies.ObservingController`). A query that arrives before its
 step's forecast waits for it; one whose step has passed gets no answer (``ignored``).
+
+``demand: true``: the step data are ``w(k) = (p(k), e(k))`` (a plant on a price file with a
+``demand`` column, see :mod:`pgmpc_ros.interface`): a query is named ``x1, x2, p, e``, the
+forecast carries the demands in ``effort``, and the policy and the grid-only fallback meet
+each step's own demand. A query or forecast of the other form is ignored with the reason.
 """
 
 from collections import deque
@@ -67,7 +72,7 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.diagnostics import NodeStatus, SITE_ID_SPEC
 from pgmpc_ros.nodes.main import run_node
 from pgmpc_ros.nodes.matching import StepPairs
-from pgmpc_ros.nodes.parameters import (declare, energy_params, GUIDE_SPECS,
+from pgmpc_ros.nodes.parameters import (declare, DEMAND_SPEC, energy_params, GUIDE_SPECS,
                                         load_policy_class, model_specs, NodeConfigError,
                                         ParamSpec, POLICY_MODEL, STATE_TOLERANCE_SPEC)
 from pgmpc_ros.nodes.pgmpc_node import choice, DEFAULT_POLICY_CLASS
@@ -83,6 +88,7 @@ SPECS = model_specs(POLICY_MODEL) + GUIDE_SPECS + [
     ParamSpec('policy_class', DEFAULT_POLICY_CLASS,
               "guiding policy 'module:Class', built with params=EnergyParams(...)"),
     STATE_TOLERANCE_SPEC,
+    DEMAND_SPEC,
     SITE_ID_SPEC,
 ]
 
@@ -99,7 +105,7 @@ class PolicyNode(Node):
             guide = guide_settings(values)
         except (TypeError, ValueError) as exc:
             raise NodeConfigError(str(exc)) from None
-        self.ocp = energy_ocp(self.params)
+        self.ocp = energy_ocp(self.params, demand=bool(values['demand']))
         if guide.mode == 'fixed':
             self.policy = load_policy_class(values['policy_class'], self.ocp, params=self.params)
         else:
@@ -114,7 +120,6 @@ class PolicyNode(Node):
         #: Times a state started a new timeline (control mode; the plant restarted).
         self.clock_resets = 0
         self.state_tol = max(STATE_TOL, float(values['state_tolerance']))
-        self.safe_input = grid_only_input(self.params)
         if self.mode == 'guide':
             self._answer_pub = self.create_publisher(
                 JointState, node_topic(interface.POLICY_ANSWER), qos.POLICY_QOS)
@@ -165,7 +170,7 @@ class PolicyNode(Node):
     def _on_guide_forecast(self, msg) -> None:
         """Hear ``p(k)`` of a new step's forecast, then answer the queries of that step."""
         try:
-            stamp, prices = conv.stamped_vector(msg, [], 'forecast')
+            stamp, prices = conv.stamped_forecast(msg, self.ocp.n_w > 1)
         except ValueError as exc:
             self.ignored += 1
             self.get_logger().warning(f'forecast ignored: {exc} ({self.ignored} so far)',
@@ -193,7 +198,7 @@ class PolicyNode(Node):
     def _answer(self, msg: JointState) -> None:
         """Publish ``pi(x, w)`` for a query (nothing for a bad one: counted, warned)."""
         try:
-            x, w = conv.query_of(msg, self.ocp.n_x)
+            x, w = conv.query_of(msg, self.ocp.n_x, self.ocp.n_w)
         except ValueError as exc:
             self.ignored += 1
             self.get_logger().warning(f'query {msg.header.frame_id!r} ignored: {exc} '
@@ -235,7 +240,8 @@ class PolicyNode(Node):
         return None
 
     def _on_state(self, msg) -> None:
-        self._take('state', msg, self._add_state, interface.STATE_NAMES)
+        self._take('state', msg, self._add_state,
+                   lambda raw: conv.stamped_vector(raw, interface.STATE_NAMES, 'state'))
 
     def _add_state(self, stamp, x) -> None:
         now = self.get_clock().now().seconds_nanoseconds()
@@ -246,12 +252,13 @@ class PolicyNode(Node):
         self._pairs.add_state(stamp, x)
 
     def _on_forecast(self, msg) -> None:
-        self._take('forecast', msg, self._pairs.add_forecast, [])
+        self._take('forecast', msg, self._pairs.add_forecast,
+                   lambda raw: conv.stamped_forecast(raw, self.ocp.n_w > 1))
 
-    def _take(self, what: str, msg, add, names) -> None:
-        """Hand a raw state or forecast to ``add(stamp, values)`` and act; warn if unreadable."""
+    def _take(self, what: str, msg, add, read) -> None:
+        """Hand a raw state or forecast ``read(msg)`` to ``add(stamp, values)`` and act."""
         try:
-            add(*conv.stamped_vector(msg, names, what))
+            add(*read(msg))
         except ValueError as exc:
             self.ignored += 1
             self.get_logger().warning(f'{what} ignored: {exc} ({self.ignored} so far)',
@@ -284,7 +291,7 @@ class PolicyNode(Node):
             return
         # PolicyController.step's decision pi(x, w(k)), checked as pgmpc_node checks its
         # commands: the plant must not get a command that breaks a constraint.
-        u, report = safe_command(self.ocp, x, u, w[0], self.safe_input)
+        u, report = safe_command(self.ocp, x, u, w[0], grid_only_input(self.params, w[0]))
         if not report.safe:
             self.ignored += 1
             self.get_logger().error(f'{step}: no safe command ({report.reason})',
