@@ -279,8 +279,8 @@ def without_demand(scenario: Scenario, path: Optional[str], what: str) -> Scenar
     """
     if scenario.demand is not None:
         raise ScenarioError(f'{path}: a demand column is not supported by '
-                            f'{what} (pgmpc_compare, pgmpc_backtest, pgmpc_tune and '
-                            'pgmpc_sweep take it)')
+                            f'{what} (pgmpc_compare, pgmpc_backtest, pgmpc_tune, '
+                            'pgmpc_sweep, pgmpc_demo and the nodes take it)')
     return scenario
 
 

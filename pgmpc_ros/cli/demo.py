@@ -52,7 +52,7 @@ import numpy as np
 
 from pgmpc_ros.cli.args import (add_backend_argument, add_json_argument, add_prices_argument,
                                 add_x0_argument, json_line, make_parser, parse_names,
-                                scenario_from_args, usage_error, without_demand)
+                                scenario_from_args, usage_error)
 from pgmpc_ros.cli.compare import summary
 from pgmpc_ros.cli.progress import add_quiet_argument, core_runs, progress_bar, step_hook
 from pgmpc_ros.core.closed_loop import trajectory_violation
@@ -96,8 +96,9 @@ def node_parameters(scenario: Scenario, price_csv, controller: str = 'pgmpc',
     """
     Return the parameters of the plant, policy and pgmpc nodes that run ``scenario``.
 
-    The plant runs in lockstep on sim time and reads its prices from ``price_csv``; see
-    :func:`run_demo` for the other arguments.
+    The plant runs in lockstep on sim time and reads its prices (and the demand column of
+    a scenario with a demand, which the controllers then plan with: ``demand``) from
+    ``price_csv``; see :func:`run_demo` for the other arguments.
 
     Returns
     -------
@@ -113,11 +114,12 @@ def node_parameters(scenario: Scenario, price_csv, controller: str = 'pgmpc',
                  time_zone=scenario.tz)
     # In mode guide the policy node only answers queries (stamps copied from them): it
     # needs no clock, so it does not subscribe to /clock every step.
+    demand = scenario.demand is not None
     policy = dict(model_overrides(scenario, True), **guide_parameters(scenario),
-                  use_sim_time=controller == 'policy',
+                  demand=demand, use_sim_time=controller == 'policy',
                   mode='control' if controller == 'policy' else 'guide')
     pgmpc = dict(model_overrides(scenario, True), **guide_parameters(scenario),
-                 use_sim_time=True,
+                 demand=demand, use_sim_time=True,
                  controller=controller if controller != 'policy' else 'pgmpc',
                  policy_source=policy_source, solver_backend=backend,
                  horizon=int(scenario.N), gamma=float(scenario.gamma),
@@ -377,7 +379,7 @@ def main(args=None) -> int:
     """Run ``pgmpc_demo``; return the exit status."""
     try:
         ns = build_parser().parse_args(args)
-        scenario = without_demand(scenario_from_args(ns), ns.prices, 'the ROS nodes')
+        scenario = scenario_from_args(ns)
         baselines = parse_baselines(ns.baselines)
         if ns.bag is not None and Path(ns.bag).exists():
             raise DemoError(f'bag directory already exists: {ns.bag}')

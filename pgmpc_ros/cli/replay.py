@@ -150,12 +150,14 @@ class Recording:
     The states, forecasts and commands of one site's recording, keyed by stamp.
 
     ``states`` and ``forecasts`` hold every one of a stamp, in the order recorded: the
-    node uses the first valid one, whatever came before it; ``commands`` the first.
+    node uses the first valid one, whatever came before it; ``commands`` the first. A
+    forecast is kept as its message: its step data depend on the controller's ``demand``
+    (:func:`~pgmpc_ros.nodes.conversions.stamped_forecast`).
     """
 
     namespace: str
     states: Dict[Stamp, List[np.ndarray]]
-    forecasts: Dict[Stamp, List[np.ndarray]]
+    forecasts: Dict[Stamp, list]
     commands: Dict[Stamp, np.ndarray]
 
 
@@ -178,7 +180,7 @@ def read_recording(bag) -> Recording:
     Each is read by name as the node reads it: a message whose names are not the
     interface's is dropped, as the node drops it.
     """
-    from pgmpc_ros.nodes.conversions import stamped_vector
+    from pgmpc_ros.nodes.conversions import joint_state, stamped_vector
 
     try:
         types = bags.bag_topics(bag)
@@ -192,9 +194,12 @@ def read_recording(bag) -> Recording:
         for msg in bags.read_messages(bag):
             if msg.topic in topics:
                 try:
-                    stamp, values = stamped_vector(msg.data, names[msg.topic], msg.topic)
+                    values = joint_state(msg.data)
+                    stamp, vector = stamped_vector(values, names[msg.topic], msg.topic)
                 except ValueError:
                     continue            # no JointState, or not its names: the node drops it
+                if msg.topic != namespace + interface.PRICE_FORECAST:
+                    values = vector
                 topics[msg.topic].setdefault(tuple(stamp), []).append(values)
     except bags.BagError as exc:
         raise ReplayError(str(exc)) from None
@@ -221,10 +226,18 @@ def replay(setup, values: dict, recording: Recording) -> Tuple[List[StepResult],
     (the age is not checked: the recording's times are given), a fresh start after a step
     without a command, ``step``, then the node's command check
     (:meth:`~pgmpc_ros.nodes.pgmpc_node.ControllerSetup.check`). A state without a forecast
-    of its stamp is skipped (the node waits for it), as is one the gate refuses.
+    of its stamp is skipped (the node waits for it), as is one the gate refuses or one whose
+    demand is not the controller's (``demand``).
     """
     from pgmpc_ros.core.safety import STATE_TOL
+    from pgmpc_ros.nodes.conversions import stamped_forecast
     from pgmpc_ros.nodes.input_check import InputGate
+
+    def step_data(forecast):
+        try:
+            return stamped_forecast(forecast, setup.ocp.n_w > 1)[1]
+        except ValueError:
+            return None         # a demand other than the controller's: the node drops it
 
     dt_s = setup.dt_s
     max_age = int(math.floor(values['max_state_age'] / dt_s + 1e-9))
@@ -234,8 +247,8 @@ def replay(setup, values: dict, recording: Recording) -> Tuple[List[StepResult],
     for stamp in sorted(recording.states):
         k = interface.step_of_stamp(stamp[0], stamp[1], dt_s)
         x = _first_valid(recording.states[stamp], lambda v: gate.state(v, k, None).ok)
-        prices = _first_valid(recording.forecasts.get(stamp, []),
-                              lambda v: gate.forecast(v, k, None).ok)
+        prices = _first_valid([w for w in map(step_data, recording.forecasts.get(stamp, []))
+                               if w is not None], lambda v: gate.forecast(v, k, None).ok)
         if x is None or prices is None:
             skipped += 1
             continue
