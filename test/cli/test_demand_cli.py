@@ -12,12 +12,14 @@
 # See the License for the specific language governing permissions and
 # limitations under the License.
 
-"""``pgmpc_compare`` and ``pgmpc_backtest`` on a price file with a ``demand`` column."""
+"""The CLIs on a price file with a ``demand`` column (compare, backtest, tune, demo, replay)."""
 
 import json
+import math
 
 import numpy as np
 from pgmpc_ros.cli import backtest, compare
+from pgmpc_ros.energy.runs import run
 import pytest
 
 STEPS = 3 * 48
@@ -64,7 +66,7 @@ def test_backtest_on_a_demand_file_pays_each_step_demand_from_the_grid(demand_fi
         assert total['optimum'] <= total[name]['cost'] + 1e-6
 
 
-@pytest.mark.parametrize('command', ['demo', 'mismatch', 'nonlinear'])
+@pytest.mark.parametrize('command', ['mismatch', 'nonlinear', 'theory'])
 def test_commands_with_their_own_plant_refuse_a_demand_column(demand_file, capsys, command):
     """Their plant or model keeps e_ref: one line naming the file, exit status 2."""
     import importlib
@@ -86,3 +88,32 @@ def test_tune_on_a_demand_file_writes_a_file_the_backtest_takes(demand_file, cap
     assert rc == 0, err
     total = json.loads(text.strip().splitlines()[-1])['total']
     assert all(total[name]['max_violation'] <= 1e-6 for name in ('pgmpc', 'mpc', 'policy'))
+
+
+def test_demo_on_a_demand_file_equals_the_core_and_its_bag_replays(
+        ros_isolated, demand_file, capsys, tmp_path):
+    """The ROS nodes meet each step's demand; pgmpc_replay takes the bag with demand: true."""
+    from pgmpc_ros.cli import demo, replay
+    from pgmpc_ros.cli.args import scenario_from_args
+    from test_replay import params_with
+    path, _, demand = demand_file
+    argv = ['--prices', str(path), '--steps', '6']
+    bag = tmp_path / 'bag'
+    rc = demo.main(argv + ['--json', '--baselines', 'pgmpc', '--quiet', '--bag', str(bag),
+                           '--no-figure'])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    record = json.loads(out.strip().splitlines()[-1])
+    scenario = scenario_from_args(demo.build_parser().parse_args(argv))
+    core = run('pgmpc', scenario)
+    ros = record['pgmpc']
+    assert ros['source'] == 'ros' and ros['missed'] == 0 and ros['max_violation'] <= 1e-6
+    assert math.isclose(ros['cost'], core.total_cost, rel_tol=1e-9, abs_tol=1e-9)
+    met = core.inputs[:, 0] + core.inputs[:, 3] + core.inputs[:, 4]
+    np.testing.assert_allclose(met, demand[:6], rtol=0, atol=1e-6)
+    params = params_with(tmp_path, 'demand.yaml', demand='true')
+    assert replay.main([str(bag / 'pgmpc'), '--params-file', str(params)]) == 0
+    assert '6 recorded commands agree' in capsys.readouterr().out
+    # planned without demand, every forecast of the bag is dropped: nothing to compare
+    assert replay.main([str(bag / 'pgmpc')]) == 2
+    assert 'no recorded command matches' in capsys.readouterr().err
