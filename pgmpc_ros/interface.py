@@ -26,7 +26,9 @@ Layouts (``sensor_msgs/JointState`` is used as a stamped, named float64 vector):
 * price forecast at step ``k``: ``name = []``, ``position = [p(k), ..., p(k+N)]``; with a
   time-varying demand (a price file's ``demand`` column) ``effort = [e(k), ..., e(k+N)]``,
   the energy demanded in each step, else ``effort = []`` (a forecast without demand carries
-  the prices only); :func:`forecast_data` reads both as the step data ``w``;
+  the prices only); :func:`forecast_data` reads both as the step data ``w``, and a reader
+  planning with the demand (``demand: true``) rejects a forecast without it, and the
+  reverse (:class:`DemandMismatch`);
 * command ``u(k)``: ``name = ['u1', ..., 'u5']``, ``position = [u1, ..., u5]``;
 * centre ``x_f(k)``: like the state;
 * plan at step ``k``: ``std_msgs/Float64MultiArray`` with two dims ``rows`` and ``cols``,
