@@ -127,7 +127,8 @@ def write_tuned(ns: argparse.Namespace, base: Optional[dict], period: Period,
                 result: TuneResult) -> str:
     """Write the complete tuned parameter file and return its text."""
     import yaml
-    merged = complete_file(base, tuned_sections(result, period.scenario.forecast))
+    s = period.scenario
+    merged = complete_file(base, tuned_sections(result, s.forecast, s.demand is not None))
     text = '\n'.join(header(ns, period, result)) + yaml.safe_dump(
         merged, sort_keys=False, default_flow_style=False)
     Path(ns.output).write_text(text, encoding='utf-8')

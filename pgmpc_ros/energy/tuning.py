@@ -212,16 +212,23 @@ def tune(period: Period, engine: Engine = in_process,
                       cells=(*policy, *by_tau, *by_rho))
 
 
-def tuned_sections(result: TuneResult, forecast: str) -> Dict[str, Dict[str, object]]:
+def tuned_sections(result: TuneResult, forecast: str,
+                   demand: bool = False) -> Dict[str, Dict[str, object]]:
     """
     Return the tuned parameters of each node, to be written into a parameter file.
 
     The controller gets the guide policy (``p_bar_mode``, ``p_bar_window``,
     ``p_bar_quantile``; it evaluates the policy itself, ``policy_source: inline``), ``tau``
-    and ``rho``; the plant the forecast mode tuned for.
+    and ``rho``; the plant the forecast mode tuned for. A history with a demand column
+    (``demand``) also sets ``demand: true`` for the controller and the policy node, so that
+    they plan with the demands a plant on such a file publishes.
     """
-    return {'plant_sim_node': {'forecast': forecast},
-            'pgmpc_node': {'p_bar_mode': result.guide.mode,
-                           'p_bar_window': int(result.guide.window),
-                           'p_bar_quantile': float(result.guide.quantile),
-                           'tau': float(result.tau), 'rho': float(result.rho)}}
+    sections = {'plant_sim_node': {'forecast': forecast},
+                'pgmpc_node': {'p_bar_mode': result.guide.mode,
+                               'p_bar_window': int(result.guide.window),
+                               'p_bar_quantile': float(result.guide.quantile),
+                               'tau': float(result.tau), 'rho': float(result.rho)}}
+    if demand:
+        sections['pgmpc_node']['demand'] = True
+        sections['policy_node'] = {'demand': True}
+    return sections

@@ -83,6 +83,12 @@ def test_tune_on_a_demand_file_writes_a_file_the_backtest_takes(demand_file, cap
     out = tmp_path / 'tuned.yaml'
     rc = tune.main(['--prices', str(path), '-o', str(out), '--quiet'])
     assert rc == 0, capsys.readouterr().err
+    import yaml
+    sections = {key.split('/')[-1]: body['ros__parameters']
+                for key, body in yaml.safe_load(out.read_text()).items()}
+    # the nodes on a plant with this file get forecasts with demands: they must expect them
+    assert sections['pgmpc_node']['demand'] is True
+    assert sections['policy_node']['demand'] is True
     rc = backtest.main(['--prices', str(path), '--params-file', str(out), '--json', '--quiet'])
     text, err = capsys.readouterr()
     assert rc == 0, err
