@@ -71,7 +71,8 @@ def test_commands_with_their_own_plant_refuse_a_demand_column(demand_file, capsy
     """Their plant or model keeps e_ref: one line naming the file, exit status 2."""
     import importlib
     path, _, _ = demand_file
-    rc = importlib.import_module(f'pgmpc_ros.cli.{command}').main(['--prices', str(path)])
+    argv = ['--prices', str(path)] + (['--steps', '24'] if command == 'theory' else [])
+    rc = importlib.import_module(f'pgmpc_ros.cli.{command}').main(argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
     assert len(err) == 1 and f'{path}: a demand column is not supported' in err[0]
