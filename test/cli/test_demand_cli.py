@@ -17,6 +17,7 @@
 import json
 import math
 
+from demand_files import write_demand_file
 import numpy as np
 from pgmpc_ros.cli import backtest, compare
 from pgmpc_ros.energy.runs import run
@@ -28,14 +29,8 @@ STEPS = 3 * 48
 @pytest.fixture
 def demand_file(tmp_path):
     """Return a half-hour file of timestamp, price and demand, and its prices and demands."""
-    rng = np.random.default_rng(5)
-    hours = np.arange(STEPS) / 2.0
-    prices = 1.5 + np.sin(2.0 * np.pi * (hours - 8.0) / 24.0) + 0.3 * rng.standard_normal(STEPS)
-    demand = rng.uniform(10.0, 90.0, STEPS)
-    rows = [f'2023-03-{1 + k // 48:02d}T{(k % 48) // 2:02d}:{30 * (k % 2):02d}:00Z,'
-            f'{float(prices[k])!r},{float(demand[k])!r}' for k in range(STEPS)]
     path = tmp_path / 'demand.csv'
-    path.write_text('timestamp,price,demand\n' + '\n'.join(rows) + '\n')
+    prices, demand = write_demand_file(path, STEPS, seed=5)
     return path, prices, demand
 
 

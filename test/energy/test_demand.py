@@ -14,6 +14,7 @@
 
 """A time-varying demand ``e(k)``: step data ``(p(k), e(k))``, balance ``u1 + u4 + u5 = e(k)``."""
 
+import demand_files
 import numpy as np
 from pgmpc_ros.core.problem import input_violation, is_exact_input, state_violation
 from pgmpc_ros.core.safety import safe_command
@@ -33,14 +34,7 @@ STEPS = 4 * 48
 
 def write_demand_file(path, steps=STEPS, seed=0):
     """Write ``steps`` half-hour rows of timestamp, price and demand (10..90 per step)."""
-    rng = np.random.default_rng(seed)
-    hours = np.arange(steps) / 2.0
-    prices = 1.5 + np.sin(2.0 * np.pi * (hours - 8.0) / 24.0) + 0.3 * rng.standard_normal(steps)
-    demand = rng.uniform(10.0, 90.0, steps)
-    rows = [f'2023-03-{1 + k // 48:02d}T{(k % 48) // 2:02d}:{30 * (k % 2):02d}:00Z,'
-            f'{float(prices[k])!r},{float(demand[k])!r}' for k in range(steps)]
-    path.write_text('timestamp,price,demand\n' + '\n'.join(rows) + '\n')
-    return prices, demand
+    return demand_files.write_demand_file(path, steps, seed)
 
 
 def test_the_demand_problem_has_two_data_columns_and_a_balance_on_the_second():

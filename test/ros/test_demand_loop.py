@@ -22,6 +22,7 @@ query of the other form is rejected with the reason.
 
 import math
 
+import demand_files
 import numpy as np
 from pgmpc_ros import interface
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams
@@ -47,14 +48,7 @@ X0 = [1200.0, 6720.0]
 
 def write_demand_file(path, days: int = 2):
     """Write half-hour rows of timestamp, price and demand; return the path."""
-    rng = np.random.default_rng(11)
-    steps = 48 * days
-    hours = np.arange(steps) / 2.0
-    prices = 1.5 + np.sin(2.0 * np.pi * (hours - 8.0) / 24.0) + 0.3 * rng.standard_normal(steps)
-    demand = rng.uniform(10.0, 90.0, steps)
-    rows = [f'2023-03-{1 + k // 48:02d}T{(k % 48) // 2:02d}:{30 * (k % 2):02d}:00Z,'
-            f'{float(prices[k])!r},{float(demand[k])!r}' for k in range(steps)]
-    path.write_text('timestamp,price,demand\n' + '\n'.join(rows) + '\n')
+    demand_files.write_demand_file(path, 48 * days, seed=11)
     return path
 
 
