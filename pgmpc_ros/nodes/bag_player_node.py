@@ -59,6 +59,7 @@ from pgmpc_ros.interface import node_topic
 from pgmpc_ros.nodes import conversions as conv
 from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.main import run_node
+from pgmpc_ros.nodes.matching import awaiting_controller
 from pgmpc_ros.nodes.parameters import declare, NodeConfigError, ParamSpec
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -300,11 +301,8 @@ class BagPlayerNode(Node):
             self._play_one()
             return
         now = time.monotonic()
-        if (self.wait_for_controller and not self._got_command
-                and self.count_publishers(node_topic(interface.COMMAND)) == 0):
+        if awaiting_controller(self, self.wait_for_controller, self._got_command):
             self._sent_wall = now
-            self.get_logger().info('waiting for a controller on ' + interface.COMMAND,
-                                   throttle_duration_sec=10.0)
             return
         if now - self._sent_wall >= self.timeout_s:
             self.missed += 1

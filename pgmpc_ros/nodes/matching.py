@@ -26,11 +26,18 @@ forecast held of an earlier step then still gives the step data of the current s
 
 :class:`StepLedger` keeps, for the steps not yet commanded, why each has no command, so
 that every step that ends without a command is counted and reported with its cause.
+
+:func:`awaiting_controller` is the other side, for the nodes that publish the steps in
+lockstep (the plant, the bag player): before the first command, a step is held, not timed
+out, while no controller publishes on the command topic, so a controller that is still
+starting costs no step.
 """
 
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
+from pgmpc_ros import interface
+from pgmpc_ros.interface import node_topic
 
 Stamp = Tuple[int, int]
 
@@ -212,3 +219,18 @@ class StepLedger:
                      if now_step is not None and k <= now_step}
         self._behind = {}
         self.last_commanded = None
+
+
+def awaiting_controller(node, wait: bool, got_command: bool) -> bool:
+    """
+    Return whether a lockstep node holds its step: no controller publishes commands yet.
+
+    True (with an info log, once per 10 s) while ``wait`` (``wait_for_controller``), no
+    command has come (``got_command``) and no publisher is matched on the node's command
+    topic; the caller then restarts the step's command timeout.
+    """
+    if not wait or got_command or node.count_publishers(node_topic(interface.COMMAND)) > 0:
+        return False
+    node.get_logger().info('waiting for a controller on ' + interface.COMMAND,
+                           throttle_duration_sec=10.0)
+    return True

@@ -70,6 +70,7 @@ from pgmpc_ros.nodes import qos
 from pgmpc_ros.nodes.command_check import CommandCheck, REASONS
 from pgmpc_ros.nodes.diagnostics import NodeStatus, SITE_ID_SPEC
 from pgmpc_ros.nodes.main import run_node
+from pgmpc_ros.nodes.matching import awaiting_controller
 from pgmpc_ros.nodes.parameters import (declare, energy_params, model_specs,
                                         NodeConfigError, ParamSpec, PLANT_MODEL)
 from rclpy.clock import Clock, ClockType
@@ -335,11 +336,8 @@ class PlantSimNode(Node):
                 throttle_duration_sec=10.0)
             return
         now = time.monotonic()
-        if (self.wait_for_controller and not self._got_command
-                and self.count_publishers(node_topic(interface.COMMAND)) == 0):
+        if awaiting_controller(self, self.wait_for_controller, self._got_command):
             self._step_started = now
-            self.get_logger().info('waiting for a controller on ' + interface.COMMAND,
-                                   throttle_duration_sec=10.0)
             return
         if now - self._step_started < self.timeout_s:
             return

@@ -167,6 +167,15 @@ def test_without_a_controller_each_step_times_out_and_the_bag_plays_on(tmp_path)
     assert player.missed == 4 and player.commands == {}
 
 
+def test_waiting_for_a_controller_no_step_times_out(tmp_path):
+    bag = rosbag2_style(tmp_path / 'bag', StoragePlugin.MCAP, steps=4)
+    with InProcessLoop(discovery='OFF') as loop:
+        player = loop.node(BagPlayerNode, parameters={'bag': str(bag), 'command_timeout': 0.05})
+        # four steps would time out in 0.2 s; held for a controller, the first stays playing
+        assert not loop.run([player], timeout_s=0.5).done
+    assert player.missed == 0 and player.k == 0
+
+
 def test_bad_bags_are_one_line_exit_2(ros_isolated, tmp_path, capfd):
     no_state = tmp_path / 'no_state'
     with bags.BagWriter(no_state) as writer:
