@@ -76,14 +76,9 @@ def rule_policy_lipschitz_bound(params, prices: Sequence[float], gamma: float = 
     if not p.size:
         return 0.0
     k_max = p.size - 1 if k_max is None else min(int(k_max), p.size - 1)
-    if thresholds is not None:
-        return float(np.max(_per_step_bounds(params, p, gamma, k_max, thresholds)))
-    c = _price_weights(params, p, params.p_bar)
-    B = np.empty_like(c)
-    B[-1] = c[-1]
-    for k in range(c.size - 2, -1, -1):
-        B[k] = max(c[k], gamma * B[k + 1])
-    return float(np.max(B[:k_max + 1]))
+    if thresholds is None:
+        thresholds = np.full(k_max + 1, params.p_bar)
+    return float(np.max(_per_step_bounds(params, p, gamma, k_max, thresholds)))
 
 
 def _price_weights(params, prices: np.ndarray, p_bar: float) -> np.ndarray:
