@@ -110,6 +110,11 @@ class TrailingQuantilePolicy:
         """Return the threshold in force at the current step."""
         return self._rule.params.p_bar
 
+    @property
+    def rule(self) -> RulePolicy:
+        """Return the rule policy in force at the current step (its threshold ``p_bar(k)``)."""
+        return self._rule
+
     def reset(self) -> None:
         """Return to the prices of ``history``: the state of the first step."""
         self._prices = deque(self._seed, maxlen=self.window)

@@ -19,7 +19,6 @@ Names: ``optimum`` (full-horizon program), ``pgmpc``, ``mpc`` (standard economic
 ``policy`` (the rule-based guiding policy).
 """
 
-import copy
 from typing import Callable, Dict, List, Optional, Sequence
 
 from pgmpc_ros.core.closed_loop import ClosedLoopResult, full_horizon_optimum, simulate
@@ -116,8 +115,9 @@ def guide_by_step(scenario: Scenario, k_max: int) -> List[Callable]:
 
     The policy of :func:`scenario_policy`, told the realised prices ``p(0), ..., p(k)`` as
     the closed loop tells it (:func:`~pgmpc_ros.energy.policies.observe_price` before each
-    step), copied at each step: entry ``k`` is the rule ``pi_k`` that step ``k``'s rollout,
-    centre update and candidate use. For the trailing guide its threshold is
+    step): entry ``k`` is the rule ``pi_k`` that step ``k``'s rollout, centre update and
+    candidate use (the trailing guide's ``rule`` of that step, with no copy of its price
+    record). For the trailing guide its threshold is
 
     .. math::
 
@@ -143,7 +143,7 @@ def guide_by_step(scenario: Scenario, k_max: int) -> List[Callable]:
     by_step = []
     for k in range(k_max + 1):
         observe_price(policy, scenario.prices[k:k + 1])
-        by_step.append(copy.deepcopy(policy))
+        by_step.append(getattr(policy, 'rule', policy))
     return by_step
 
 
