@@ -14,6 +14,7 @@
 
 """The ament linters as tests: flake8, pep257, xmllint, and the copyright header."""
 
+import ast
 from pathlib import Path
 import re
 import shutil
@@ -75,3 +76,20 @@ def test_copyright():
                 'Copyright 20' in head and 'Licensed under the Apache License' in head):
             missing.append(str(path.relative_to(ROOT)))
     assert not missing, 'files without the copyright header: ' + ', '.join(missing)
+
+
+#: The longest function the package's style allows, in lines with its docstring.
+MAX_FUNCTION_LINES = 80
+
+
+@pytest.mark.linter
+def test_no_function_longer_than_80_lines():
+    """Every function of the package, docstring included, fits in 80 lines."""
+    long = []
+    for path in sorted(ROOT.glob('pgmpc_ros/**/*.py')):
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f'{path.relative_to(ROOT)}:{node.lineno} {node.name} {lines}')
+    assert not long, 'functions over 80 lines: ' + ', '.join(long)

@@ -376,14 +376,12 @@ def lipschitz_estimate(ocp: EconomicOCP, policy: Policy, w: np.ndarray, n_pairs:
     Both states of a pair belong to the same step ``k`` (their time components coincide,
     as for ``x0(N)`` and ``x_f`` in the proof of the cost-decrease inequality) and differ
     only in ``ocp.terminal_idx``, the components the norm runs over. A third of the pairs
-    are drawn independently and uniformly in the box ``X``; a third are a uniform state and
-    a neighbour at a log-uniform distance in ``[radius / 1000, radius]`` (clipped to
-    ``X``), which catches steep local slopes; a third are such neighbours of a state close
-    to a face of ``X`` (one component at a log-uniform distance in ``[radius / 1000,
-    radius]`` from a bound), where rollouts saturate and ``J_pi`` is often steepest. With
-    ``refine`` the steepest pair is then evaluated again at up to 200 steps spread over
-    ``0..k_max`` (the slope of a pair depends on the prices it meets). The result is a
-    lower bound on the true ``L``.
+    are uniform in the box ``X``; a third a uniform state and a neighbour at a log-uniform
+    distance in ``[radius / 1000, radius]`` (clipped to ``X``: steep local slopes); a third
+    such neighbours of a state near a face of ``X`` (a component at such a distance from a
+    bound), where rollouts saturate and ``J_pi`` is often steepest. ``refine`` evaluates
+    the steepest pair again at up to 200 steps over ``0..k_max`` (its slope depends on the
+    prices it meets). The result is a lower bound on the true ``L``.
 
     A guide whose rule changes from step to step is fixed within one control step ``k``
     (rollout, centre update and candidate all use the policy in force at ``k``), so the

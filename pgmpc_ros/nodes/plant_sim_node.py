@@ -173,23 +173,7 @@ class PlantSimNode(Node):
         self.wait_for_controller = bool(values['wait_for_controller'])
         self.wait_for_subscribers = int(values['wait_for_subscribers'])
         self.horizon = int(values['horizon'])
-        try:
-            self.params = energy_params(values, self.dt_s)
-            series = price_series(values, self.dt_s)
-            if series.demand is not None:
-                try:
-                    validate_demand(series.demand, series.prices, self.params)
-                except ScenarioError as exc:
-                    raise NodeConfigError(f'{values["price_csv"]}: {exc}') from None
-            needed = self.steps + self.horizon - 1
-            if series.steps < needed:
-                raise NodeConfigError(
-                    f'price profile has {series.steps} rows but steps + horizon - 1 = '
-                    f'{needed} are needed')
-            self.forecaster = Forecaster(series, self.horizon - 1, values['forecast'],
-                                         values['time_zone'])
-        except (ValueError, ScenarioError) as exc:
-            raise NodeConfigError(str(exc)) from None
+        series = self._price_series(values)
         self.prices = series.prices
         #: The realised step data: rows ``(p(k),)``, or ``(p(k), e(k))`` with a demand column.
         self.w = series.w
@@ -247,6 +231,27 @@ class PlantSimNode(Node):
             f'{"lockstep" if self.lockstep else "free-running"}, '
             f'command_timeout={self.timeout_s:g} s')
         self._start()
+
+    def _price_series(self, values: dict):
+        """Set ``params`` and ``forecaster`` from the parameters; return the price series."""
+        try:
+            self.params = energy_params(values, self.dt_s)
+            series = price_series(values, self.dt_s)
+            if series.demand is not None:
+                try:
+                    validate_demand(series.demand, series.prices, self.params)
+                except ScenarioError as exc:
+                    raise NodeConfigError(f'{values["price_csv"]}: {exc}') from None
+            needed = self.steps + self.horizon - 1
+            if series.steps < needed:
+                raise NodeConfigError(
+                    f'price profile has {series.steps} rows but steps + horizon - 1 = '
+                    f'{needed} are needed')
+            self.forecaster = Forecaster(series, self.horizon - 1, values['forecast'],
+                                         values['time_zone'])
+        except (ValueError, ScenarioError) as exc:
+            raise NodeConfigError(str(exc)) from None
+        return series
 
     def _start(self) -> bool:
         """Publish the first step once ``wait_for_subscribers`` have matched; return started."""

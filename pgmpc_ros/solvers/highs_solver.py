@@ -189,6 +189,9 @@ class HighsSolver:
         self.cold_retries = 0
         #: Simplex iterations of every run so far (the benchmarks' iteration counts).
         self.simplex_iterations = 0
+        #: Wall seconds inside HiGHS's ``run`` so far: a step's time less this is the
+        #: Python around the solver (the benchmark's ``python_ms``).
+        self.run_s = 0.0
         self._build()
 
     @property
@@ -517,7 +520,9 @@ class HighsSolver:
                 if left <= 0.0:
                     return 'time_limit'
                 h.setOptionValue('time_limit', left)
+            run_start = time.perf_counter()
             h.run()
+            self.run_s += time.perf_counter() - run_start
             self._has_basis = True
             # one figure of the run's info: getInfo copies the whole record
             self.simplex_iterations += int(h.getInfoValue('simplex_iteration_count')[1])

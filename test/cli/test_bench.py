@@ -160,6 +160,9 @@ def test_quick_run_backends_core_loop_and_backtest(quick_run):
     assert core['same_cost'] and core['median_s'] == pytest.approx(np.median(core['wall_s']))
     assert len(core['cpu_s']) == len(core['wall_s']) and all(map(positive, core['cpu_s']))
     assert res['targets']['core_loop_s'] == core['median_s']
+    # the production backend is HiGHS: the Python of a step is part of the step
+    assert 0.0 < core['python_ms'] < core['per_step_ms']
+    assert f'{core["python_ms"]:.3f} ms' in report
     assert res['targets']['core_loop_cpu_s'] == core['cpu_median_s']
     assert res['targets']['core_loop_at_most_0_6'] == (core['median_s'] <= 0.6)
     # the backtest: three controllers, none below the optimum, none above grid only
@@ -235,6 +238,13 @@ def test_quick_run_ros_loop_variants(quick_run):
     fastest = (min(ros['ros_wall_s']) - min(ros['core_wall_s'])) * 1e3 / ros['steps']
     assert ros['min_overhead_ms'] == pytest.approx(fastest)
     assert f'ROS adds per step: {ros["overhead_ms"]:.3f} ms' in '\n'.join(text[:-1])
+    # the floor: the loop's messages alone, after each repetition, and its ratio
+    assert len(ros['floor_s']) == ros['reps'] and all(map(positive, ros['floor_s']))
+    assert ros['floor_ms'] == pytest.approx(float(np.median(ros['floor_s'])) * 1e3
+                                            / ros['steps'])
+    floor_ratios = np.add(ros['core_wall_s'], ros['floor_s']) / ros['core_wall_s']
+    assert ros['floor_ratio'] == pytest.approx(float(np.median(floor_ratios)))
+    assert f'{ros["floor_ms"]:.3f} ms a step' in '\n'.join(text[:-1])
     # the verdict holds for each of the three ratios
     verdict = res['targets']['ros_over_core_at_most_1_5']
     assert verdict == (max(ros['ratio'], ros['cpu_ratio'], ros['min_ratio']) <= 1.5)

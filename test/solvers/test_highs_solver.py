@@ -94,6 +94,18 @@ def test_same_objective_as_clarabel_along_a_closed_loop(terminal):
         assert solver.cuts_added > 0       # the initial polygon alone is not exact
 
 
+def test_run_s_is_the_time_inside_highs_run_within_the_solve_time():
+    scenario = default_scenario(steps=20)
+    solver = HighsSolver(scenario.ocp, TerminalIngredients(1680.0, 1.5))
+    x, x_f, solve_s = scenario.x0, x_f0(scenario.ocp, PI, scenario.x0, scenario.w[:49]), 0.0
+    for k in range(20):
+        plan = solver.solve(x, scenario.w[k:k + 48], x_f)
+        assert plan.ok
+        solve_s += plan.solve_s
+        x = scenario.ocp.f(x, plan.u[0], scenario.w[k])
+    assert 0.0 < solver.run_s <= solve_s
+
+
 @pytest.mark.parametrize('N', [24, 96])
 def test_same_objective_at_other_horizons(N):
     worst_obj, worst_viol, _ = follow_loop(TerminalIngredients(1680.0, 1.5), steps=60, N=N)

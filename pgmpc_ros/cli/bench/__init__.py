@@ -40,6 +40,8 @@ Modules, one per part of the report:
   (17,520 steps), timed;
 * :mod:`~pgmpc_ros.cli.bench.fleet_sites`: ``M`` sites in one process, core and ROS;
 * :mod:`~pgmpc_ros.cli.bench.ros_loop`: the ROS lockstep loop against the core loop;
+  :mod:`~pgmpc_ros.cli.bench.ros_floor`: the loop's messages alone, the floor under what
+  ROS adds;
 * :mod:`~pgmpc_ros.cli.bench.suite`: all parts in order, the configurations and the
   targets; :mod:`~pgmpc_ros.cli.bench.report`: the tables;
   :mod:`~pgmpc_ros.cli.bench.command`: the command line;

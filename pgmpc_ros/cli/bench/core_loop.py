@@ -21,6 +21,13 @@ clock starts; the wall time is that of :func:`~pgmpc_ros.core.closed_loop.simula
 over ``reps`` loops in a row, and the figure checked is their median. The process's CPU
 time of each loop is beside it: on a shared machine the wall time also counts the other
 jobs' turns on the cores, the CPU time does not.
+
+``python_ms``: the Python of a step, the loop's wall time less the time inside HiGHS's
+``run`` (``HighsSolver.run_s``, the primary of the production ``FallbackSolver``), over
+its steps (median over the loops). It is all the rest: the controller (rollout, ``x_f``,
+candidate, plan check), the solver's updates and reading of the solution, the loop's
+model (and a solve the Clarabel fallback answered, none on this scenario). None for a
+production backend without ``run_s``.
 """
 
 import time
@@ -49,22 +56,28 @@ def core_loop(reps: int, tick: Callable[[str], None] = lambda text: None) -> dic
     dict
         ``steps``, ``wall_s`` and ``cpu_s`` (each loop), ``median_s``, ``cpu_median_s``,
         ``min_s``, ``per_step_ms`` (the
-        median loop over its steps), ``total_cost`` and ``same_cost`` (every loop paid
-        the same total).
+        median loop over its steps), ``python_ms`` (see the module docstring),
+        ``total_cost`` and ``same_cost`` (every loop paid the same total).
 
     """
     scenario = default_scenario()
-    walls, cpus, costs = [], [], []
+    walls, cpus, costs, python = [], [], [], []
     for _ in range(max(1, int(reps))):
         controller = scenario_controller('pgmpc', scenario)
+        highs = getattr(controller.solver, 'primary', controller.solver)  # FallbackSolver's
+        run_before = getattr(highs, 'run_s', None)
         start, cpu_start = time.perf_counter(), time.process_time()
         loop = simulate(scenario.ocp, controller, scenario.x0, scenario.w, scenario.steps)
         walls.append(time.perf_counter() - start)
         cpus.append(time.process_time() - cpu_start)
         costs.append(loop.total_cost)
+        if run_before is not None:
+            native = highs.run_s - run_before
+            python.append((walls[-1] - native) * 1e3 / scenario.steps)
     tick('core loop')
     median = float(np.median(walls))
     return {'steps': scenario.steps, 'wall_s': walls, 'median_s': median, 'cpu_s': cpus,
             'cpu_median_s': float(np.median(cpus)),
             'min_s': float(min(walls)), 'per_step_ms': median * 1e3 / scenario.steps,
+            'python_ms': float(np.median(python)) if python else None,
             'total_cost': costs[0], 'same_cost': bool(len(set(costs)) == 1)}

@@ -99,6 +99,8 @@ def _core_and_backtest_lines(core: dict, year: dict) -> List[str]:
              f'{core["min_s"]:.3f} s, CPU median {core["cpu_median_s"]:.3f} s '
              f'({core["per_step_ms"]:.3f} ms a step; each loop: {walls} s; total '
              f'{core["total_cost"]:.1f})',
+             f'Python a step (the loop less the time inside HiGHS run, median): '
+             f'{_fmt(core["python_ms"], ".3f")} ms',
              '',
              f'backtest: {year["steps"]} steps ({year["months"]} months) of the default profile '
              f'tiled, N = {year["N"]}, three controllers, the perfect-foresight optimum and '
@@ -224,6 +226,9 @@ def format_ros(ros: dict) -> List[str]:
     lines.append(f'ROS adds per step: {ros["overhead_ms"]:.3f} ms (median over the repetitions '
                  f'of ROS - core) to a core step of {float(np.median(core_ms)):.3f} ms; '
                  f'fastest runs: {ros["min_overhead_ms"]:.3f} ms to {core_ms.min():.3f} ms')
+    lines.append("the floor under it: the loop's 8 messages of a step alone, no logic "
+                 f'(bench.ros_floor): {ros["floor_ms"]:.3f} ms a step; ROS / core with '
+                 f'nothing but them: {ros["floor_ratio"]:.2f}')
     lines.append("ROS states and inputs equal the core loop's bit for bit: "
                  f'{ros["bit_equal"]}; missed steps {ros["missed"]}, '
                  f'rejected commands {ros["rejected"]}')

@@ -30,7 +30,11 @@ a round trip to policy_node). The ratios are medians over the repetitions of ROS
 time over the core wall time of the same repetition (CPU: the process's CPU time, all
 threads), and ``min``: the fastest ROS run over the fastest core run, the figure that
 moves least with the machine's drift. ``overhead_ms`` is what the ROS loop adds per step:
-unlike the ratio it does not move when the core step gets faster or slower.
+unlike the ratio it does not move when the core step gets faster or slower. Beside it,
+``floor_ms``: the loop's eight messages of a step alone, without any logic
+(:func:`~pgmpc_ros.cli.bench.ros_floor.message_loop`, run after each repetition's ROS
+loops), and ``floor_ratio``: the ROS / core ratio a loop that did nothing but those
+messages would have, the lowest any node of the package can reach with them.
 """
 
 import tempfile
@@ -39,6 +43,7 @@ from typing import Callable, Dict, List
 import numpy as np
 
 from pgmpc_ros.cli.bench.problems import tiled_scenario
+from pgmpc_ros.cli.bench.ros_floor import message_loop
 from pgmpc_ros.cli.bench.stats import median_ratio as _median_ratio, p50_ms as _p50_ms
 from pgmpc_ros.core.closed_loop import simulate
 from pgmpc_ros.energy.runs import scenario_controller
@@ -101,7 +106,9 @@ def ros_lockstep(steps: int, reps: int, notes: List[str], recorder: bool = True,
         all threads), ``<v>_ratio`` and ``<v>_cpu_ratio`` (medians), ``<v>_min_ratio``
         (the fastest repetition over the fastest core loop) and ``<v>_executor``;
         ``core_solve_ms`` and ``<v>_solve_ms``: the p50 of the solve call inside the loop,
-        per repetition (the same call as path (a));
+        per repetition (the same call as path (a)); ``floor_s`` (the loop's messages
+        alone, each repetition), ``floor_ms`` (their median per step) and ``floor_ratio``
+        (the median of ``(core + floor) / core``);
         ``ratio``, ``cpu_ratio`` and ``min_ratio`` are the ``ros_`` ones; ``overhead_ms``
         and ``min_overhead_ms``: what the ROS loop adds per step, in ms of wall time (the
         median over the repetitions of ROS minus core, and the fastest ROS run minus the
@@ -150,7 +157,7 @@ def _timed_runs(steps: int, reps: int, variants: List[str],
     """Run the warm-up and ``reps`` repetitions of the core loop and every variant."""
     scenario = tiled_scenario(steps, 48)
     out = {'steps': steps, 'reps': reps, 'core_wall_s': [], 'core_cpu_s': [],
-           'core_solve_ms': [], 'missed': 0, 'rejected': 0, 'bit_equal': True}
+           'core_solve_ms': [], 'floor_s': [], 'missed': 0, 'rejected': 0, 'bit_equal': True}
     for key in ('wall_s', 'cpu_s', 'solve_ms'):
         out.update({f'{v}_{key}': [] for v in variants})
     with tempfile.TemporaryDirectory(prefix='pgmpc_bench_') as tmp:
@@ -158,6 +165,7 @@ def _timed_runs(steps: int, reps: int, variants: List[str],
         _core_loop(warm)
         for variant in variants:
             _ros_loop(warm, variant, tmp, 'warm')
+        message_loop(warm.steps, executor_kind=VARIANT_EXECUTOR['ros'])
         for rep in range(reps):
             core = _core_loop(scenario)
             out['core_wall_s'].append(core.wall_s)
@@ -173,6 +181,7 @@ def _timed_runs(steps: int, reps: int, variants: List[str],
                 out['bit_equal'] = bool(
                     out['bit_equal'] and np.array_equal(ros['states'], core.states)
                     and np.array_equal(ros['inputs'], core.inputs))
+            out['floor_s'].append(message_loop(steps, executor_kind=VARIANT_EXECUTOR['ros']))
             tick(f'ROS rep {rep + 1}/{reps}')
     return out
 
@@ -187,5 +196,8 @@ def _add_ratios(out: dict, executors: Dict[str, str], variants: List[str], steps
     ros_wall, core_wall = np.asarray(out['ros_wall_s']), np.asarray(out['core_wall_s'])
     out['overhead_ms'] = float(np.median(ros_wall - core_wall)) * 1e3 / steps
     out['min_overhead_ms'] = float(ros_wall.min() - core_wall.min()) * 1e3 / steps
+    floor = np.asarray(out['floor_s'])
+    out['floor_ms'] = float(np.median(floor)) * 1e3 / steps
+    out['floor_ratio'] = float(np.median((core_wall + floor) / core_wall))
     out['ratio'], out['cpu_ratio'] = out['ros_ratio'], out['ros_cpu_ratio']
     out['min_ratio'] = out['ros_min_ratio']
