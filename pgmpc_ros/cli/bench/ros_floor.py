@@ -95,8 +95,8 @@ class _MessagePair:
         plant = loop.add(Node('floor_plant', context=loop.context))
         controller = loop.add(Node('floor_controller', context=loop.context))
         self._state, self._prices = np.array([1200.0, 6720.0]), np.linspace(0.1, 0.2, horizon + 1)
-        self._clock_msg, self._state_msg = conv.ReusedClock(), conv.ReusedVector(
-            interface.STATE_NAMES)
+        self._clock_msg = conv.ReusedClock()
+        self._state_msg = conv.ReusedVector(interface.STATE_NAMES)
         self._forecast_msg = conv.ReusedVector()
         self._command_msg = conv.ReusedVector(interface.INPUT_NAMES)
         self._pubs = [plant.create_publisher(kind, name, qos.TOPIC_QOS[topic])
