@@ -17,7 +17,7 @@ HiGHS horizon solver: one LP, warm-started dual simplex, the terminal norm by la
 
 The problem is the one :class:`~pgmpc_ros.solvers.clarabel_solver.ClarabelSolver` solves
 (paper, eq. (pgmpc)), with the same input elimination ``u = u_c + T v``
-(:func:`~pgmpc_ros.solvers.clarabel_solver.eliminate_inputs`), written as a linear program
+(:func:`~pgmpc_ros.solvers.elimination.eliminate_inputs`), written as a linear program
 that is built once and, per step, only changed in the costs of ``v`` (prices) and in row
 bounds (``x`` in the first dynamics rows, ``x_f`` in the cut rows and, when the balance
 ``E u = e + D w(k)`` depends on the step data, the rows of every stage that hold ``u_c(k)``:
@@ -54,7 +54,7 @@ import numpy as np
 from pgmpc_ros.core.pgmpc import FEASIBILITY_TOL
 from pgmpc_ros.core.problem import EconomicOCP, TerminalIngredients
 from pgmpc_ros.core.solver import failed_plan, Plan
-from pgmpc_ros.solvers.clarabel_solver import eliminate_inputs, offset_cost, stage_offsets
+from pgmpc_ros.solvers.elimination import eliminate_inputs, offset_cost, stage_offsets
 from scipy import sparse
 
 _INF = highspy.kHighsInf

@@ -21,8 +21,9 @@ from pgmpc_ros.core.problem import EconomicOCP, LinearStructure, TerminalIngredi
 from pgmpc_ros.core.terminal import terminal_distance
 from pgmpc_ros.energy.model import energy_ocp, EnergyParams, grid_only_input, RulePolicy
 from pgmpc_ros.energy.scenario import default_scenario
-from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver, eliminate_inputs
+from pgmpc_ros.solvers.clarabel_solver import ClarabelSolver
 from pgmpc_ros.solvers.cvxpy_solver import CvxpySolver
+from pgmpc_ros.solvers.elimination import eliminate_inputs
 from pgmpc_ros.solvers.factory import make_solver, optimum_solver
 import pytest
 
